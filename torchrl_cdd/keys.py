@@ -1,0 +1,111 @@
+"""The tensordict key schema shared by the environment, the agent, the losses and the trainers.
+
+One place names every key, so that a component reading ``keys.BELIEF`` and one writing it cannot drift apart.
+See ``docs/keys.rst`` for the table with shapes and meanings.
+
+Time convention (one env step t):
+
+* root ``vision`` ... ``feedback`` hold o_t; ``("next", m)`` hold o_{t+1}.
+* ``belief`` is the recurrent carry h_{t-1} and ``prev_action`` is a_{t-1}; both are zero at an episode start
+  (primed by a ``TensorDictPrimer``). The VRNN cell writes ``("next", "belief")`` = h_t and
+  ``("next", "prev_action")`` = a_t.
+* ``hidden`` is h_t, the belief *after* seeing o_t: the actor and critics read it. In a training batch
+  ``("next", "hidden")`` is h_{t+1}.
+* ``("posterior", m, "loc" | "scale")``, ``("prior", m, ...)``, ``("latent", m)`` and ``("kl", m)`` belong to
+  step t; under ``"next"`` they belong to step t+1. The curiosity of transition t reads ``("next", "kl", m)``.
+"""
+
+from __future__ import annotations
+
+from tensordict.utils import NestedKey
+
+__all__ = [
+    "VISION",
+    "TOUCH",
+    "PROPRIOCEPTION",
+    "COMMAND",
+    "FEEDBACK",
+    "MODALITIES",
+    "SENSORY_MODALITIES",
+    "VOICE_MODALITIES",
+    "LATENT_MODALITIES",
+    "ACTION",
+    "REWARD",
+    "DONE",
+    "TERMINATED",
+    "TRUNCATED",
+    "SUCCESS",
+    "GOAL",
+    "GOAL_IS_TRAIN",
+    "BELIEF",
+    "PREV_ACTION",
+    "IS_INIT",
+    "HIDDEN",
+    "MASK",
+    "INTRINSIC_REWARD",
+    "posterior",
+    "prior",
+    "latent",
+    "kl",
+    "embedding",
+    "prediction",
+]
+
+VISION = "vision"
+TOUCH = "touch"
+PROPRIOCEPTION = "proprioception"
+COMMAND = "command"
+FEEDBACK = "feedback"
+
+#: Every observed modality, in the order the VRNN concatenates their latents.
+MODALITIES: tuple[str, ...] = (VISION, TOUCH, PROPRIOCEPTION, COMMAND, FEEDBACK)
+SENSORY_MODALITIES: tuple[str, ...] = (VISION, TOUCH, PROPRIOCEPTION)
+VOICE_MODALITIES: tuple[str, ...] = (COMMAND, FEEDBACK)
+#: Modalities with a latent variable (all of them; the command's prior is fixed at N(0, I)).
+LATENT_MODALITIES: tuple[str, ...] = MODALITIES
+
+ACTION = "action"
+REWARD = "reward"
+DONE = "done"
+TERMINATED = "terminated"
+TRUNCATED = "truncated"
+SUCCESS = "success"
+GOAL = "goal"
+GOAL_IS_TRAIN = "goal_is_train"
+
+BELIEF = "belief"
+PREV_ACTION = "prev_action"
+IS_INIT = "is_init"
+HIDDEN = "hidden"
+MASK: NestedKey = ("collector", "mask")
+INTRINSIC_REWARD = "intrinsic_reward"
+
+
+def posterior(modality: str, param: str) -> NestedKey:
+    """``("posterior", modality, "loc" | "scale")``."""
+    return ("posterior", modality, param)
+
+
+def prior(modality: str, param: str) -> NestedKey:
+    """``("prior", modality, "loc" | "scale")``."""
+    return ("prior", modality, param)
+
+
+def latent(modality: str) -> NestedKey:
+    """``("latent", modality)``: the posterior sample z_{t,m}."""
+    return ("latent", modality)
+
+
+def kl(modality: str) -> NestedKey:
+    """``("kl", modality)``: KL(q || p) of step t, averaged over the latent dimensions (fact sheet §4.2)."""
+    return ("kl", modality)
+
+
+def embedding(modality: str) -> NestedKey:
+    """``("embedding", modality)``: the encoder output enc_m(o_t)."""
+    return ("embedding", modality)
+
+
+def prediction(modality: str) -> NestedKey:
+    """``("prediction", modality)``: the decoder's prediction of o_{t+1} from (h_t, enc(a_t))."""
+    return ("prediction", modality)
