@@ -1,0 +1,127 @@
+"""Atomic, validated checkpoints and the random-number state they carry.
+
+A checkpoint is one ``torch.save`` file holding a header (format tag, version, a fingerprint of the run's
+settings), the epoch, and a ``state`` dict (models, optimisers, replay buffer, every RNG state, logger step).
+It is written to a temporary file in the same folder, flushed and ``fsync``-ed, then renamed over the target, so
+a crash never leaves a half-written checkpoint behind.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import random
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = [
+    "CheckpointError",
+    "save_checkpoint",
+    "load_checkpoint",
+    "capture_rng_state",
+    "restore_rng_state",
+    "FORMAT",
+    "VERSION",
+]
+
+FORMAT = "torchrl-cdd-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, corrupt, of another format, or from a run with different settings."""
+
+
+def save_checkpoint(
+    path: str | os.PathLike, *, epoch: int, state: Mapping[str, Any], fingerprint: Mapping[str, Any]
+) -> Path:
+    """Write a checkpoint atomically (temporary file + fsync + rename) and return its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT,
+        "version": VERSION,
+        "epoch": int(epoch),
+        "fingerprint": dict(fingerprint),
+        "state": dict(state),
+    }
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike, *, fingerprint: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Read and validate a checkpoint.
+
+    Args:
+        path: the checkpoint file.
+        fingerprint: the settings of the run that wants to resume; every entry must equal the checkpoint's.
+
+    Raises:
+        CheckpointError: the file is missing, unreadable, truncated, of another format or version, or was written
+            by a run whose settings differ (the message lists the differing entries).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except (EOFError, RuntimeError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as err:
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or truncated: {err}") from err
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{str(path)!r} is not a torchrl-cdd checkpoint")
+    if payload.get("version") != VERSION:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} has format version {payload.get('version')}, this code reads {VERSION}"
+        )
+    for field in ("epoch", "state", "fingerprint"):
+        if field not in payload:
+            raise CheckpointError(f"checkpoint {str(path)!r} lacks its {field!r} entry")
+    if fingerprint is not None:
+        saved = payload["fingerprint"]
+        diffs = [
+            f"{k}: checkpoint has {saved.get(k, '<missing>')!r}, this run has {v!r}"
+            for k, v in fingerprint.items()
+            if saved.get(k, "<missing>") != v
+        ]
+        if diffs:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} was written by a run with other settings: " + "; ".join(diffs)
+            )
+    return payload
+
+
+def capture_rng_state() -> dict[str, Any]:
+    """The global RNG states of Python, NumPy and torch (CPU and, where present, every CUDA device)."""
+    state: dict[str, Any] = {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def restore_rng_state(state: Mapping[str, Any]) -> None:
+    """Restore what :func:`capture_rng_state` captured."""
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])

@@ -1,0 +1,128 @@
+"""Episode replay: whole episodes padded to a fixed length, sampled uniformly without replacement per batch.
+
+The paper's recurrent replay buffer (Supplementary "Free Energy Principle ..." last paragraph; fact sheet §4.1)
+holds the last 256 episodes, each padded to 30 steps with a mask, and each update samples 32 *distinct* episodes
+(all of them while fewer are stored). This module builds that from TorchRL pieces: a
+:class:`~torchrl.data.TensorDictReplayBuffer` over a :class:`~torchrl.data.LazyTensorStorage` whose items are
+``[max_steps]`` episodes, a FIFO :class:`~torchrl.data.RoundRobinWriter`, and :class:`EpisodeSampler`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase, pad
+from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import Sampler
+from torchrl.data.replay_buffers.storages import Storage
+
+from torchrl_cdd import keys
+
+__all__ = ["EpisodeSampler", "EpisodeReplayBuffer", "make_replay_buffer", "pad_episodes"]
+
+
+class EpisodeSampler(Sampler):
+    """Uniform sampling of distinct stored episodes; asks larger than the store return every episode.
+
+    Unlike :class:`~torchrl.data.SamplerWithoutReplacement`, which walks through the whole storage across calls,
+    each call here is an independent draw without replacement, as in the reference buffer (fact sheet §4.1). The
+    draw uses the replay buffer's generator, so a seeded buffer samples reproducibly and its state is checkpointed
+    with :meth:`~torchrl.data.ReplayBuffer.state_dict`.
+    """
+
+    def sample(self, storage: Storage, batch_size: int) -> tuple[torch.Tensor, dict]:
+        n = len(storage)
+        if n == 0:
+            raise RuntimeError("cannot sample episodes from an empty replay buffer")
+        if batch_size <= 0:
+            raise ValueError(f"batch_size must be positive, got {batch_size}")
+        order = torch.randperm(n, generator=self._rng)
+        return order[: min(batch_size, n)], {}
+
+    def _empty(self) -> None:
+        return None
+
+    def dumps(self, path: Any) -> None:
+        return None
+
+    def loads(self, path: Any) -> None:
+        return None
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None
+
+
+def pad_episodes(episodes: TensorDictBase, max_steps: int) -> TensorDictBase:
+    """Pad ``[N, T]`` episodes to ``[N, max_steps]`` with zeros (mask False); longer episodes raise."""
+    if episodes.batch_dims != 2:
+        raise ValueError(f"expected episodes with batch dims [N, T], got batch size {tuple(episodes.batch_size)}")
+    steps = episodes.batch_size[1]
+    if steps > max_steps:
+        raise ValueError(f"an episode has {steps} steps, more than max_steps={max_steps}")
+    if keys.MASK not in episodes.keys(True):
+        raise KeyError(f"episodes need the collector's mask at {keys.MASK}; collect with traj_format='padded'")
+    if steps == max_steps:
+        return episodes
+    return pad(episodes, [0, 0, 0, max_steps - steps])
+
+
+class EpisodeReplayBuffer(TensorDictReplayBuffer):
+    """A :class:`~torchrl.data.TensorDictReplayBuffer` of whole episodes padded to ``max_steps``.
+
+    :meth:`extend` takes the collector's padded ``[N, T]`` batches (``traj_format="padded"``) and pads them to
+    ``[N, max_steps]``; :meth:`sample` returns ``[min(batch_size, len(self)), max_steps]``.
+    """
+
+    def __init__(
+        self,
+        *,
+        capacity: int,
+        max_steps: int,
+        batch_size: int,
+        generator: torch.Generator | None = None,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        for name, value in (("capacity", capacity), ("max_steps", max_steps), ("batch_size", batch_size)):
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        super().__init__(
+            storage=LazyTensorStorage(capacity, device=device),
+            sampler=EpisodeSampler(),
+            writer=RoundRobinWriter(),
+            generator=generator,
+        )
+        self.max_steps = max_steps
+        self.episode_batch_size = batch_size
+
+    def extend(self, episodes: TensorDictBase, *args: Any, **kwargs: Any) -> torch.Tensor:  # type: ignore[override]
+        return super().extend(pad_episodes(episodes, self.max_steps), *args, **kwargs)
+
+    def sample(self, batch_size: int | None = None, *args: Any, **kwargs: Any) -> TensorDictBase:  # type: ignore[override]
+        size = self.episode_batch_size if batch_size is None else batch_size
+        return super().sample(min(size, len(self)), *args, **kwargs)
+
+
+def make_replay_buffer(
+    *,
+    capacity: int = 256,
+    max_steps: int = 30,
+    batch_size: int = 32,
+    seed: int | None = None,
+    device: torch.device | str = "cpu",
+) -> EpisodeReplayBuffer:
+    """The paper's episode replay: the last ``capacity`` episodes, padded to ``max_steps``, ``batch_size`` per draw.
+
+    Defaults are the paper's (Supplementary, "Free Energy Principle, Active Inference, and Kawahara Model": 256
+    episodes of 30 steps, batches of 32).
+    """
+    generator = None
+    if seed is not None:
+        generator = torch.Generator()
+        generator.manual_seed(int(seed))
+    return EpisodeReplayBuffer(
+        capacity=capacity, max_steps=max_steps, batch_size=batch_size, generator=generator, device=device
+    )
