@@ -1,0 +1,36 @@
+"""Losses: the world model's free energy F, KL curiosity, and SAC with curiosity (paper Eq. 1/S3, 3, 4).
+
+* :class:`FreeEnergyLoss` trains the world model (per-modality complexity β·KL and accuracy υ·NLL).
+* :class:`KLCuriosity` / :class:`KLCuriosityTransform` turn the per-modality KL into an intrinsic reward that any
+  TorchRL loss can read through ``set_keys(reward=...)``.
+* :class:`CuriositySACLoss` is TorchRL's ``SACLoss`` on the world model's latents with reward + curiosity.
+"""
+
+from torchrl_cdd.losses.curiosity import (
+    DKL_MAX,
+    ETA_PRESETS,
+    KLCuriosity,
+    KLCuriosityTransform,
+    gaussian_kl,
+    resolve_eta,
+)
+from torchrl_cdd.losses.free_energy import BETA, LIKELIHOODS, UPSILON, FreeEnergyLoss
+from torchrl_cdd.losses.sac import ACTION_PRIOR_COEF, GAMMA, QVALUE_LOSS_COEF, TARGET_ENTROPY, CuriositySACLoss
+
+__all__ = [
+    "FreeEnergyLoss",
+    "BETA",
+    "UPSILON",
+    "LIKELIHOODS",
+    "KLCuriosity",
+    "KLCuriosityTransform",
+    "ETA_PRESETS",
+    "DKL_MAX",
+    "gaussian_kl",
+    "resolve_eta",
+    "CuriositySACLoss",
+    "GAMMA",
+    "TARGET_ENTROPY",
+    "ACTION_PRIOR_COEF",
+    "QVALUE_LOSS_COEF",
+]

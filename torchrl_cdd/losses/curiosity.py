@@ -1,0 +1,393 @@
+"""KL curiosity: the clamped, η-weighted information gain of each transition, as an intrinsic reward.
+
+The paper's curiosity term (Eq. 3/G and the Q target of Eq. 4) is the complexity of the free energy seen from the
+actor's side: η·D_KL[q(z_{t+1} | o_{t+1}, h_t) || p(z_{t+1} | h_t)], the information that the consequence of action
+a_t brought to the world model. With one latent per modality (fact sheet §4.3) the intrinsic reward of transition t is
+
+.. math::
+
+    r^{\\text{int}}_t = \\sum_m \\eta_m \\cdot \\operatorname{clamp}(D^{m}_{KL, t+1}, 0, d_{\\max}),
+
+where :math:`D^{m}_{KL,t+1}` is the KL of step t+1 averaged over the latent dimensions of modality m and
+:math:`d_{\\max} = 1` (fact sheet §4.3). In a TorchRL batch the KL of step t+1 sits at ``("next", "kl", m)`` of
+transition t (see :mod:`torchrl_cdd.keys`), so reading ``"next"`` performs the one-step shift.
+
+Two components, after TorchRL's ``RNDTransform`` / ``RNDLoss`` split:
+
+* :class:`KLCuriosity`, a ``TensorDictModuleBase`` that turns per-modality KL entries (or the prior and posterior
+  ``loc``/``scale`` of any Gaussian world model) into ``("next", "intrinsic_reward")``, per-modality terms for
+  logging, and a summed reward key that any TorchRL loss can read through ``set_keys(reward=...)``;
+* :class:`KLCuriosityTransform`, the same computation as a TorchRL ``Transform``, optionally running a world model
+  first, for a replay buffer (``rb.append_transform``) or an environment pipeline (``TransformedEnv``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from torchrl_cdd import keys
+
+__all__ = [
+    "ETA_PRESETS",
+    "DKL_MAX",
+    "gaussian_kl",
+    "resolve_eta",
+    "KLCuriosity",
+    "KLCuriosityTransform",
+]
+
+#: The clamp on each modality's KL before weighting (fact sheet §4.3, ``dkl_max``).
+DKL_MAX: float = 1.0
+
+#: η per modality for the paper's three conditions (paper Table S9; fact sheet §4.3). The command voice's η is 0
+#: in every condition: its KL is a complexity term of the free energy only.
+ETA_PRESETS: dict[str, dict[str, float]] = {
+    "none": {keys.VISION: 0.0, keys.TOUCH: 0.0, keys.PROPRIOCEPTION: 0.0, keys.COMMAND: 0.0, keys.FEEDBACK: 0.0},
+    "sensory_motor": {
+        keys.VISION: 0.03,
+        keys.TOUCH: 1.0,
+        keys.PROPRIOCEPTION: 1.0,
+        keys.COMMAND: 0.0,
+        keys.FEEDBACK: 0.0,
+    },
+    "all": {keys.VISION: 0.03, keys.TOUCH: 1.0, keys.PROPRIOCEPTION: 1.0, keys.COMMAND: 0.0, keys.FEEDBACK: 0.3},
+}
+
+
+def resolve_eta(eta: str | Mapping[str, float]) -> dict[str, float]:
+    """Return the η mapping of a preset name (``"none"``, ``"sensory_motor"``, ``"all"``) or validate a mapping.
+
+    Raises:
+        ValueError: unknown preset, empty mapping, or a negative / non-finite η.
+    """
+    if isinstance(eta, str):
+        if eta not in ETA_PRESETS:
+            raise ValueError(f"Unknown curiosity preset {eta!r}; expected one of {sorted(ETA_PRESETS)}.")
+        return dict(ETA_PRESETS[eta])
+    if not isinstance(eta, Mapping) or not eta:
+        raise ValueError(f"eta must be a preset name or a non-empty mapping modality -> weight, got {eta!r}.")
+    out: dict[str, float] = {}
+    for modality, weight in eta.items():
+        weight = float(weight)
+        if not (weight >= 0.0 and weight < float("inf")):
+            raise ValueError(f"eta[{modality!r}] must be a finite non-negative number, got {weight}.")
+        out[str(modality)] = weight
+    return out
+
+
+def gaussian_kl(
+    posterior_loc: torch.Tensor,
+    posterior_scale: torch.Tensor,
+    prior_loc: torch.Tensor,
+    prior_scale: torch.Tensor,
+) -> torch.Tensor:
+    """KL(q || p) between diagonal Gaussians, **averaged** over the last (latent) dimension, keeping it as size 1.
+
+    Per dimension: 0.5·[(μ_p − μ_q)²/σ_p² + σ_q²/σ_p² − log(σ_q²/σ_p²) − 1] (fact sheet §3.2, §4.2). The average
+    over the latent dimensions (not the sum) is what the reference weights by β and η.
+
+    Returns:
+        A tensor of shape ``[..., 1]``.
+    """
+    var_ratio = (posterior_scale / prior_scale).pow(2)
+    mean_term = ((prior_loc - posterior_loc) / prior_scale).pow(2)
+    per_dim = 0.5 * (mean_term + var_ratio - var_ratio.log() - 1.0)
+    return per_dim.mean(-1, keepdim=True)
+
+
+def _as_key(key: NestedKey) -> NestedKey:
+    return unravel_key(key)
+
+
+def _get(tensordict: TensorDictBase, key: NestedKey, owner: str) -> torch.Tensor:
+    value = tensordict.get(key, default=None)
+    if value is None:
+        raise KeyError(f"{owner}: the input tensordict has no entry {key!r} (keys: {list(tensordict.keys(True))}).")
+    return value
+
+
+def _broadcast_mask(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    mask = mask.bool()
+    while mask.ndim > like.ndim and mask.shape[-1] == 1:
+        mask = mask.squeeze(-1)
+    return mask.reshape(mask.shape + (1,) * (like.ndim - mask.ndim)).expand_as(like)
+
+
+class KLCuriosity(TensorDictModuleBase):
+    """Intrinsic reward Σ_m η_m·clamp(KL_m, 0, dkl_max) from per-modality KL or Gaussian parameters.
+
+    Reads, for every modality m of ``eta``, either a precomputed dim-averaged KL (``source="kl"``, default key
+    ``("next", "kl", m)``) or the posterior and prior ``loc``/``scale`` (``source="gaussian"``, default keys
+    ``("next", "posterior", m, "loc")`` ... ``("next", "prior", m, "scale")``), from which it computes the
+    dim-averaged Gaussian KL itself (:func:`gaussian_kl`). Any world model can therefore feed it: ours with five
+    latents, or, e.g., an RSSM with a single latent (``eta={"state": 1.0}``, ``source="gaussian"`` and its keys).
+
+    It writes (all detached; curiosity is a target for the critic, never a path for gradients):
+
+    * ``intrinsic_reward_key`` (default ``("next", "intrinsic_reward")``), shaped like the KL (``[..., 1]``);
+    * ``(*curiosity_key, m)`` (default ``("next", "curiosity", m)``), the term η_m·clamp(KL_m), for logging;
+    * ``total_reward_key`` (default ``("next", "total_reward")``) = ``reward_key`` + intrinsic reward. Point a
+      TorchRL loss at it with ``loss.set_keys(reward="total_reward")``. ``None`` skips it.
+
+    Where ``mask_key`` (default ``("collector", "mask")``) is present, padded steps get zero curiosity, as in the
+    reference (the KL is masked before the clamp, fact sheet §4.3). Where it is absent, every step counts.
+
+    The KL of step t+1 rewards transition t (paper Eq. 4, fact sheet §4.3): with TorchRL's layout that is simply
+    the ``"next"`` entry of transition t, which is why the default keys start with ``"next"``.
+
+    Args:
+        eta: a preset of :data:`ETA_PRESETS` (``"none"``, ``"sensory_motor"``, ``"all"``; paper Table S9) or a
+            mapping modality -> η. Defaults to ``"all"``.
+
+    Keyword Args:
+        dkl_max: upper clamp on each modality's KL (fact sheet §4.3: 1). ``None``: no upper clamp. The lower clamp
+            at 0 always applies.
+        source: ``"kl"`` (read precomputed KL) or ``"gaussian"`` (compute it from loc/scale).
+        kl_keys: per-modality KL keys overriding ``("next", "kl", m)``.
+        posterior_keys / prior_keys: per-modality ``(loc_key, scale_key)`` overriding the defaults.
+        intrinsic_reward_key, curiosity_key, reward_key, total_reward_key, mask_key: see above.
+        check_finite: raise on a NaN/inf KL (a sync per call; default ``True``).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> cur = KLCuriosity({"state": 0.5}, kl_keys={"state": ("next", "kl_state")})
+        >>> td = TensorDict({"next": {"kl_state": torch.tensor([[0.4], [3.0]]), "reward": torch.zeros(2, 1)}}, [2])
+        >>> cur(td)["next", "total_reward"].squeeze(-1)
+        tensor([0.2000, 0.5000])
+    """
+
+    def __init__(
+        self,
+        eta: str | Mapping[str, float] = "all",
+        *,
+        dkl_max: float | None = DKL_MAX,
+        source: str = "kl",
+        kl_keys: Mapping[str, NestedKey] | None = None,
+        posterior_keys: Mapping[str, tuple[NestedKey, NestedKey]] | None = None,
+        prior_keys: Mapping[str, tuple[NestedKey, NestedKey]] | None = None,
+        intrinsic_reward_key: NestedKey = ("next", keys.INTRINSIC_REWARD),
+        curiosity_key: NestedKey | None = ("next", "curiosity"),
+        reward_key: NestedKey = ("next", keys.REWARD),
+        total_reward_key: NestedKey | None = ("next", "total_reward"),
+        mask_key: NestedKey | None = keys.MASK,
+        check_finite: bool = True,
+    ) -> None:
+        super().__init__()
+        self.eta = resolve_eta(eta)
+        if dkl_max is not None and not dkl_max > 0:
+            raise ValueError(f"dkl_max must be positive or None, got {dkl_max}.")
+        self.dkl_max = dkl_max
+        if source not in ("kl", "gaussian"):
+            raise ValueError(f"source must be 'kl' or 'gaussian', got {source!r}.")
+        self.source = source
+        self.check_finite = check_finite
+        modalities = list(self.eta)
+        for name, mapping in (("kl_keys", kl_keys), ("posterior_keys", posterior_keys), ("prior_keys", prior_keys)):
+            unknown = set(mapping or {}) - set(modalities)
+            if unknown:
+                raise ValueError(f"{name} names modalities {sorted(unknown)} that are not in eta {modalities}.")
+        self.kl_keys: dict[str, NestedKey] = {
+            m: _as_key((kl_keys or {}).get(m, ("next", *_tuple(keys.kl(m))))) for m in modalities
+        }
+        self.posterior_keys: dict[str, tuple[NestedKey, NestedKey]] = {
+            m: tuple(_as_key(k) for k in (posterior_keys or {}).get(m, _default_gaussian("posterior", m)))
+            for m in modalities
+        }
+        self.prior_keys: dict[str, tuple[NestedKey, NestedKey]] = {
+            m: tuple(_as_key(k) for k in (prior_keys or {}).get(m, _default_gaussian("prior", m))) for m in modalities
+        }
+        self.intrinsic_reward_key = _as_key(intrinsic_reward_key)
+        self.curiosity_key = None if curiosity_key is None else _as_key(curiosity_key)
+        self.reward_key = _as_key(reward_key)
+        self.total_reward_key = None if total_reward_key is None else _as_key(total_reward_key)
+        self.mask_key = None if mask_key is None else _as_key(mask_key)
+        self._refresh_keys()
+
+    def _refresh_keys(self) -> None:
+        if self.source == "kl":
+            in_keys: list[NestedKey] = list(self.kl_keys.values())
+        else:
+            in_keys = [k for m in self.eta for k in (*self.posterior_keys[m], *self.prior_keys[m])]
+        if self.total_reward_key is not None:
+            in_keys.append(self.reward_key)
+        out_keys: list[NestedKey] = [self.intrinsic_reward_key]
+        if self.curiosity_key is not None:
+            out_keys += [self.term_key(m) for m in self.eta]
+        if self.total_reward_key is not None:
+            out_keys.append(self.total_reward_key)
+        self.in_keys = in_keys
+        self.out_keys = out_keys
+
+    def term_key(self, modality: str) -> NestedKey:
+        """The key of modality ``modality``'s term η_m·clamp(KL_m) (``(*curiosity_key, m)``)."""
+        if self.curiosity_key is None:
+            raise RuntimeError("curiosity_key is None: per-modality terms are not written.")
+        return unravel_key((self.curiosity_key, modality))
+
+    def kl(self, tensordict: TensorDictBase, modality: str) -> torch.Tensor:
+        """The dim-averaged KL of ``modality`` read (or computed) from ``tensordict``, shape ``[..., 1]``."""
+        owner = type(self).__name__
+        if self.source == "kl":
+            key = self.kl_keys[modality]
+            value = _get(tensordict, key, owner)
+        else:
+            (q_loc, q_scale), (p_loc, p_scale) = self.posterior_keys[modality], self.prior_keys[modality]
+            value = gaussian_kl(
+                _get(tensordict, q_loc, owner),
+                _get(tensordict, q_scale, owner),
+                _get(tensordict, p_loc, owner),
+                _get(tensordict, p_scale, owner),
+            )
+            key = q_loc
+        if not value.is_floating_point():
+            raise TypeError(f"{owner}: the KL of {modality!r} ({key!r}) must be floating point, got {value.dtype}.")
+        if value.ndim == 0 or value.shape[-1] != 1:
+            raise ValueError(
+                f"{owner}: the KL of {modality!r} ({key!r}) must have a trailing dimension of size 1 (dim-averaged "
+                f"KL, fact sheet §4.2), got shape {tuple(value.shape)}."
+            )
+        if self.check_finite and not torch.isfinite(value).all():
+            raise ValueError(f"{owner}: the KL of {modality!r} ({key!r}) contains NaN or inf.")
+        return value
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Write the intrinsic reward, the per-modality terms and the summed reward into ``tensordict``."""
+        mask = None if self.mask_key is None else tensordict.get(self.mask_key, default=None)
+        total: torch.Tensor | None = None
+        for modality, weight in self.eta.items():
+            kl = self.kl(tensordict, modality).detach()
+            term = weight * kl.clamp(0.0, self.dkl_max)
+            if mask is not None:
+                term = torch.where(_broadcast_mask(mask, term), term, torch.zeros_like(term))
+            if self.curiosity_key is not None:
+                tensordict.set(self.term_key(modality), term)
+            total = term if total is None else total + term
+        tensordict.set(self.intrinsic_reward_key, total)
+        if self.total_reward_key is not None:
+            reward = _get(tensordict, self.reward_key, type(self).__name__)
+            if reward.shape != total.shape:
+                raise ValueError(
+                    f"{type(self).__name__}: reward {self.reward_key!r} has shape {tuple(reward.shape)} but the "
+                    f"intrinsic reward has shape {tuple(total.shape)}."
+                )
+            tensordict.set(self.total_reward_key, reward + total.to(reward.dtype))
+        return tensordict
+
+    def extra_repr(self) -> str:
+        return f"eta={self.eta}, dkl_max={self.dkl_max}, source={self.source!r}"
+
+
+def _tuple(key: NestedKey) -> tuple[str, ...]:
+    return (key,) if isinstance(key, str) else tuple(key)
+
+
+def _default_gaussian(kind: str, modality: str) -> tuple[NestedKey, NestedKey]:
+    make = keys.posterior if kind == "posterior" else keys.prior
+    return ("next", *_tuple(make(modality, "loc"))), ("next", *_tuple(make(modality, "scale")))
+
+
+def _strip_next(key: NestedKey, what: str) -> NestedKey:
+    key = _tuple(unravel_key(key))
+    if key[0] != "next" or len(key) < 2:
+        raise ValueError(f"In an environment pipeline every {what} key must live under 'next', got {key!r}.")
+    return unravel_key(key[1:])
+
+
+class KLCuriosityTransform(Transform):
+    """:class:`KLCuriosity` as a TorchRL ``Transform``, for replay buffers and environment pipelines.
+
+    * **Replay buffer** (``rb.append_transform(t)``; recommended off-policy): on every ``rb.sample()``
+      :meth:`forward` runs ``world_model`` (if given) on the sampled batch under ``torch.no_grad()`` and writes the
+      curiosity entries. The bonus is then recomputed with the *current* world model, never stale.
+    * **Environment** (``TransformedEnv(env, t)``): on every step, ``_step`` builds the transition (root o_t,
+      a_t and the new ``"next"`` entries), runs ``world_model`` on a copy, and writes only the curiosity entries
+      into the step's output. :meth:`transform_reward_spec` registers them (``Unbounded``, the reward's shape), as
+      ``RNDTransform`` does, so ``check_env_specs`` and collectors see them. In an environment every output key of
+      the curiosity module must live under ``"next"``.
+
+    The world model's intermediate outputs (posterior, prior, ...) stay in a scratch copy: only the curiosity keys
+    reach the caller. The transform does not change the world model's train/eval mode; put it in the mode you
+    want (eval for BatchNorm running statistics).
+
+    Args:
+        curiosity: a :class:`KLCuriosity`, or a preset name / η mapping to build one from ``curiosity_kwargs``.
+
+    Keyword Args:
+        world_model: optional ``TensorDictModuleBase`` run first; it must write the keys ``curiosity`` reads.
+        **curiosity_kwargs: forwarded to :class:`KLCuriosity` when ``curiosity`` is not an instance.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import ReplayBuffer, LazyTensorStorage
+        >>> t = KLCuriosityTransform({"state": 1.0}, kl_keys={"state": ("next", "kl")})
+        >>> rb = ReplayBuffer(storage=LazyTensorStorage(10), batch_size=4)
+        >>> _ = rb.append_transform(t)
+        >>> _ = rb.extend(TensorDict({"next": {"kl": torch.full((10, 1), 2.0), "reward": torch.ones(10, 1)}}, [10]))
+        >>> rb.sample()["next", "total_reward"].squeeze(-1)
+        tensor([2., 2., 2., 2.])
+    """
+
+    def __init__(
+        self,
+        curiosity: KLCuriosity | str | Mapping[str, float] = "all",
+        *,
+        world_model: TensorDictModuleBase | None = None,
+        **curiosity_kwargs,
+    ) -> None:
+        if isinstance(curiosity, KLCuriosity):
+            if curiosity_kwargs:
+                raise TypeError(f"Pass either a KLCuriosity or its keyword arguments, not both: {curiosity_kwargs}.")
+        else:
+            curiosity = KLCuriosity(curiosity, **curiosity_kwargs)
+        # The transform's keys are the env-facing ones: entries of a step's "next" tensordict.
+        env_keys = [_strip_next(k, "output") if _tuple(unravel_key(k))[0] == "next" else k for k in curiosity.out_keys]
+        super().__init__(in_keys=[], out_keys=env_keys)
+        self.curiosity = curiosity
+        self.world_model = world_model
+
+    def _compute(self, tensordict: TensorDictBase) -> TensorDictBase:
+        scratch = tensordict.copy()
+        with torch.no_grad():
+            if self.world_model is not None:
+                scratch = self.world_model(scratch)
+            scratch = self.curiosity(scratch)
+        return scratch
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Replay-buffer / offline use: write the curiosity entries into ``tensordict`` (keys as configured)."""
+        scratch = self._compute(tensordict)
+        for key in self.curiosity.out_keys:
+            tensordict.set(key, scratch.get(key))
+        return tensordict
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        transition = tensordict.exclude("next")
+        transition.set("next", next_tensordict.copy())
+        scratch = self._compute(transition)
+        for key in self.curiosity.out_keys:
+            next_tensordict.set(_strip_next(key, "output"), scratch.get(key))
+        return next_tensordict
+
+    def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        shape, device = reward_spec.shape + (1,), reward_spec.device
+        reward_key = _strip_next(self.curiosity.reward_key, "reward")
+        if reward_key in reward_spec.keys(True, True):
+            shape, device = reward_spec[reward_key].shape, reward_spec[reward_key].device
+        elif self.parent is not None:
+            for key in self.parent.reward_keys:
+                if key in reward_spec.keys(True, True):
+                    shape, device = reward_spec[key].shape, reward_spec[key].device
+                    break
+        for key in self.out_keys:
+            reward_spec[key] = Unbounded(shape=shape, device=device, dtype=torch.float32)
+        return reward_spec

@@ -1,0 +1,276 @@
+"""CuriositySACLoss: TorchRL's SACLoss on the world model's latents, with curiosity in the reward (paper Eq. 3-4).
+
+The actor and the twin critics minimise the expected free energy G (paper Eq. 3): the critic target of transition t
+is the Q target of Eq. 4 with the reference's choices (fact sheet §4.4-§4.6),
+
+.. math::
+
+    y_t = r_t + r^{\\text{int}}_t + \\gamma (1 - d_t)\\,[\\min_i \\bar Q_i(h_{t+1}, a') - \\alpha \\log \\pi(a' | h_{t+1})],
+    \\quad a' \\sim \\pi(\\cdot | h_{t+1}),
+
+with r^int the KL curiosity of :mod:`torchrl_cdd.losses.curiosity`. Everything SAC-specific is TorchRL's
+:class:`~torchrl.objectives.SACLoss` (SAC v2, no value network): twin critics through vmap, target critics for
+:class:`~torchrl.objectives.SoftUpdate`, a learned α, masked reductions over ``("collector", "mask")``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
+from tensordict.utils import NestedKey
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import SACLoss
+from torchrl.objectives.sac import compute_rsample_log_prob
+from torchrl.objectives.utils import ValueEstimators
+
+from torchrl_cdd import keys
+from torchrl_cdd.losses.curiosity import KLCuriosity
+
+__all__ = ["CuriositySACLoss", "GAMMA", "TARGET_ENTROPY", "ACTION_PRIOR_COEF", "QVALUE_LOSS_COEF"]
+
+#: Discount (fact sheet §4.4, ``GAMMA = 0.9``).
+GAMMA: float = 0.9
+#: Target entropy for a *summed* 4-D log-prob. The reference targets −1.5 for a log-prob averaged over the 4 action
+#: dimensions (fact sheet §4.6, quirk #2); for the sum that is 4 × −1.5 = −6: the α loss has the same zero.
+TARGET_ENTROPY: float = -6.0
+#: Weight of the standard-normal action prior in the actor loss (fact sheet §4.5, ``normal_alpha = 0.05``).
+ACTION_PRIOR_COEF: float = 0.05
+#: The reference's critic loss is 0.5·MSE per critic (fact sheet §4.4).
+QVALUE_LOSS_COEF: float = 0.5
+
+
+class CuriositySACLoss(SACLoss):
+    """SAC on latents ``hidden`` (h_t) and ``("next", "hidden")`` (h_{t+1}) with reward + curiosity (paper Eq. 4).
+
+    A subclass of TorchRL's :class:`~torchrl.objectives.SACLoss`; it works on any batch shape, in particular the
+    ``[B, T]`` episode batches of the world model, and averages over valid steps only through TorchRL's
+    ``loss_mask_key`` (``"auto"`` finds ``("collector", "mask")``). What it adds:
+
+    * **Curiosity in the target.** ``("next", reward)`` := ``("next", extrinsic_reward)`` +
+      ``("next", intrinsic_reward)`` (detached), then SAC's TD(0) target reads ``("next", reward)``. If a
+      :class:`~torchrl_cdd.losses.KLCuriosity` is given, it is run first to write the intrinsic reward; otherwise
+      the intrinsic reward must already be in the batch (e.g. written by a ``KLCuriosityTransform`` on the replay
+      buffer). A missing entry raises a ``KeyError`` that names it.
+    * **The reference's critic loss** 0.5·MSE per critic (``loss_function="l2"``, ``qvalue_loss_coef=0.5``; fact
+      sheet §4.4). TorchRL sums the per-critic losses, which gives each critic exactly its own gradient.
+    * **The action prior** −``action_prior_coef``·log N₄(a; 0, I) in the actor loss, on the tanh-squashed action
+      (fact sheet §4.5, ``normal_alpha``). Default 0.05, the reference's value: the paper's runs had it although the
+      paper's G (Eq. 3) omits it; set 0 for plain SAC.
+    * **Defaults of the reference:** γ = 0.9 (a plain ``make_value_estimator()`` call, or the lazy default,
+      uses it; ``make_value_estimator(gamma=...)`` overrides), target entropy −6 (= −1.5 per dimension, see
+      :data:`TARGET_ENTROPY`), α initialised at 1 and learned.
+
+    The training loop drives the actor's update delay (every 2nd update in the reference, fact sheet §4.5): the
+    loss always returns ``loss_actor``; on the updates without an actor step, leave ``loss_actor`` out of the
+    backward pass (or do not step the actor's optimiser). Target critics follow ``SoftUpdate(loss, tau=0.1)``,
+    stepped after every critic update (fact sheet §4.4).
+
+    Bootstrapping: TorchRL's TD(0) bootstraps through ``("next", "truncated")`` and stops at
+    ``("next", "terminated")``, the correct treatment of the 30-step time limit. The reference multiplies by
+    (1 − done), i.e. it stops at the time limit too; ``loss.set_keys(terminated="done")`` reproduces that.
+
+    Args:
+        actor_network: a probabilistic actor on ``hidden`` (e.g. ``ProbabilisticActor`` with ``TanhNormal``).
+        qvalue_network: Q(h, a) writing ``"state_action_value"``; duplicated ``num_qvalue_nets`` times.
+
+    Keyword Args:
+        curiosity: optional :class:`KLCuriosity` run on the batch before the loss; its
+            ``intrinsic_reward_key`` must be ``("next", <intrinsic_reward key>)``.
+        action_prior_coef: weight of −log N(a; 0, I) in the actor loss (default 0.05).
+        qvalue_loss_coef: factor on TorchRL's critic loss (default 0.5, with ``loss_function="l2"``: 0.5·MSE).
+        reference_padding_dilution: if ``True``, the critic loss is divided by all B·T entries instead of the
+            valid ones, as the reference does (quirk #8); the actor and α losses are masked means in both cases.
+        loss_function, target_entropy, num_qvalue_nets, alpha_init, **sac_kwargs: as in ``SACLoss``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import NormalParamExtractor, TensorDictModule
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+        >>> actor = ProbabilisticActor(
+        ...     TensorDictModule(torch.nn.Sequential(MLP(in_features=8, out_features=8), NormalParamExtractor()),
+        ...                      in_keys=["hidden"], out_keys=["loc", "scale"]),
+        ...     in_keys=["loc", "scale"], distribution_class=TanhNormal, spec=Bounded(-1, 1, (4,)),
+        ...     return_log_prob=True)
+        >>> critic = ValueOperator(MLP(in_features=12, out_features=1), in_keys=["hidden", "action"])
+        >>> loss = CuriositySACLoss(actor, critic)
+        >>> B, T = 2, 3
+        >>> batch = TensorDict({
+        ...     "hidden": torch.randn(B, T, 8), "action": torch.rand(B, T, 4) * 2 - 1,
+        ...     "collector": {"mask": torch.ones(B, T, dtype=torch.bool)},
+        ...     "next": {"hidden": torch.randn(B, T, 8), "reward": torch.zeros(B, T, 1),
+        ...              "intrinsic_reward": torch.rand(B, T, 1),
+        ...              "done": torch.zeros(B, T, 1, dtype=torch.bool),
+        ...              "terminated": torch.zeros(B, T, 1, dtype=torch.bool)}}, [B, T])
+        >>> sorted(k for k in loss(batch).keys() if k.startswith("loss_"))
+        ['loss_actor', 'loss_alpha', 'loss_qvalue']
+    """
+
+    @dataclass
+    class _AcceptedKeys(SACLoss._AcceptedKeys):
+        """Keys of :class:`CuriositySACLoss`: SACLoss's, plus the two reward terms it sums.
+
+        Attributes:
+            extrinsic_reward: the environment's reward, read under ``"next"``. Defaults to ``"reward"``.
+            intrinsic_reward: the curiosity, read under ``"next"``. Defaults to ``"intrinsic_reward"``.
+            reward: where the sum is written under ``"next"`` and read by the value estimator. Defaults to
+                ``"total_reward"``.
+        """
+
+        extrinsic_reward: NestedKey = keys.REWARD
+        intrinsic_reward: NestedKey = keys.INTRINSIC_REWARD
+        reward: NestedKey = "total_reward"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        qvalue_network: TensorDictModule,
+        *,
+        curiosity: KLCuriosity | None = None,
+        action_prior_coef: float = ACTION_PRIOR_COEF,
+        qvalue_loss_coef: float = QVALUE_LOSS_COEF,
+        loss_function: str = "l2",
+        target_entropy: float | str = TARGET_ENTROPY,
+        num_qvalue_nets: int = 2,
+        alpha_init: float = 1.0,
+        reference_padding_dilution: bool = False,
+        **sac_kwargs,
+    ) -> None:
+        if "value_network" in sac_kwargs and sac_kwargs["value_network"] is not None:
+            raise ValueError("CuriositySACLoss implements SAC v2 (no state-value network); got a value_network.")
+        for name, value in (("action_prior_coef", action_prior_coef), ("qvalue_loss_coef", qvalue_loss_coef)):
+            if not value >= 0:
+                raise ValueError(f"{name} must be non-negative, got {value}.")
+        super().__init__(
+            actor_network,
+            qvalue_network,
+            num_qvalue_nets=num_qvalue_nets,
+            loss_function=loss_function,
+            alpha_init=alpha_init,
+            target_entropy=target_entropy,
+            **sac_kwargs,
+        )
+        self.register_buffer("action_prior_coef", torch.tensor(float(action_prior_coef)))
+        self.register_buffer("qvalue_loss_coef", torch.tensor(float(qvalue_loss_coef)))
+        self.reference_padding_dilution = reference_padding_dilution
+        self.curiosity = curiosity
+        self._check_curiosity_keys()
+        self._set_in_keys()
+
+    # ----------------------------------------------------------------------------------------------------- keys
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        extrinsic, total = self.tensor_keys.extrinsic_reward, self.tensor_keys.reward
+        if extrinsic == total:
+            raise ValueError(
+                f"CuriositySACLoss writes reward + curiosity into ('next', {total!r}); it must differ from the "
+                f"extrinsic reward key ('next', {extrinsic!r})."
+            )
+        super()._forward_value_estimator_keys(**kwargs)
+        if "curiosity" in self.__dict__.get("_modules", {}):
+            self._check_curiosity_keys()
+
+    def _check_curiosity_keys(self) -> None:
+        if self.curiosity is None:
+            return
+        expected = _next(self.tensor_keys.intrinsic_reward)
+        if self.curiosity.intrinsic_reward_key != expected:
+            raise ValueError(
+                f"The curiosity module writes {self.curiosity.intrinsic_reward_key!r} but the loss reads {expected!r};"
+                " align them (KLCuriosity(intrinsic_reward_key=...) or loss.set_keys(intrinsic_reward=...))."
+            )
+
+    def _set_in_keys(self) -> None:
+        super()._set_in_keys()
+        extra = [_next(self.tensor_keys.extrinsic_reward)]
+        curiosity = getattr(self, "curiosity", None)
+        if curiosity is None:
+            extra.append(_next(self.tensor_keys.intrinsic_reward))
+        else:
+            extra += list(curiosity.in_keys)
+        total = _next(self.tensor_keys.reward)
+        self._in_keys = list({*(k for k in self._in_keys if k != total), *extra})
+
+    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams):
+        """As ``SACLoss.make_value_estimator``, with the reference's γ = 0.9 unless ``gamma`` is given."""
+        if not (isinstance(value_type, type) or hasattr(value_type, "value_estimate")):
+            hyperparams.setdefault("gamma", GAMMA)
+        return super().make_value_estimator(value_type, **hyperparams)
+
+    # --------------------------------------------------------------------------------------------------- forward
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Sum reward and curiosity into ``("next", reward)``, then compute TorchRL's SAC losses."""
+        if self.curiosity is not None:
+            self.curiosity(tensordict)
+        extrinsic = _require(tensordict, _next(self.tensor_keys.extrinsic_reward))
+        intrinsic = _require(tensordict, _next(self.tensor_keys.intrinsic_reward)).detach()
+        if intrinsic.shape != extrinsic.shape:
+            raise ValueError(
+                f"CuriositySACLoss: intrinsic reward {_next(self.tensor_keys.intrinsic_reward)!r} has shape "
+                f"{tuple(intrinsic.shape)} but the reward {_next(self.tensor_keys.extrinsic_reward)!r} has shape "
+                f"{tuple(extrinsic.shape)}."
+            )
+        tensordict.set(_next(self.tensor_keys.reward), extrinsic + intrinsic)
+        out = super().forward(tensordict)
+        if self.reduction != "none":
+            mean_intrinsic = self._reduce_loss(intrinsic.squeeze(-1), tensordict=tensordict, reduction="mean")
+            out.set("intrinsic_reward", mean_intrinsic.detach())
+        return out
+
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """α·log π(a|h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I), a ~ π(·|h) reparameterised.
+
+        Fact sheet §4.5; the Q networks enter with detached parameters, so only the actor gets a gradient.
+        """
+        with (
+            set_exploration_type(ExplorationType.RANDOM),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            action, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(tensordict))
+        q_input = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+        q_input.set(self.tensor_keys.action, action)
+        q_values = self._vmap_qnetworkN0(q_input, self._cached_detached_qvalue_params)
+        min_q = q_values.get(self.tensor_keys.state_action_value).min(0)[0].squeeze(-1)
+        if log_prob.shape != min_q.shape:
+            raise RuntimeError(f"log-prob shape {tuple(log_prob.shape)} != Q shape {tuple(min_q.shape)}.")
+        per_step = self._alpha * log_prob - min_q - self.action_prior_coef * _standard_normal_log_prob(action)
+        loss = self._reduce_loss(per_step, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
+        return loss, {"log_prob": log_prob.detach()}
+
+    def qvalue_v2_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """TorchRL's twin-critic loss × ``qvalue_loss_coef`` (0.5·MSE per critic by default, fact sheet §4.4)."""
+        loss, metadata = super().qvalue_v2_loss(tensordict)
+        loss = loss * self.qvalue_loss_coef
+        if self.reference_padding_dilution and self.reduction == "mean":
+            loss = loss * self._valid_fraction(tensordict, loss)
+        return loss, metadata
+
+    def _valid_fraction(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor:
+        for mask_key in self._loss_mask_keys():
+            mask = tensordict.get(mask_key, default=None)
+            if mask is not None:
+                return mask.float().mean().to(like.dtype)
+        return torch.ones((), dtype=like.dtype, device=like.device)
+
+
+def _standard_normal_log_prob(action: torch.Tensor) -> torch.Tensor:
+    """log N(a; 0, I) summed over the last dimension (the reference's 4-D policy prior, fact sheet §4.5)."""
+    return -0.5 * action.pow(2).sum(-1) - 0.5 * action.shape[-1] * math.log(2 * math.pi)
+
+
+def _next(key: NestedKey) -> NestedKey:
+    return ("next", key) if isinstance(key, str) else ("next", *key)
+
+
+def _require(tensordict: TensorDictBase, key: NestedKey) -> torch.Tensor:
+    value = tensordict.get(key, default=None)
+    if value is None:
+        raise KeyError(f"CuriositySACLoss: the input tensordict has no entry {key!r}.")
+    return value
