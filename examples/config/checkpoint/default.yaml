@@ -1,0 +1,3 @@
+every: 1000            # epochs between checkpoints (last.pt, written atomically)
+keep_every: 10000      # also keep epoch_<N>.pt every this many epochs (0: never)
+resume: auto           # auto (resume from the run folder's last.pt if present) | never | <path to a .pt>

@@ -1,0 +1,7 @@
+# The arena and its task (fact sheet §1-§2).
+vocabulary: 3          # vocabulary scale: 1 (48 goals), 2 (75) or 3 (180, the default)
+exceptions: none       # none | exceptions (Experiment 3) | pseudo_exceptions (its control)
+max_steps: 30          # steps per episode
+num_envs: 1            # parallel training environments (1 = the paper's one episode per epoch)
+clip_actions: false    # raise on out-of-range actions (the policy's tanh keeps them in range)
+reference_control_feedback: false   # true: the reference's silence feedback in the control (quirk #6)

@@ -1,0 +1,129 @@
+"""Evaluation episodes: the reference's periodic generalisation test and full goal sweeps.
+
+* :func:`run_episode` plays one episode of the acting policy on a given (or sampled) commanded goal, with
+  stochastic or deterministic (tanh of the mean) actions, without learning or storing anything.
+* :class:`Evaluator` owns an evaluation environment (one per split) wrapped with the policy's primers and runs the
+  reference's "one stochastic episode on an unlearned goal every 50 epochs" (fact sheet §4.8) and sweeps over
+  every learned and unlearned goal with both action modes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules.utils import get_env_transforms_from_module
+
+from torchrl_cdd import keys
+from torchrl_cdd.language import Goal, Vocabulary
+from torchrl_cdd.trainers.results import EpisodeRecord
+
+__all__ = ["EpisodeOutcome", "run_episode", "Evaluator"]
+
+
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """What one evaluation episode produced. ``goal`` is the commanded goal."""
+
+    goal: Goal
+    success: bool
+    reward: float
+    steps: int
+    rollout: TensorDictBase
+
+    def record(self, *, epoch: int, phase: str, vocabulary: Vocabulary, is_exception: bool) -> EpisodeRecord:
+        return EpisodeRecord(
+            epoch=epoch,
+            phase=phase,
+            verb=self.goal.verb,
+            colour=self.goal.colour,
+            shape=self.goal.shape,
+            split=vocabulary.split_of(self.goal),
+            is_exception=int(is_exception),
+            success=int(self.success),
+            reward=self.reward,
+            steps=self.steps,
+        )
+
+
+def _commanded_goal(td: TensorDictBase) -> Goal:
+    return Goal.from_tokens(td.get(keys.COMMAND).reshape(-1).tolist())
+
+
+@torch.no_grad()
+def run_episode(
+    env: EnvBase, policy: TensorDictModuleBase, *, goal: Goal | None = None, deterministic: bool = False, max_steps: int = 30
+) -> EpisodeOutcome:
+    """Play one episode; ``env`` must already carry the policy's primers (see :class:`Evaluator`)."""
+    reset_td = None
+    if goal is not None:
+        reset_td = TensorDict({keys.GOAL: torch.tensor([goal.verb, goal.colour, goal.shape])}, [])
+    td = env.reset(reset_td)
+    commanded = _commanded_goal(td)
+    mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+    with set_exploration_type(mode):
+        rollout = env.rollout(max_steps, policy, tensordict=td, auto_reset=False, break_when_any_done=True)
+    nxt = rollout.get("next")
+    success = bool(nxt.get(keys.SUCCESS).any())
+    reward = float(nxt.get(keys.REWARD).sum())
+    return EpisodeOutcome(goal=commanded, success=success, reward=reward, steps=rollout.batch_size[-1], rollout=rollout)
+
+
+class Evaluator:
+    """Evaluation environments with the policy's primers, and the two evaluation schedules.
+
+    Args:
+        make_env: ``make_env(split)`` returns a fresh :class:`~torchrl_cdd.envs.CDDEnv` for ``"train"`` or
+            ``"test"`` goals (same vocabulary and exceptions as training, its own seed).
+        policy: the acting policy (its primers are added to each environment).
+        vocabulary: the run's vocabulary, for splits.
+        is_exception: tells whether a commanded goal is an exception goal (Experiment 3).
+        max_steps: episode length limit.
+    """
+
+    def __init__(
+        self,
+        make_env: Callable[[str], EnvBase],
+        policy: TensorDictModuleBase,
+        *,
+        vocabulary: Vocabulary,
+        is_exception: Callable[[Goal], bool] = lambda g: False,
+        max_steps: int = 30,
+    ) -> None:
+        self.policy = policy
+        self.vocabulary = vocabulary
+        self.is_exception = is_exception
+        self.max_steps = max_steps
+        self.envs = {split: TransformedEnv(make_env(split), get_env_transforms_from_module(policy)) for split in ("train", "test")}
+
+    def generalisation_test(self, epoch: int) -> EpisodeRecord:
+        """One stochastic episode on a sampled unlearned (test-split) goal, as the reference runs every 50 epochs."""
+        outcome = run_episode(self.envs["test"], self.policy, max_steps=self.max_steps)
+        return outcome.record(epoch=epoch, phase="test", vocabulary=self.vocabulary, is_exception=self.is_exception(outcome.goal))
+
+    def sweep(self, epoch: int, *, modes: Iterable[bool] = (True, False)) -> list[EpisodeRecord]:
+        """Every learned and every unlearned goal once per action mode (deterministic, then stochastic)."""
+        records = []
+        for deterministic in modes:
+            phase = "sweep_deterministic" if deterministic else "sweep_stochastic"
+            for split in ("train", "test"):
+                for goal in self.vocabulary.goals(split):
+                    out = run_episode(self.envs[split], self.policy, goal=goal, deterministic=deterministic, max_steps=self.max_steps)
+                    records.append(out.record(epoch=epoch, phase=phase, vocabulary=self.vocabulary, is_exception=self.is_exception(goal)))
+        return records
+
+    def state_dict(self) -> dict:
+        return {split: env.base_env.rng_state() for split, env in self.envs.items() if hasattr(env.base_env, "rng_state")}
+
+    def load_state_dict(self, state: dict) -> None:
+        for split, s in state.items():
+            self.envs[split].base_env.set_rng_state(s)
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
