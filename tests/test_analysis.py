@@ -156,6 +156,9 @@ def test_rolling_window_hold_and_epoch_axis():
     np.testing.assert_allclose(be_near, [0.0, 0.0, 0.0, 0.0, 0.0])  # initial 0, then zeros
     # counting only the verb's own episodes instead: epoch 4 averages watch episodes 0, 2, 4 -> 1/3.
     np.testing.assert_allclose(rolling_success(ep, subset="watch", window=3, window_over="subset")[-1], 1 / 3)
+    # a verb never commanded stays at the initial value
+    np.testing.assert_allclose(rolling_success(ep, subset="push left", window=3), 0.0)
+    assert np.isnan(rolling_success(ep, subset="push left", window=3, initial=np.nan)).all()
     # the test phase is held between tests and NaN after the run's last epoch
     test = rolling_success(ep, phase="test", subset="watch", window=500, epochs=np.arange(7))
     np.testing.assert_allclose(test[:5], [0, 0, 0, 0, 1 / 3])

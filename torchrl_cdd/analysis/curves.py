@@ -407,12 +407,16 @@ def rolling_success(
 
     # Hold the last value between member episodes.
     member_pos = np.flatnonzero(member)
-    last_member = np.searchsorted(member_pos, np.arange(ep_epoch.size), side="right") - 1
-    held = np.where(last_member >= 0, at_pos[member_pos[np.maximum(last_member, 0)]], initial)
+    held = np.full(ep_epoch.shape, float(initial))
+    if member_pos.size:
+        last_member = np.searchsorted(member_pos, np.arange(ep_epoch.size), side="right") - 1
+        seen = last_member >= 0
+        held[seen] = at_pos[member_pos[last_member[seen]]]
 
     # Read on the epoch axis: the value after the last episode of the phase at or before each epoch.
     idx = np.searchsorted(ep_epoch, axis, side="right") - 1
-    out = np.where(idx >= 0, held[np.maximum(idx, 0)] if held.size else initial, initial).astype(np.float64)
+    out = np.full(axis.shape, float(initial))
+    out[idx >= 0] = held[idx[idx >= 0]]
     out[axis > last] = np.nan
     return out
 

@@ -160,12 +160,15 @@ def plot_learned_vs_unlearned(
     **kwargs,
 ) -> Figure:
     """Learned (training) and unlearned (test) goals per verb for one condition, median and ``level`` band across
-    robots (paper Fig. 4 style), optionally with the combined (1 x learned + 2 x unlearned) / 3 curve."""
+    robots (paper Fig. 4 style), optionally with the combined (1 x learned + 2 x unlearned) / 3 curve. A condition
+    with exception goals gets one more panel, their success (the condition's exception window)."""
     groups = ["learned", "unlearned"] + (["combined"] if combined else [])
     series = {
         g: {k: condition.band(g, k, level=level, combine=combine) for k in condition.verbs}  # type: ignore[arg-type]
         for g in groups
     }
+    if condition.has_exceptions:  # the exception goals are training goals: a learned-only panel
+        series["learned"]["exception goals"] = condition.band("exception", level=level)
     title = kwargs.pop("title", f"{condition.name}: rolling success, median and {level:.0%} band")
     return plot_success_curves(series, title=title, **kwargs)
 

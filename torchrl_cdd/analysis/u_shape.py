@@ -24,6 +24,11 @@ Steps of :func:`u_shape_score` (numbers are the defaults, fact sheet §5.1):
 9. width = min(1, (min(i_min, n - i_min) / n) / 0.25).
 10. depth < 0.03 or width < 0.06 gives 0; otherwise score = clip(0.6 improvement + 0.25 depth + 0.15 width, 0, 1).
 
+Note (derived): with the default interior the valley lies in [0.2 n, 0.8 n], so the width is at least 0.8 and the
+6% width gate never fires; it matters only with a wider ``interior``. The depth gate and the "no peaks" check
+do the real filtering. One score of a 60,000-epoch curve takes about 6 s on one CPU core (about 1,100
+pairs of isotonic fits, mostly in the local refinement).
+
 The indices for the paper's Fig. 7 red lines are the left peak i_L = argmax of z left of the valley band, the
 valley i_M = i_min and the right peak i_R = argmax of z right of the valley band, reported on the *input* series
 (burn-in added back).
