@@ -1,0 +1,165 @@
+"""Speed and memory of the agent's modules (issue 3): world-model update cost and acting-step latency.
+
+Prints:
+
+* the world model's forward + backward time on a batch of 32 episodes × 31 frames (30 steps), all valid and
+  with a realistic padding mix;
+* the acting-step latency at batch 1 (encoders + VRNN cell + actor, inference mode, eval mode);
+* the peak memory (resident set size) of the process;
+* the ratios to the reference implementation's figures on a machine like this one (fact sheet / issue 3: one whole
+  update 0.88 s, one acting step 12 ms).
+
+Usage::
+
+    python benchmarks/model_speed.py [--threads 2] [--repeats 20] [--agent-voice] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import time
+
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_cdd import keys
+from torchrl_cdd.modules import CDDWorldModel, agent_parameter_counts, make_acting_policy, make_actor, make_critic
+
+REFERENCE_UPDATE_S = 0.88  # the reference's whole update (world model, critics, actor, alpha), issue 3
+REFERENCE_ACT_S = 0.012  # the reference's batch-1 acting step (actor and two critics), issue 3
+
+
+def episode_batch(batch: int, steps: int, *, lengths: torch.Tensor | None = None, device: str = "cpu") -> TensorDict:
+    """A synthetic ``[batch, steps]`` padded episode batch shaped like the collector's output (INTERFACES §2-3)."""
+    g = torch.Generator().manual_seed(0)
+
+    def obs() -> dict[str, torch.Tensor]:
+        return {
+            keys.VISION: torch.rand(batch, steps, 4, 16, 16, generator=g),
+            keys.TOUCH: torch.rand(batch, steps, 16, generator=g),
+            keys.PROPRIOCEPTION: torch.rand(batch, steps, 4, generator=g),
+            keys.COMMAND: torch.randint(0, 18, (batch, steps, 3), generator=g),
+            keys.FEEDBACK: torch.randint(0, 18, (batch, steps, 3), generator=g),
+        }
+
+    td = TensorDict(obs(), [batch, steps])
+    td["next"] = TensorDict(obs(), [batch, steps])
+    td[keys.ACTION] = torch.rand(batch, steps, 4, generator=g) * 2 - 1
+    td[keys.PREV_ACTION] = torch.cat([torch.zeros(batch, 1, 4), td[keys.ACTION][:, :-1]], 1)
+    is_init = torch.zeros(batch, steps, 1, dtype=torch.bool)
+    is_init[:, 0] = True
+    td[keys.IS_INIT] = is_init
+    if lengths is None:
+        lengths = torch.full((batch,), steps)
+    td[keys.MASK] = torch.arange(steps).expand(batch, steps) < lengths[:, None]
+    return td.to(device)
+
+
+def time_world_model(wm: CDDWorldModel, td: TensorDict, repeats: int) -> list[float]:
+    wm.train()
+    times = []
+    for i in range(repeats + 3):
+        batch = td.clone(False)
+        t0 = time.perf_counter()
+        out = wm(batch)
+        loss = sum(out.get(keys.kl(m)).mean() + out.get(keys.prediction(m)).float().mean() for m in keys.MODALITIES)
+        loss = loss + out.get(("next", keys.HIDDEN)).mean()
+        loss.backward()
+        if td.device.type == "cuda":
+            torch.cuda.synchronize()
+        if i >= 3:  # warm-up
+            times.append(time.perf_counter() - t0)
+        wm.zero_grad(set_to_none=True)
+    return times
+
+
+def time_acting(policy, device: str, repeats: int) -> list[float]:
+    g = torch.Generator().manual_seed(1)
+    step = TensorDict(
+        {
+            keys.VISION: torch.rand(4, 16, 16, generator=g),
+            keys.TOUCH: torch.rand(16, generator=g),
+            keys.PROPRIOCEPTION: torch.rand(4, generator=g),
+            keys.COMMAND: torch.randint(0, 18, (3,), generator=g),
+            keys.FEEDBACK: torch.randint(0, 18, (3,), generator=g),
+            keys.BELIEF: torch.zeros(256),
+            keys.PREV_ACTION: torch.zeros(4),
+            keys.IS_INIT: torch.zeros(1, dtype=torch.bool),
+        },
+        [],
+    ).to(device)
+    times = []
+    with torch.inference_mode(), set_exploration_type(ExplorationType.RANDOM):
+        for i in range(repeats + 20):
+            td = step.clone(False)
+            t0 = time.perf_counter()
+            policy(td)
+            if device == "cuda":
+                torch.cuda.synchronize()
+            if i >= 20:
+                times.append(time.perf_counter() - t0)
+            step[keys.BELIEF] = td["next", keys.BELIEF]
+            step[keys.PREV_ACTION] = td["next", keys.PREV_ACTION]
+    return times
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--acting-repeats", type=int, default=500)
+    parser.add_argument("--agent-voice", action="store_true", help="the reference's layer shapes (agent_voice=True)")
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+
+    wm = CDDWorldModel(agent_voice=args.agent_voice).to(args.device)
+    actor = make_actor().to(args.device)
+    critic = make_critic(agent_voice=args.agent_voice)
+    counts = agent_parameter_counts(wm, actor, [critic, critic])
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}, "
+        f"agent_voice={args.agent_voice}"
+    )
+    print(
+        f"parameters: world model {counts['world_model']:,}, actor {counts['actor']:,}, "
+        f"critic {counts['critic_0']:,} (x2), trainable total {counts['total']:,}"
+    )
+
+    full = episode_batch(32, 31, device=args.device)
+    t_full = time_world_model(wm, full, args.repeats)
+    # a padding mix: lengths spread over 1..31 steps (a late-training batch with many early successes)
+    lengths = torch.linspace(1, 31, 32).round().long()
+    mixed = episode_batch(32, 31, lengths=lengths, device=args.device)
+    t_mixed = time_world_model(wm, mixed, args.repeats)
+    med_full = statistics.median(t_full)
+    print(
+        f"world model fwd+bwd, 32 x 31 steps, all valid:   median {med_full * 1e3:7.1f} ms "
+        f"(min {min(t_full) * 1e3:.1f}; target <= 150 ms; reference whole update {REFERENCE_UPDATE_S * 1e3:.0f} ms, "
+        f"ratio {med_full / REFERENCE_UPDATE_S:.2f})"
+    )
+    print(
+        f"world model fwd+bwd, 32 x 31 steps, {int(lengths.sum())}/{32 * 31} valid: median "
+        f"{statistics.median(t_mixed) * 1e3:7.1f} ms"
+    )
+
+    policy = make_acting_policy(wm, actor)
+    t_act = time_acting(policy, args.device, args.acting_repeats)
+    med_act = statistics.median(t_act)
+    print(
+        f"acting step (encoders + VRNN cell + actor), batch 1: median {med_act * 1e3:.3f} ms "
+        f"(p90 {sorted(t_act)[int(0.9 * len(t_act))] * 1e3:.3f} ms; target <= 1.5 ms; reference {REFERENCE_ACT_S * 1e3:.0f} ms, "
+        f"ratio {med_act / REFERENCE_ACT_S:.3f})"
+    )
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory (max RSS of this process): {peak_mb:.0f} MiB")
+    if args.device == "cuda":
+        print(f"peak CUDA memory: {torch.cuda.max_memory_allocated() / 2**20:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()

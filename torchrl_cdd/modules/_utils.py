@@ -1,0 +1,121 @@
+"""Shared helpers of the agent's modules: the reference's weight initialisation and input validation.
+
+Initialisation (fact sheet §3): Xavier-normal weights and zero biases on every Linear, Conv and Embedding layer
+(Embedding: weight only). GRU, BatchNorm and PReLU keep PyTorch's defaults; PReLU has one shared slope (0.25).
+
+Validation: every module that takes tensors from the outside world checks shape and dtype at its boundary and
+raises a :class:`ValueError` / :class:`TypeError` that names the input, so that a wrong tensor fails with a one-line
+message instead of a stack trace from deep inside a BatchNorm or an Embedding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+__all__ = ["xavier_init_", "xavier_normal_blocks_", "check_features", "check_finite", "flatten_batch"]
+
+
+def xavier_init_(module: nn.Module) -> nn.Module:
+    """Xavier-normal weights and zero biases on every Linear/Conv/Embedding inside ``module`` (fact sheet §3)."""
+    for layer in module.modules():
+        if isinstance(layer, (nn.Linear, nn.Conv1d, nn.Conv2d)):
+            nn.init.xavier_normal_(layer.weight)
+            if layer.bias is not None:
+                nn.init.zeros_(layer.bias)
+        elif isinstance(layer, nn.Embedding):
+            nn.init.xavier_normal_(layer.weight)
+    return module
+
+
+@torch.no_grad()
+def xavier_normal_blocks_(weight: torch.Tensor, row_blocks: Sequence[int], fan_in: int | Sequence[int]) -> None:
+    """Xavier-normal init of a fused weight, block by block, as if each row block were its own Linear layer.
+
+    Several of the reference's layers (a μ head and a σ head per modality; the GRU gates) are fused here into one
+    matrix for speed. Each block of ``row_blocks[i]`` rows gets the standard deviation of the separate layer it
+    replaces, ``sqrt(2 / (fan_in_i + fan_out_i))``, so the fused layer starts from the reference's distribution.
+
+    Args:
+        weight: the ``[sum(row_blocks), in_features]`` weight to fill.
+        row_blocks: the fan-out of each original layer, in row order.
+        fan_in: the fan-in of each original layer (one int for all, or one per block). It can exceed
+            ``weight.shape[1]`` when the original layer's input is split across several fused matrices.
+    """
+    if sum(row_blocks) != weight.shape[0]:
+        raise ValueError(f"row blocks {list(row_blocks)} do not add up to the weight's {weight.shape[0]} rows")
+    fan_ins = [fan_in] * len(row_blocks) if isinstance(fan_in, int) else list(fan_in)
+    start = 0
+    for rows, fin in zip(row_blocks, fan_ins, strict=True):
+        weight[start : start + rows].normal_(0.0, math.sqrt(2.0 / (fin + rows)))
+        start += rows
+
+
+def _describe(x: torch.Tensor) -> str:
+    return f"shape {tuple(x.shape)} and dtype {x.dtype}"
+
+
+def check_features(
+    name: str,
+    x: object,
+    feature_shape: Sequence[int],
+    *,
+    kind: str = "float",
+    batch_shape: Sequence[int] | None = None,
+) -> torch.Tensor:
+    """Check that ``x`` is a tensor ``[*batch, *feature_shape]`` of the right dtype kind; return it.
+
+    Args:
+        name: the input's name, used in the error message (e.g. a tensordict key).
+        x: the value to check.
+        feature_shape: the trailing shape the input must end with.
+        kind: ``"float"`` (any floating dtype) or ``"int"`` (int64 / int32 token ids).
+        batch_shape: if given, the exact leading shape required.
+
+    Raises:
+        TypeError: ``x`` is not a tensor or has the wrong dtype.
+        ValueError: ``x`` has the wrong shape.
+    """
+    feature_shape = tuple(feature_shape)
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"{name}: expected a torch.Tensor, got {type(x).__name__}")
+    if kind == "float":
+        if not x.is_floating_point():
+            raise TypeError(
+                f"{name}: expected a floating-point tensor [..., {_dims(feature_shape)}], got {_describe(x)}"
+            )
+    elif kind == "int":
+        if x.dtype not in (torch.int64, torch.int32):
+            raise TypeError(f"{name}: expected int64 token ids [..., {_dims(feature_shape)}], got {_describe(x)}")
+    else:  # pragma: no cover - programming error
+        raise ValueError(f"unknown dtype kind {kind!r}")
+    nfeat = len(feature_shape)
+    if x.dim() < nfeat or tuple(x.shape[x.dim() - nfeat :]) != feature_shape:
+        raise ValueError(f"{name}: expected a tensor of shape [..., {_dims(feature_shape)}], got {_describe(x)}")
+    if batch_shape is not None and tuple(x.shape[: x.dim() - nfeat]) != tuple(batch_shape):
+        raise ValueError(
+            f"{name}: expected shape [{_dims(tuple(batch_shape) + feature_shape)}] (batch {list(batch_shape)}), "
+            f"got {_describe(x)}"
+        )
+    return x
+
+
+def _dims(shape: Sequence[int]) -> str:
+    return ", ".join(str(s) for s in shape)
+
+
+def check_finite(name: str, x: torch.Tensor) -> None:
+    """Raise a :class:`ValueError` if ``x`` holds NaN or infinity (skipped while ``torch.compile`` traces)."""
+    if torch.compiler.is_compiling():
+        return
+    if not bool(torch.isfinite(x).all()):
+        raise ValueError(f"{name}: the input holds NaN or infinite values")
+
+
+def flatten_batch(x: torch.Tensor, feature_dims: int) -> tuple[torch.Tensor, torch.Size]:
+    """Merge every leading (batch) dimension of ``x`` into one; return it and the batch shape to restore."""
+    batch = x.shape[: x.dim() - feature_dims]
+    return x.reshape(-1, *x.shape[x.dim() - feature_dims :]), batch

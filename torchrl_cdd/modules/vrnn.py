@@ -1,0 +1,394 @@
+"""The variational RNN: one Gaussian latent per modality and a GRU core (paper Algorithm 1; fact sheet §3.2).
+
+At frame t (``h_{t-1}`` the carried belief, ``a_{t-1}`` the previous action, ``e_{t,m}`` the encoding of o_{t,m}):
+
+* condition ``c_t = [h_{t-1}, enc(a_{t-1})]`` (264; 520 with the reference's agent voice, see ``agent_voice``);
+* prior ``p(z_{t,m} | c_t)`` and posterior ``q(z_{t,m} | c_t, e_{t,m})`` for vision, touch, proprioception and
+  feedback: ``μ = tanh(Linear)``, ``σ = softplus(Linear)`` clamped to ``[e^-20, e^2]``;
+* the command's posterior ``q(z_{t,c} | e_{t,c})`` sees the command encoding only (a "PB-like" 16-d vector) and its
+  prior is N(0, I);
+* ``z_{t,m} = μ^q + σ^q · ε`` (reparameterised), ``h_t = GRU(h_{t-1}, [z_v, z_ta, z_p, z_fw, z_cw])`` (424 → 256).
+  The reference's hand-written GRU with τ = 1 equals :class:`torch.nn.GRUCell`.
+
+KL(q ‖ p) is analytic, per dimension, then **averaged over the latent dimensions** (fact sheet §3.2, §4.2).
+
+Two forms share the parameters: :meth:`VRNN.step` (one frame; acting) and :meth:`VRNN.rollout` (``[B, T]``
+frames; training), which zeroes the belief and the previous action wherever ``is_init`` is set. For speed the
+rollout computes everything that does not depend on the recurrence (the posterior's observation term, the action
+term, the command posterior, the priors and the KLs) in batched calls outside the time loop; inside the loop only
+``h_{t-1} @ W_h``, the posterior squashing, the sample and the GRU cell remain. Both forms give the same numbers.
+
+Outputs use the key schema of :mod:`torchrl_cdd.keys`: ``("posterior", m, "loc" | "scale")``, ``("prior", m, ...)``,
+``("latent", m)``, ``("kl", m)``, ``"hidden"`` (h_t) and ``"belief"`` (the h_{t-1} actually used, after resets).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import torch
+import torch.nn.functional as F
+from tensordict.utils import NestedKey
+from torch import nn
+
+from torchrl_cdd import keys
+from torchrl_cdd.language import SILENCE, VOICE_LENGTH
+from torchrl_cdd.modules._utils import check_features, xavier_normal_blocks_
+from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
+
+__all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "gaussian_kl", "standard_normal_kl", "STATE_MODALITIES", "CORE_ORDER"]
+
+#: σ bounds of every Gaussian head (fact sheet §3, ``std_min`` / ``std_max``).
+SCALE_MIN = math.exp(-20.0)
+SCALE_MAX = math.exp(2.0)
+
+#: Modalities whose prior and posterior are conditioned on (h_{t-1}, enc(a_{t-1})).
+STATE_MODALITIES: tuple[str, ...] = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.FEEDBACK)
+#: Order in which the samples are concatenated into the GRU core's input (fact sheet §3.2: 128 + 20 + 4 + 256 + 16).
+CORE_ORDER: tuple[str, ...] = STATE_MODALITIES + (keys.COMMAND,)
+
+
+def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:
+    """KL(N(q_loc, q_scale) ‖ N(p_loc, p_scale)) per dimension, averaged over the last one → ``[..., 1]``.
+
+    Fact sheet §3.2 (``calculate_dkl``): 0.5·[(μp − μq)²/σp² + σq²/σp² − log(σq²/σp²) − 1], then the mean over the
+    latent dimensions (§4.2). The reference maps NaN to 0; here σ is clamped away from 0, so no NaN arises.
+    """
+    var_ratio = (q_scale / p_scale).pow(2)
+    mahalanobis = ((q_loc - p_loc) / p_scale).pow(2)
+    kl = 0.5 * (var_ratio + mahalanobis - var_ratio.log() - 1.0)
+    return kl.mean(-1, keepdim=True)
+
+
+def standard_normal_kl(q_loc: torch.Tensor, q_scale: torch.Tensor) -> torch.Tensor:
+    """KL(N(q_loc, q_scale) ‖ N(0, I)) per dimension, averaged over the last one → ``[..., 1]`` (the command)."""
+    var = q_scale.pow(2)
+    kl = 0.5 * (var + q_loc.pow(2) - var.log() - 1.0)
+    return kl.mean(-1, keepdim=True)
+
+
+class VRNN(nn.Module):
+    """Per-modality priors/posteriors and the GRU core of the forward model (fact sheet §3.2).
+
+    The reference has two Linear layers (μ and σ) per head; here they are fused, one matrix for all the prior heads
+    and one for the state part of all the posterior heads, with the observation part of each posterior kept as
+    its own bias-free matrix (``posterior_embedding[m]``). The parameter count and the initial distribution
+    (Xavier-normal per original layer, zero biases) are the reference's.
+
+    Args:
+        vision_embedding, touch_embedding, proprioception_embedding, voice_embedding: encoder output sizes e_m.
+        vision_latent, touch_latent, proprioception_latent, feedback_latent, command_latent: latent sizes d_m
+            (128, 20, 4, 256, 16).
+        hidden_size: GRU core width (``pvrnn_mtrnn_size`` 256).
+        action_size: action dimensions (4).
+        action_embedding: enc(a) size (8).
+        agent_voice: if ``True``, reproduce the reference's layer shapes: the robot's own voice output (always
+            silence in the paper's "parenting" mode) is encoded by a third :class:`VoiceEncoder` and appended to
+            every prior/posterior condition (264 → 520). Off by default: the paper's model has no such input.
+        scale_min, scale_max: σ clamp (e^-20, e^2).
+        dropout: dropout of the agent-voice encoder (only with ``agent_voice``).
+    """
+
+    def __init__(
+        self,
+        *,
+        vision_embedding: int = 128,
+        touch_embedding: int = 20,
+        proprioception_embedding: int = 4,
+        voice_embedding: int = 256,
+        vision_latent: int = 128,
+        touch_latent: int = 20,
+        proprioception_latent: int = 4,
+        feedback_latent: int = 256,
+        command_latent: int = 16,
+        hidden_size: int = 256,
+        action_size: int = 4,
+        action_embedding: int = 8,
+        agent_voice: bool = False,
+        scale_min: float = SCALE_MIN,
+        scale_max: float = SCALE_MAX,
+        dropout: float = DROPOUT,
+    ) -> None:
+        super().__init__()
+        if not 0.0 < scale_min < scale_max:
+            raise ValueError(f"need 0 < scale_min < scale_max, got {scale_min} and {scale_max}")
+        self.hidden_size = hidden_size
+        self.action_size = action_size
+        self.scale_min = float(scale_min)
+        self.scale_max = float(scale_max)
+        self.embedding_sizes: dict[str, int] = {
+            keys.VISION: vision_embedding,
+            keys.TOUCH: touch_embedding,
+            keys.PROPRIOCEPTION: proprioception_embedding,
+            keys.COMMAND: voice_embedding,
+            keys.FEEDBACK: voice_embedding,
+        }
+        self.latent_sizes: dict[str, int] = {
+            keys.VISION: vision_latent,
+            keys.TOUCH: touch_latent,
+            keys.PROPRIOCEPTION: proprioception_latent,
+            keys.COMMAND: command_latent,
+            keys.FEEDBACK: feedback_latent,
+        }
+        self._state_sizes = [self.latent_sizes[m] for m in STATE_MODALITIES]
+        self.state_latent = sum(self._state_sizes)  # D = 408 by default
+        self.agent_voice = agent_voice
+
+        self.action_encoder = ActionEncoder(in_features=action_size, out_features=action_embedding)
+        self.agent_voice_encoder = (
+            VoiceEncoder(out_features=voice_embedding, dropout=dropout, name="agent voice") if agent_voice else None
+        )
+        #: size of the condition c_t = [h_{t-1}, enc(a_{t-1})(, enc(agent voice))]
+        self.condition_size = hidden_size + action_embedding + (voice_embedding if agent_voice else 0)
+
+        d_total = self.state_latent
+        # rows: [loc_v, loc_ta, loc_p, loc_fw, scale_v, scale_ta, scale_p, scale_fw]
+        self.prior = nn.Linear(self.condition_size, 2 * d_total)
+        self.posterior_condition = nn.Linear(self.condition_size, 2 * d_total)
+        # rows: [loc_m, scale_m]
+        self.posterior_embedding = nn.ModuleDict(
+            {m: nn.Linear(self.embedding_sizes[m], 2 * self.latent_sizes[m], bias=False) for m in STATE_MODALITIES}
+        )
+        self.command_posterior = nn.Linear(self.embedding_sizes[keys.COMMAND], 2 * command_latent)
+        self.core = nn.GRUCell(d_total + command_latent, hidden_size)
+        self.reset_parameters()
+
+    @torch.no_grad()
+    def reset_parameters(self) -> None:
+        """The reference's init: Xavier-normal per original (unfused) layer, zero biases (fact sheet §3)."""
+        rows = self._state_sizes * 2
+        xavier_normal_blocks_(self.prior.weight, rows, self.condition_size)
+        post_fan_in = [self.condition_size + self.embedding_sizes[m] for m in STATE_MODALITIES] * 2
+        xavier_normal_blocks_(self.posterior_condition.weight, rows, post_fan_in)
+        for m in STATE_MODALITIES:
+            d = self.latent_sizes[m]
+            xavier_normal_blocks_(
+                self.posterior_embedding[m].weight, [d, d], self.condition_size + self.embedding_sizes[m]
+            )
+        d_c = self.latent_sizes[keys.COMMAND]
+        xavier_normal_blocks_(self.command_posterior.weight, [d_c, d_c], self.embedding_sizes[keys.COMMAND])
+        h = self.hidden_size
+        # the reference's GRU ("MTRNN") is made of Linear layers, so it gets Xavier too (fact sheet §3)
+        xavier_normal_blocks_(self.core.weight_ih, [h, h, h], self.core.input_size)
+        xavier_normal_blocks_(self.core.weight_hh, [h, h, h], h)
+        for bias in (self.prior.bias, self.posterior_condition.bias, self.command_posterior.bias):
+            bias.zero_()
+        self.core.bias_ih.zero_()
+        self.core.bias_hh.zero_()
+
+    # ----------------------------------------------------------------------------------------------------------
+    # pieces that do not depend on the recurrence (batched over all frames by the rollout)
+    # ----------------------------------------------------------------------------------------------------------
+    def _squash(self, pre: torch.Tensor, d: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """[pre_loc, pre_scale] → (tanh(pre_loc), clamp(softplus(pre_scale), σ_min, σ_max))."""
+        loc = torch.tanh(pre[..., :d])
+        scale = F.softplus(pre[..., d:]).clamp(self.scale_min, self.scale_max)
+        return loc, scale
+
+    def embedding_term(self, embeddings: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """The observation part of the state-conditioned posteriors, in the fused [locs | scales] layout."""
+        parts = [self.posterior_embedding[m](embeddings[m]) for m in STATE_MODALITIES]
+        locs = [p[..., : p.shape[-1] // 2] for p in parts]
+        scales = [p[..., p.shape[-1] // 2 :] for p in parts]
+        return torch.cat(locs + scales, dim=-1)
+
+    def command_posterior_params(self, command_embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """q(z_c | e_c): μ, σ from the command encoding alone (fact sheet §3.2, ``Separated_ZP_ZQ``)."""
+        return self._squash(self.command_posterior(command_embedding), self.latent_sizes[keys.COMMAND])
+
+    def condition_extra(self, prev_action: torch.Tensor) -> torch.Tensor:
+        """The non-recurrent part of the condition: enc(a_{t-1}) (and the agent voice's encoding, if enabled)."""
+        a = self.action_encoder(prev_action)
+        if self.agent_voice_encoder is None:
+            return a
+        silence = torch.full((*prev_action.shape[:-1], VOICE_LENGTH), SILENCE, dtype=torch.long, device=a.device)
+        return torch.cat([a, self.agent_voice_encoder(silence)], dim=-1)
+
+    def prior_params(self, belief: torch.Tensor, extra: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """p(z_m | h_{t-1}, enc(a_{t-1})) for every modality; the command's is N(0, I)."""
+        loc, scale = self._squash(self.prior(torch.cat([belief, extra], dim=-1)), self.state_latent)
+        out = dict(zip(STATE_MODALITIES, zip(self._split(loc), self._split(scale), strict=True), strict=True))
+        d_c = self.latent_sizes[keys.COMMAND]
+        zeros = belief.new_zeros(*belief.shape[:-1], d_c)
+        out[keys.COMMAND] = (zeros, torch.ones_like(zeros))
+        return out
+
+    def _split(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        return torch.split(x, self._state_sizes, dim=-1)
+
+    def _noise(self, noise: Mapping[str, torch.Tensor] | None, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """ε for the state modalities (fused) and the command; drawn from the global generator when not given."""
+        batch = like.shape[:-1]
+        noise = dict(noise or {})
+        parts = []
+        for m in CORE_ORDER:
+            d = self.latent_sizes[m]
+            eps = noise.get(m)
+            if eps is None:
+                eps = torch.randn(*batch, d, dtype=like.dtype, device=like.device)
+            else:
+                check_features(f"noise[{m!r}]", eps, (d,), batch_shape=batch)
+            parts.append(eps)
+        return torch.cat(parts[:-1], dim=-1), parts[-1]
+
+    def _check_embeddings(self, embeddings: Mapping[str, torch.Tensor], batch: tuple[int, ...]) -> None:
+        for m in keys.MODALITIES:
+            if m not in embeddings:
+                raise KeyError(f"VRNN: the embedding of {m!r} is missing")
+            check_features(f"embedding[{m!r}]", embeddings[m], (self.embedding_sizes[m],), batch_shape=batch)
+
+    def _outputs(
+        self,
+        belief: torch.Tensor,
+        hidden: torch.Tensor,
+        post_loc: torch.Tensor,
+        post_scale: torch.Tensor,
+        latent: torch.Tensor,
+        cmd: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+        extra: torch.Tensor | None,
+    ) -> dict[NestedKey, torch.Tensor]:
+        out: dict[NestedKey, torch.Tensor] = {keys.BELIEF: belief, keys.HIDDEN: hidden}
+        for m, loc, scale, z in zip(
+            STATE_MODALITIES, self._split(post_loc), self._split(post_scale), self._split(latent), strict=True
+        ):
+            out[keys.posterior(m, "loc")] = loc
+            out[keys.posterior(m, "scale")] = scale
+            out[keys.latent(m)] = z
+        out[keys.posterior(keys.COMMAND, "loc")], out[keys.posterior(keys.COMMAND, "scale")] = cmd[0], cmd[1]
+        out[keys.latent(keys.COMMAND)] = cmd[2]
+        if extra is not None:
+            for m, (p_loc, p_scale) in self.prior_params(belief, extra).items():
+                q_loc, q_scale = out[keys.posterior(m, "loc")], out[keys.posterior(m, "scale")]
+                out[keys.prior(m, "loc")] = p_loc
+                out[keys.prior(m, "scale")] = p_scale
+                out[keys.kl(m)] = (
+                    standard_normal_kl(q_loc, q_scale)
+                    if m == keys.COMMAND
+                    else gaussian_kl(q_loc, q_scale, p_loc, p_scale)
+                )
+        return out
+
+    # ----------------------------------------------------------------------------------------------------------
+    # the two forms
+    # ----------------------------------------------------------------------------------------------------------
+    def step(
+        self,
+        belief: torch.Tensor,
+        prev_action: torch.Tensor,
+        embeddings: Mapping[str, torch.Tensor],
+        *,
+        is_init: torch.Tensor | None = None,
+        noise: Mapping[str, torch.Tensor] | None = None,
+        with_prior: bool = False,
+    ) -> dict[NestedKey, torch.Tensor]:
+        """One frame (the acting cell): posterior, sample, h_t = GRU(h_{t-1}, z_t).
+
+        Args:
+            belief: h_{t-1}, ``[*batch, hidden]``.
+            prev_action: a_{t-1}, ``[*batch, action]``.
+            embeddings: e_{t,m} for every modality, ``[*batch, e_m]``.
+            is_init: bool ``[*batch]`` or ``[*batch, 1]``; where set, h_{t-1} and a_{t-1} are taken as zero.
+            noise: optional ε per modality, ``[*batch, d_m]`` (standard normal draws otherwise).
+            with_prior: also return the priors and the KLs.
+
+        Returns:
+            A dict keyed like :mod:`torchrl_cdd.keys`, with ``[*batch, ...]`` tensors.
+        """
+        check_features(keys.BELIEF, belief, (self.hidden_size,), kind="float")
+        batch = tuple(belief.shape[:-1])
+        check_features(keys.PREV_ACTION, prev_action, (self.action_size,), kind="float", batch_shape=batch)
+        self._check_embeddings(embeddings, batch)
+        if is_init is not None:
+            keep = ~is_init.reshape(*batch, 1).bool()
+            belief = belief * keep
+            prev_action = prev_action * keep
+        extra = self.condition_extra(prev_action)
+        pre = self.posterior_condition(torch.cat([belief, extra], dim=-1)) + self.embedding_term(embeddings)
+        post_loc, post_scale = self._squash(pre, self.state_latent)
+        cmd_loc, cmd_scale = self.command_posterior_params(embeddings[keys.COMMAND])
+        eps, eps_c = self._noise(noise, belief)
+        latent = post_loc + post_scale * eps
+        cmd_z = cmd_loc + cmd_scale * eps_c
+        core_in = torch.cat([latent, cmd_z], dim=-1)
+        hidden = self.core(core_in.reshape(-1, core_in.shape[-1]), belief.reshape(-1, self.hidden_size))
+        hidden = hidden.reshape(*batch, self.hidden_size)
+        return self._outputs(
+            belief, hidden, post_loc, post_scale, latent, (cmd_loc, cmd_scale, cmd_z), extra if with_prior else None
+        )
+
+    def rollout(
+        self,
+        prev_action: torch.Tensor,
+        embeddings: Mapping[str, torch.Tensor],
+        *,
+        is_init: torch.Tensor | None = None,
+        noise: Mapping[str, torch.Tensor] | None = None,
+        initial_belief: torch.Tensor | None = None,
+    ) -> dict[NestedKey, torch.Tensor]:
+        """``[B, T]`` frames (training): the cell applied along time, with priors and KLs.
+
+        Args:
+            prev_action: a_{t-1} of each frame, ``[B, T, action]``.
+            embeddings: e_{t,m} of each frame, ``[B, T, e_m]``.
+            is_init: bool ``[B, T]`` or ``[B, T, 1]``: frames where the belief and the previous action restart
+                from zero.
+            noise: optional ε per modality, ``[B, T, d_m]``.
+            initial_belief: h_{-1}, ``[B, hidden]`` (zeros by default).
+
+        Returns:
+            A dict keyed like :mod:`torchrl_cdd.keys`, with ``[B, T, ...]`` tensors, including ``"belief"``
+            (h_{t-1} as used, i.e. after the resets), ``"hidden"`` (h_t), the priors and the KLs, plus
+            ``"action_embedding"`` (enc(a_{t-1}) of each frame, after the resets).
+        """
+        check_features(keys.PREV_ACTION, prev_action, (self.action_size,), kind="float")
+        if prev_action.dim() != 3:
+            raise ValueError(
+                f"VRNN.rollout: expected prev_action [B, T, {self.action_size}], got {tuple(prev_action.shape)}"
+            )
+        n, t_len = prev_action.shape[:2]
+        self._check_embeddings(embeddings, (n, t_len))
+        if is_init is not None:
+            keep = (~is_init.reshape(n, t_len, 1).bool()).to(prev_action.dtype)
+            prev_action = prev_action * keep
+        else:
+            keep = None
+        belief = prev_action.new_zeros(n, self.hidden_size) if initial_belief is None else initial_belief
+        check_features("initial_belief", belief, (self.hidden_size,), batch_shape=(n,))
+
+        # everything that does not depend on h, batched over all frames
+        extra = self.condition_extra(prev_action)
+        h_size = self.hidden_size
+        w = self.posterior_condition.weight
+        w_belief_t = w[:, :h_size].t()
+        drive = F.linear(extra, w[:, h_size:], self.posterior_condition.bias) + self.embedding_term(embeddings)
+        cmd_loc, cmd_scale = self.command_posterior_params(embeddings[keys.COMMAND])
+        eps, eps_c = self._noise(noise, prev_action.new_empty(n, t_len, 1))
+        cmd_z = cmd_loc + cmd_scale * eps_c
+        d = self.state_latent
+
+        beliefs, hiddens, locs, scales, latents = [], [], [], [], []
+        for t in range(t_len):
+            if keep is not None:
+                belief = belief * keep[:, t]
+            pre = torch.addmm(drive[:, t], belief, w_belief_t)
+            loc = torch.tanh(pre[:, :d])
+            scale = F.softplus(pre[:, d:]).clamp(self.scale_min, self.scale_max)
+            z = loc + scale * eps[:, t]
+            beliefs.append(belief)
+            belief = self.core(torch.cat([z, cmd_z[:, t]], dim=-1), belief)
+            hiddens.append(belief)
+            locs.append(loc)
+            scales.append(scale)
+            latents.append(z)
+        out = self._outputs(
+            torch.stack(beliefs, 1),
+            torch.stack(hiddens, 1),
+            torch.stack(locs, 1),
+            torch.stack(scales, 1),
+            torch.stack(latents, 1),
+            (cmd_loc, cmd_scale, cmd_z),
+            extra,
+        )
+        out["action_embedding"] = extra[..., : self.action_encoder.out_features]
+        return out

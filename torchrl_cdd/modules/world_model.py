@@ -1,0 +1,289 @@
+"""The forward model over a batch of whole episodes: encoders, VRNN rollout and decoders (INTERFACES §3).
+
+:class:`CDDWorldModel` is a :class:`~tensordict.nn.TensorDictModuleBase` that reads the collector's padded layout,
+``[B, T]`` with ``("collector", "mask")`` (each row starts at an episode start), and builds T + 1 frames:
+
+* frame 0 is the root observation at t = 0, frame t + 1 is ``("next", m)`` at t (so padding never leaks in);
+* the previous action of frame 0 is ``prev_action[:, 0]`` (zero at an episode start), of frame t + 1 ``action[:, t]``;
+* frame 0 is valid where step 0 is, frame t + 1 where step t is.
+
+Encoders and decoders see the valid frames only, in one batched call each (BatchNorm statistics are therefore those
+of real data; the reference's buffer feeds zeros for padding to its BatchNorms, see ``docs/agent.rst``). It writes,
+for every modality m (fact sheet §3.2, §3.3, §4.2):
+
+* ``hidden`` = h_t (frame t) and ``("next", "hidden")`` = h_{t+1} (frame t + 1), ``[B, T, 256]``;
+* ``("posterior", m, "loc" | "scale")``, ``("prior", m, ...)``, ``("latent", m)``, ``("kl", m)`` ``[B, T, ...]`` for
+  frames 0..T-1 at the root and frames 1..T under ``"next"``; the KL is averaged over the latent dimensions;
+* ``("prediction", m)`` ``[B, T, ...]``: the decoders' prediction of ``("next", m)`` from (h_t, enc(a_t)).
+
+At padded positions every output is neutral: zeros, except the scales (ones, i.e. the posterior equals the prior
+N(0, I) there and the KL is zero). Sums over time therefore need no mask for the KL; the losses mask anyway.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torch import nn
+
+from torchrl_cdd import keys
+from torchrl_cdd.modules._utils import check_features
+from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
+from torchrl_cdd.modules.encoders import (
+    DROPOUT,
+    ProprioceptionEncoder,
+    TouchEncoder,
+    VisionEncoder,
+    VoiceEncoder,
+)
+from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
+
+__all__ = ["CDDWorldModel", "OBSERVATION_SHAPES"]
+
+#: Per-modality observation shape and dtype kind (INTERFACES §2).
+OBSERVATION_SHAPES: dict[str, tuple[tuple[int, ...], str]] = {
+    keys.VISION: ((4, 16, 16), "float"),
+    keys.TOUCH: ((16,), "float"),
+    keys.PROPRIOCEPTION: ((4,), "float"),
+    keys.COMMAND: ((3,), "int"),
+    keys.FEEDBACK: ((3,), "int"),
+}
+
+
+def _per_frame_keys(prefix: tuple[str, ...] = ()) -> list[NestedKey]:
+    out: list[NestedKey] = []
+    for m in keys.MODALITIES:
+        out += [
+            prefix + keys.posterior(m, "loc"),
+            prefix + keys.posterior(m, "scale"),
+            prefix + keys.prior(m, "loc"),
+            prefix + keys.prior(m, "scale"),
+            prefix + keys.latent(m),
+            prefix + keys.kl(m),
+        ]
+    return out
+
+
+class CDDWorldModel(TensorDictModuleBase):
+    """Per-modality VRNN forward model of the paper (Materials and Methods; Tables S2-S7; fact sheet §3).
+
+    Args:
+        vision_shape: channel-first image shape (4, 16, 16).
+        touch_size, proprioception_size, action_size: vector sizes (16, 4, 4).
+        vision_embedding, touch_embedding, proprioception_embedding, voice_embedding, action_embedding:
+            encoder output sizes (128, 20, 4, 256, 8).
+        vision_latent, touch_latent, proprioception_latent, feedback_latent, command_latent: latent sizes
+            (128, 20, 4, 256, 16).
+        hidden_size: GRU core width (256).
+        voice_hidden: width of the voices' per-token layers and GRUs (64).
+        token_embedding: token embedding size of the voice encoders (8).
+        vision_decoder_channels: channels of the vision decoder's 8 × 8 grid (64).
+        dropout: dropout probability (0.001).
+        agent_voice: reproduce the reference's layer shapes with the robot's own (always-silent) voice as an extra
+            input to every prior/posterior head (see :class:`~torchrl_cdd.modules.vrnn.VRNN`). Default ``False``.
+        scale_min, scale_max: σ clamp of every Gaussian head (e^-20, e^2).
+
+    Example:
+        >>> wm = CDDWorldModel()
+        >>> td = wm(batch)  # batch: [B, T] padded episodes, see INTERFACES §3
+        >>> td["next", "kl", "vision"].shape  # [B, T, 1]
+    """
+
+    def __init__(
+        self,
+        *,
+        vision_shape: tuple[int, int, int] = (4, 16, 16),
+        touch_size: int = 16,
+        proprioception_size: int = 4,
+        action_size: int = 4,
+        vision_embedding: int = 128,
+        touch_embedding: int = 20,
+        proprioception_embedding: int = 4,
+        voice_embedding: int = 256,
+        action_embedding: int = 8,
+        vision_latent: int = 128,
+        touch_latent: int = 20,
+        proprioception_latent: int = 4,
+        feedback_latent: int = 256,
+        command_latent: int = 16,
+        hidden_size: int = 256,
+        voice_hidden: int = 64,
+        token_embedding: int = 8,
+        vision_decoder_channels: int = 64,
+        dropout: float = DROPOUT,
+        agent_voice: bool = False,
+        scale_min: float = SCALE_MIN,
+        scale_max: float = SCALE_MAX,
+    ) -> None:
+        super().__init__()
+        self.observation_shapes = dict(OBSERVATION_SHAPES)
+        self.observation_shapes[keys.VISION] = (tuple(vision_shape), "float")
+        self.observation_shapes[keys.TOUCH] = ((touch_size,), "float")
+        self.observation_shapes[keys.PROPRIOCEPTION] = ((proprioception_size,), "float")
+        self.action_size = action_size
+        self.hidden_size = hidden_size
+
+        def voice_encoder(name: str) -> VoiceEncoder:
+            return VoiceEncoder(
+                embedding_dim=token_embedding,
+                hidden_size=voice_hidden,
+                out_features=voice_embedding,
+                dropout=dropout,
+                name=name,
+            )
+
+        self.encoders = nn.ModuleDict(
+            {
+                keys.VISION: VisionEncoder(image_shape=vision_shape, out_features=vision_embedding, dropout=dropout),
+                keys.TOUCH: TouchEncoder(in_features=touch_size, out_features=touch_embedding),
+                keys.PROPRIOCEPTION: ProprioceptionEncoder(
+                    in_features=proprioception_size, out_features=proprioception_embedding
+                ),
+                keys.COMMAND: voice_encoder(keys.COMMAND),
+                keys.FEEDBACK: voice_encoder(keys.FEEDBACK),
+            }
+        )
+        self.vrnn = VRNN(
+            vision_embedding=vision_embedding,
+            touch_embedding=touch_embedding,
+            proprioception_embedding=proprioception_embedding,
+            voice_embedding=voice_embedding,
+            vision_latent=vision_latent,
+            touch_latent=touch_latent,
+            proprioception_latent=proprioception_latent,
+            feedback_latent=feedback_latent,
+            command_latent=command_latent,
+            hidden_size=hidden_size,
+            action_size=action_size,
+            action_embedding=action_embedding,
+            agent_voice=agent_voice,
+            scale_min=scale_min,
+            scale_max=scale_max,
+            dropout=dropout,
+        )
+        dec_in = hidden_size + action_embedding
+        self.decoders = nn.ModuleDict(
+            {
+                keys.VISION: VisionDecoder(
+                    in_features=dec_in, image_shape=vision_shape, channels=vision_decoder_channels, dropout=dropout
+                ),
+                keys.TOUCH: TouchDecoder(in_features=dec_in, out_features=touch_size),
+                keys.PROPRIOCEPTION: ProprioceptionDecoder(in_features=dec_in, out_features=proprioception_size),
+                keys.COMMAND: VoiceDecoder(in_features=dec_in, hidden_size=voice_hidden, dropout=dropout),
+                keys.FEEDBACK: VoiceDecoder(in_features=dec_in, hidden_size=voice_hidden, dropout=dropout),
+            }
+        )
+        self.in_keys = (
+            list(keys.MODALITIES)
+            + [("next", m) for m in keys.MODALITIES]
+            + [keys.PREV_ACTION, keys.ACTION, keys.IS_INIT, keys.MASK]
+        )
+        self.out_keys = (
+            [keys.HIDDEN, ("next", keys.HIDDEN)]
+            + _per_frame_keys()
+            + _per_frame_keys(("next",))
+            + [keys.prediction(m) for m in keys.MODALITIES]
+        )
+
+    @property
+    def action_encoder(self) -> nn.Module:
+        """enc(a): shared by the VRNN's conditions and the decoders' inputs (fact sheet §3.1)."""
+        return self.vrnn.action_encoder
+
+    # ----------------------------------------------------------------------------------------------------------
+    def _check_inputs(self, td: TensorDictBase) -> tuple[int, int]:
+        if td.batch_dims != 2:
+            raise ValueError(
+                f"CDDWorldModel expects a [B, T] batch of episodes (the collector's padded layout), got batch size "
+                f"{tuple(td.batch_size)}"
+            )
+        b, t = td.batch_size
+        for prefix in ((), ("next",)):
+            for m in keys.MODALITIES:
+                key = prefix + (m,)
+                if key not in td:
+                    raise KeyError(f"CDDWorldModel: the input lacks {key!r}")
+                shape, kind = self.observation_shapes[m]
+                check_features(str(key), td.get(key), shape, kind=kind, batch_shape=(b, t))
+        for key in (keys.PREV_ACTION, keys.ACTION):
+            if key not in td:
+                raise KeyError(f"CDDWorldModel: the input lacks {key!r}")
+            check_features(key, td.get(key), (self.action_size,), kind="float", batch_shape=(b, t))
+        return b, t
+
+    @staticmethod
+    def _scatter(values: torch.Tensor, index: torch.Tensor | None, shape: tuple[int, int]) -> torch.Tensor:
+        """Place per-valid-frame ``values`` [N, ...] back at ``index`` of a zero [B, T, ...] tensor."""
+        if index is None:
+            return values.reshape(*shape, *values.shape[1:])
+        full = values.new_zeros(shape[0] * shape[1], *values.shape[1:]).index_copy(0, index, values)
+        return full.view(*shape, *values.shape[1:])
+
+    @staticmethod
+    def _gather(x: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
+        flat = x.reshape(-1, *x.shape[2:])
+        return flat if index is None else flat.index_select(0, index)
+
+    def forward(self, tensordict: TensorDictBase, *, noise: Mapping[str, torch.Tensor] | None = None) -> TensorDictBase:
+        """Run the forward model over the episodes in ``tensordict`` and write the outputs into it.
+
+        Args:
+            tensordict: ``[B, T]`` episodes (INTERFACES §3).
+            noise: optional ε per modality, ``[B, T + 1, d_m]`` (one row per frame); drawn otherwise.
+        """
+        b, t = self._check_inputs(tensordict)
+        td = tensordict
+        mask = td.get(keys.MASK, None)
+        if mask is None:
+            mask = torch.ones(b, t, dtype=torch.bool, device=td.get(keys.ACTION).device)
+        else:
+            mask = mask.reshape(b, t).bool()
+        frame_valid = torch.cat([mask[:, :1], mask], dim=1)  # [B, T + 1]
+        is_init = td.get(keys.IS_INIT, None)
+        if is_init is not None:
+            is_init = is_init.reshape(b, t).bool()
+            if not torch.compiler.is_compiling() and bool((is_init[:, 1:] & mask[:, 1:]).any()):
+                raise ValueError(
+                    "CDDWorldModel expects one episode per row (the collector's padded layout, rows starting at an "
+                    "episode start), but 'is_init' is set at a valid step t > 0"
+                )
+            frame_init = torch.cat([is_init[:, :1], torch.zeros_like(is_init)], dim=1)
+        else:
+            frame_init = None
+
+        # encoders: the valid frames only, one batched call per modality
+        all_valid = bool(frame_valid.all())
+        frame_index = None if all_valid else frame_valid.reshape(-1).nonzero().squeeze(1)
+        embeddings = {}
+        for m in keys.MODALITIES:
+            frames = torch.cat([td.get(m)[:, :1], td.get(("next", m))], dim=1)
+            encoded = self.encoders[m](self._gather(frames, frame_index))
+            embeddings[m] = self._scatter(encoded, frame_index, (b, t + 1))
+
+        prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
+        out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
+
+        # decoders: the valid steps only, from (h_t, enc(a_t))
+        step_index = None if bool(mask.all()) else mask.reshape(-1).nonzero().squeeze(1)
+        dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
+        dec_in = self._gather(dec_in, step_index)
+        predictions = {m: self._scatter(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}
+
+        # write: frames 0..T-1 at the root, frames 1..T under "next"; neutral values at padded frames
+        valid = frame_valid.unsqueeze(-1)
+        for key in [keys.HIDDEN, *_per_frame_keys()]:
+            value = out[key]
+            if not all_valid:
+                neutral = 1.0 if key[-1] == "scale" else 0.0
+                value = torch.where(
+                    valid, value, torch.full_like(value, neutral) if neutral else torch.zeros_like(value)
+                )
+            td.set(key, value[:, :t])
+            td.set(("next", key) if isinstance(key, str) else ("next", *key), value[:, 1:])
+        for m in keys.MODALITIES:
+            td.set(keys.prediction(m), predictions[m])
+        return td
