@@ -222,6 +222,8 @@ class CuriositySACLoss(SACLoss):
         if self.reduction != "none":
             mean_intrinsic = self._reduce_loss(intrinsic.squeeze(-1), tensordict=tensordict, reduction="mean")
             out.set("intrinsic_reward", mean_intrinsic.detach())
+            # SACLoss logs the entropy as a plain mean, padding included; log the mean over valid steps instead.
+            out.set("entropy", self._valid_entropy)
         return out
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -242,6 +244,7 @@ class CuriositySACLoss(SACLoss):
             raise RuntimeError(f"log-prob shape {tuple(log_prob.shape)} != Q shape {tuple(min_q.shape)}.")
         per_step = self._alpha * log_prob - min_q - self.action_prior_coef * _standard_normal_log_prob(action)
         loss = self._reduce_loss(per_step, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
+        self._valid_entropy = -self._reduce_loss(log_prob.detach(), tensordict=tensordict, reduction="mean")
         return loss, {"log_prob": log_prob.detach()}
 
     def qvalue_v2_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
