@@ -1,0 +1,252 @@
+"""KL curiosity: the clamp, the η weights, the one-step shift, key configuration, the Transform in buffers and envs."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch.distributions import Normal, kl_divergence
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.envs import GymEnv, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+from torchrl.objectives import SACLoss
+
+from torchrl_cdd import keys
+from torchrl_cdd.losses import ETA_PRESETS, FreeEnergyLoss, KLCuriosity, KLCuriosityTransform, gaussian_kl
+
+
+def test_presets_are_table_s9() -> None:
+    assert ETA_PRESETS["none"] == dict.fromkeys(keys.MODALITIES, 0.0)
+    assert ETA_PRESETS["sensory_motor"] == {
+        "vision": 0.03,
+        "touch": 1.0,
+        "proprioception": 1.0,
+        "command": 0.0,
+        "feedback": 0.0,
+    }
+    assert ETA_PRESETS["all"] == {"vision": 0.03, "touch": 1.0, "proprioception": 1.0, "command": 0.0, "feedback": 0.3}
+    assert KLCuriosity().eta == ETA_PRESETS["all"]
+    with pytest.raises(ValueError, match="Unknown curiosity preset"):
+        KLCuriosity("everything")
+    with pytest.raises(ValueError, match="non-negative"):
+        KLCuriosity({"vision": -0.1})
+
+
+def test_tiny_case_by_hand_clamp_weights_and_mask() -> None:
+    """Two steps, two modalities: η_v·clamp(KL_v) + η_t·clamp(KL_t), with KL > dkl_max and KL < 0 clamped."""
+    td = TensorDict(
+        {
+            "collector": {"mask": torch.tensor([True, True, False])},
+            "next": {
+                "kl": {
+                    "vision": torch.tensor([[0.5], [3.0], [0.7]]),  # 3.0 is clamped to 1
+                    "touch": torch.tensor([[-0.2], [0.25], [0.7]]),  # -0.2 (numerical noise) is clamped to 0
+                },
+                "reward": torch.tensor([[1.0], [0.0], [0.0]]),
+            },
+        },
+        [3],
+    )
+    KLCuriosity({"vision": 0.1, "touch": 2.0})(td)
+    # step 0: 0.1*0.5 + 2*0 = 0.05 ; step 1: 0.1*1 + 2*0.25 = 0.6 ; step 2 is padding: 0
+    torch.testing.assert_close(td["next", "intrinsic_reward"], torch.tensor([[0.05], [0.6], [0.0]]))
+    torch.testing.assert_close(td["next", "curiosity", "vision"], torch.tensor([[0.05], [0.1], [0.0]]))
+    torch.testing.assert_close(td["next", "curiosity", "touch"], torch.tensor([[0.0], [0.5], [0.0]]))
+    torch.testing.assert_close(td["next", "total_reward"], torch.tensor([[1.05], [0.6], [0.0]]))
+    # dkl_max is configurable; None removes the upper clamp.
+    KLCuriosity({"vision": 0.1, "touch": 2.0}, dkl_max=None, mask_key=None)(td)
+    torch.testing.assert_close(td["next", "intrinsic_reward"], torch.tensor([[0.05], [0.8], [1.47]]))
+
+
+def test_one_step_shift_kl_at_t_plus_1_rewards_transition_t() -> None:
+    """With the world model's layout (root KL = frame t, next KL = frame t+1) transition t gets the KL of frame t+1.
+
+    Runs FreeEnergyLoss on a world model whose KL of frame k is k/10, so the shift is visible in the numbers.
+    """
+
+    class FrameIndexModel(torch.nn.Module):
+        def forward(self, touch, next_touch):
+            B, T = touch.shape[:2]
+            frame = torch.arange(T + 1, dtype=torch.float32).view(1, T + 1, 1).expand(B, T + 1, 1) / 10
+            h = frame.expand(B, T + 1, 2)
+            return frame[:, :-1], frame[:, 1:], torch.full_like(next_touch, 0.5), h[:, :-1], h[:, 1:]
+
+    wm = TensorDictModule(
+        FrameIndexModel(),
+        in_keys=["touch", ("next", "touch")],
+        out_keys=[("kl", "touch"), ("next", "kl", "touch"), ("prediction", "touch"), "hidden", ("next", "hidden")],
+    )
+    B, T = 2, 4
+    td = TensorDict(
+        {
+            "touch": torch.rand(B, T, 16),
+            "next": {"touch": torch.rand(B, T, 16), "reward": torch.zeros(B, T, 1)},
+        },
+        [B, T],
+    )
+    FreeEnergyLoss(wm, beta={"touch": 0.1}, upsilon={"touch": 0.3})(td)
+    KLCuriosity({"touch": 1.0})(td)
+    expected = torch.tensor([0.1, 0.2, 0.3, 0.4]).expand(B, T).unsqueeze(-1)  # frame t+1, not frame t
+    torch.testing.assert_close(td["next", "intrinsic_reward"], expected)
+
+
+def test_gaussian_source_matches_torch_kl_and_custom_keys() -> None:
+    """A one-latent model (e.g. an RSSM) feeds it loc/scale under its own keys; KL is the dim-averaged Gaussian KL."""
+    torch.manual_seed(0)
+    q_loc, p_loc = torch.randn(5, 6), torch.randn(5, 6)
+    q_scale, p_scale = torch.rand(5, 6) + 0.1, torch.rand(5, 6) + 0.1
+    reference = kl_divergence(Normal(q_loc, q_scale), Normal(p_loc, p_scale)).mean(-1, keepdim=True)
+    torch.testing.assert_close(gaussian_kl(q_loc, q_scale, p_loc, p_scale), reference)
+
+    td = TensorDict(
+        {
+            "next": {
+                "posterior_mean": q_loc,
+                "posterior_std": q_scale,
+                "prior_mean": p_loc,
+                "prior_std": p_scale,
+                "env_reward": torch.zeros(5, 1),
+            }
+        },
+        [5],
+    )
+    cur = KLCuriosity(
+        {"state": 0.5},
+        source="gaussian",
+        posterior_keys={"state": (("next", "posterior_mean"), ("next", "posterior_std"))},
+        prior_keys={"state": (("next", "prior_mean"), ("next", "prior_std"))},
+        reward_key=("next", "env_reward"),
+        total_reward_key=("next", "reward_plus"),
+        intrinsic_reward_key=("next", "bonus"),
+        curiosity_key=("next", "terms"),
+    )
+    cur(td)
+    torch.testing.assert_close(td["next", "bonus"], 0.5 * reference.clamp(0, 1))
+    torch.testing.assert_close(td["next", "terms", "state"], 0.5 * reference.clamp(0, 1))
+    torch.testing.assert_close(td["next", "reward_plus"], 0.5 * reference.clamp(0, 1))
+    assert set(cur.out_keys) == {("next", "bonus"), ("next", "terms", "state"), ("next", "reward_plus")}
+
+
+def test_bad_input_errors_name_the_problem() -> None:
+    td = TensorDict({"next": {"kl": {"vision": torch.ones(3, 1)}, "reward": torch.zeros(3, 1)}}, [3])
+    with pytest.raises(KeyError, match="'next', 'kl', 'touch'"):
+        KLCuriosity("all")(td)
+    with pytest.raises(KeyError, match="'next', 'reward'"):
+        KLCuriosity({"vision": 1.0})(td.exclude(("next", "reward")))
+    td["next", "kl", "vision"] = torch.tensor([[0.1], [float("nan")], [0.2]])
+    with pytest.raises(ValueError, match="NaN"):
+        KLCuriosity({"vision": 1.0})(td)
+    td["next", "kl", "vision"] = torch.ones(3, 4)
+    with pytest.raises(ValueError, match="trailing dimension of size 1"):
+        KLCuriosity({"vision": 1.0})(td)
+    with pytest.raises(ValueError, match="not in eta"):
+        KLCuriosity({"vision": 1.0}, kl_keys={"touch": "x"})
+
+
+def test_outputs_are_detached() -> None:
+    kl = torch.rand(4, 1, requires_grad=True)
+    td = TensorDict({"next": {"kl": {"touch": kl}, "reward": torch.zeros(4, 1)}}, [4])
+    KLCuriosity({"touch": 1.0})(td)
+    assert not td["next", "intrinsic_reward"].requires_grad and not td["next", "total_reward"].requires_grad
+
+
+def test_stock_sacloss_reads_the_summed_reward_through_set_keys() -> None:
+    """TorchRL's own SACLoss + set_keys(reward="total_reward") trains on reward + curiosity."""
+    from tensordict.nn import NormalParamExtractor
+    from torchrl.data import Bounded
+    from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+
+    torch.manual_seed(0)
+    actor = ProbabilisticActor(
+        TensorDictModule(
+            torch.nn.Sequential(MLP(in_features=3, out_features=2), NormalParamExtractor()),
+            in_keys=["observation"],
+            out_keys=["loc", "scale"],
+        ),
+        in_keys=["loc", "scale"],
+        distribution_class=TanhNormal,
+        spec=Bounded(-1, 1, (1,)),
+        return_log_prob=True,
+    )
+    critic = ValueOperator(MLP(in_features=4, out_features=1), in_keys=["observation", "action"])
+    n = 16
+    batch = TensorDict(
+        {
+            "observation": torch.randn(n, 3),
+            "action": torch.rand(n, 1) * 2 - 1,
+            "next": {
+                "observation": torch.randn(n, 3),
+                "reward": torch.zeros(n, 1),
+                "done": torch.zeros(n, 1, dtype=torch.bool),
+                "terminated": torch.zeros(n, 1, dtype=torch.bool),
+                "kl": {"state": torch.full((n, 1), 0.5)},
+            },
+        },
+        [n],
+    )
+    torch.manual_seed(1)
+    loss = SACLoss(actor, critic, loss_function="l2")
+    loss.make_value_estimator(gamma=0.9)
+    loss.set_keys(reward="total_reward")
+    KLCuriosity({"state": 2.0})(batch)  # 2 * clamp(0.5) = 1 per step
+    targets = {}
+    for name, data in (("curious", batch.clone()), ("by_hand", batch.clone())):
+        if name == "by_hand":
+            data["next", "total_reward"] = torch.ones(n, 1)
+        torch.manual_seed(2)
+        targets[name] = loss._compute_target_v2(data)
+    torch.testing.assert_close(targets["curious"], targets["by_hand"])
+    plain = batch.clone()
+    plain["next", "total_reward"] = plain["next", "reward"]
+    torch.manual_seed(2)
+    torch.testing.assert_close(loss._compute_target_v2(plain), targets["curious"] - 1.0)
+
+
+# ------------------------------------------------------------------------------------------- the Transform
+class DisplacementKL(torch.nn.Module):
+    """A stand-in world model for the transform tests: 'KL' = scaled |o_{t+1} - o_t| (deterministic)."""
+
+    def forward(self, obs: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
+        return (next_obs - obs).abs().mean(-1, keepdim=True) * 50
+
+
+def _displacement_model() -> TensorDictModule:
+    return TensorDictModule(
+        DisplacementKL(), in_keys=["observation", ("next", "observation")], out_keys=[("next", "kl", "state")]
+    )
+
+
+def test_transform_in_a_replay_buffer_recomputes_with_the_world_model() -> None:
+    transform = KLCuriosityTransform({"state": 0.5}, world_model=_displacement_model())
+    rb = ReplayBuffer(storage=LazyTensorStorage(20), batch_size=8)
+    rb.append_transform(transform)
+    obs = torch.linspace(0, 1, 20).unsqueeze(-1).expand(20, 2)
+    next_obs = obs + torch.linspace(0, 0.04, 20).unsqueeze(-1)
+    rb.extend(TensorDict({"observation": obs, "next": {"observation": next_obs, "reward": torch.ones(20, 1)}}, [20]))
+    sample = rb.sample()
+    expected = 0.5 * ((sample["next", "observation"] - sample["observation"]).abs().mean(-1, keepdim=True) * 50).clamp(
+        0, 1
+    )
+    torch.testing.assert_close(sample["next", "intrinsic_reward"], expected)
+    torch.testing.assert_close(sample["next", "total_reward"], 1 + expected)
+    assert ("next", "kl", "state") not in sample.keys(True)  # world-model intermediates stay in the scratch copy
+    assert ("next", "intrinsic_reward") not in rb.storage[:].keys(True)  # storage is untouched
+
+
+def test_transform_in_an_env_pipeline_matches_the_module_offline() -> None:
+    env = TransformedEnv(
+        GymEnv("MountainCarContinuous-v0"), KLCuriosityTransform({"state": 1.0}, world_model=_displacement_model())
+    )
+    check_env_specs(env, seed=0)
+    spec_keys = set(env.full_reward_spec.keys(True, True))
+    assert {"intrinsic_reward", "total_reward", ("curiosity", "state")} <= spec_keys
+    env.set_seed(0)
+    rollout = env.rollout(20, break_when_any_done=False)
+    offline = rollout.exclude(("next", "intrinsic_reward"), ("next", "total_reward"), ("next", "curiosity"))
+    _displacement_model()(offline)
+    KLCuriosity({"state": 1.0})(offline)
+    torch.testing.assert_close(rollout["next", "intrinsic_reward"], offline["next", "intrinsic_reward"])
+    torch.testing.assert_close(rollout["next", "total_reward"], offline["next", "total_reward"])
+    assert rollout["next", "intrinsic_reward"].abs().sum() > 0
+    assert ("next", "kl", "state") not in rollout.keys(True)
