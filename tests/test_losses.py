@@ -593,3 +593,85 @@ def test_gradient_isolation_between_world_model_and_actor_critic() -> None:
     assert all(g is None for g in grads(sac).values()), "the free energy reached the actor or a critic"
     assert all(g is not None for g in grads(wm).values())
     assert data["next", "intrinsic_reward"].abs().sum() > 0
+
+
+# ------------------------------------------------------------------------------- with the real world model
+def real_episode_batch(B: int = 2, T: int = 4, lengths: list[int] | None = None, seed: int = 3) -> TensorDict:
+    td = episode_batch(B=B, T=T, lengths=lengths or [T, 2][:B], seed=seed)
+    td.set(keys.PREV_ACTION, torch.zeros(B, T, ACTION))
+    is_init = torch.zeros(B, T, 1, dtype=torch.bool)
+    is_init[:, 0] = True
+    td.set(keys.IS_INIT, is_init)
+    return td
+
+
+class FixedNoiseWorldModel(TensorDictModuleBase):
+    """Runs CDDWorldModel with ε fixed per frame, so that appended padding changes no valid frame's draw."""
+
+    def __init__(self, world_model: TensorDictModuleBase, max_frames: int = 16, batch: int = 2) -> None:
+        super().__init__()
+        self.world_model = world_model
+        self.in_keys, self.out_keys = world_model.in_keys, world_model.out_keys
+        g = torch.Generator().manual_seed(11)
+        sizes = world_model.vrnn.latent_sizes
+        self.noise = {m: torch.randn(batch, max_frames, sizes[m], generator=g) for m in keys.MODALITIES}
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        frames = td.shape[1] + 1
+        return self.world_model(td, noise={m: eps[:, :frames] for m, eps in self.noise.items()})
+
+
+@pytest.fixture(scope="module")
+def real_world_model() -> TensorDictModuleBase:
+    from torchrl_cdd.modules import CDDWorldModel
+
+    torch.manual_seed(0)
+    return CDDWorldModel()
+
+
+def test_free_energy_on_the_real_world_model(real_world_model) -> None:
+    wm = real_world_model.train()
+    wm.zero_grad(set_to_none=True)
+    loss = FreeEnergyLoss(wm)
+    data = real_episode_batch()
+    out = loss(data)
+    terms = [out[f"loss_{kind}_{m}"] for m in keys.MODALITIES for kind in ("complexity", "accuracy")]
+    assert all(torch.isfinite(t) and t >= 0 for t in terms)
+    sum(terms).backward()
+    with_grad = [n for n, p in wm.named_parameters() if p.grad is not None and p.grad.abs().sum() > 0]
+    assert len(with_grad) > 0.8 * len(list(wm.parameters()))
+    assert data[keys.HIDDEN].shape == (2, 4, 256) and data["next", keys.HIDDEN].shape == (2, 4, 256)
+    assert data["next", "kl", keys.VISION].shape == (2, 4, 1) and not data["next", "kl", keys.VISION].requires_grad
+
+
+@pytest.mark.parametrize("mode", ["train", "eval"])
+def test_free_energy_padding_on_the_real_world_model(real_world_model, mode: str) -> None:
+    wm = FixedNoiseWorldModel(real_world_model.train(mode == "train"))
+    loss = FreeEnergyLoss(wm)
+    data = real_episode_batch()
+    torch.manual_seed(4)  # dropout draws
+    out = loss(data.clone())
+    torch.manual_seed(4)
+    out_padded = loss(pad_time(data, extra=3))
+    for key in out.keys():  # noqa: SIM118 (iterating a TensorDict walks its batch dimension)
+        torch.testing.assert_close(out[key], out_padded[key], rtol=1e-5, atol=1e-6)
+
+
+def test_full_update_gradient_isolation_on_the_real_modules(real_world_model) -> None:
+    from torchrl_cdd.modules import make_actor as make_cdd_actor
+    from torchrl_cdd.modules import make_critic as make_cdd_critic
+
+    wm = real_world_model.train()
+    wm.zero_grad(set_to_none=True)
+    free_energy = FreeEnergyLoss(wm)
+    sac = CuriositySACLoss(make_cdd_actor(), make_cdd_critic(), curiosity=KLCuriosity("all"))
+    data = real_episode_batch()
+    fe = free_energy(data)
+    out = sac(data)
+    assert all(torch.isfinite(out[k]) for k in ("loss_actor", "loss_qvalue", "loss_alpha"))
+    (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+    assert all(p.grad is None for p in wm.parameters()), "the SAC losses reached the world model"
+    sac.zero_grad(set_to_none=True)
+    sum(v for k, v in fe.items() if k.startswith("loss_")).backward()
+    assert all(p.grad is None for p in sac.parameters()), "the free energy reached the actor or a critic"
+    assert data["next", "intrinsic_reward"][data[keys.MASK]].gt(0).all()
