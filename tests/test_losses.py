@@ -675,3 +675,28 @@ def test_full_update_gradient_isolation_on_the_real_modules(real_world_model) ->
     sum(v for k, v in fe.items() if k.startswith("loss_")).backward()
     assert all(p.grad is None for p in sac.parameters()), "the free energy reached the actor or a critic"
     assert data["next", "intrinsic_reward"][data[keys.MASK]].gt(0).all()
+
+
+def test_log_prob_scale_reproduces_the_reference_mean_log_prob() -> None:
+    """log_prob_scale=1/4, target -1.5: α·mean log π in the actor loss and target, −log α (mean log π − 1.5)."""
+    torch.manual_seed(0)
+    reference = CuriositySACLoss(
+        make_actor(FixedNoiseTanhNormal), make_critic(), log_prob_scale=0.25, target_entropy=-1.5
+    )
+    torch.manual_seed(0)
+    summed = CuriositySACLoss(make_actor(FixedNoiseTanhNormal), make_critic())
+    data = sac_batch()
+    data["next", "intrinsic_reward"] = torch.zeros(*data.shape, 1)
+    with torch.no_grad():
+        reference.log_alpha.fill_(math.log(0.8))
+        summed.log_alpha.fill_(math.log(0.8 / 4))  # α/4 · summed log π == α · mean log π
+    out_ref, out_sum = reference(data.clone()), summed(data.clone())
+    torch.testing.assert_close(out_ref["loss_actor"], out_sum["loss_actor"])
+    torch.testing.assert_close(out_ref["loss_qvalue"], out_sum["loss_qvalue"])
+    assert out_ref["alpha"].item() == pytest.approx(0.8)
+    # α loss: −log α · (mean log π − 1.5), with the mean log-prob = summed / 4.
+    with torch.no_grad():
+        summed.log_alpha.fill_(math.log(0.8))
+    out_sum = summed(data.clone())
+    torch.testing.assert_close(out_ref["loss_alpha"], 0.25 * out_sum["loss_alpha"])
+    assert out_ref["loss_alpha"].abs() > 0

@@ -84,6 +84,9 @@ class CuriositySACLoss(SACLoss):
         qvalue_loss_coef: factor on TorchRL's critic loss (default 0.5, with ``loss_function="l2"``: 0.5·MSE).
         reference_padding_dilution: if ``True``, the critic loss is divided by all B·T entries instead of the
             valid ones, as the reference does (quirk #8); the actor and α losses are masked means in both cases.
+        log_prob_scale: factor on log π wherever it meets α (actor loss, target, α loss). The default 1 uses
+            TorchRL's summed log-prob; ``1 / action_dim`` with ``target_entropy=-1.5`` reproduces exactly the
+            reference's log-prob averaged over the action dimensions (fact sheet quirk #2).
         loss_function, target_entropy, num_qvalue_nets, alpha_init, **sac_kwargs: as in ``SACLoss``.
 
     Examples:
@@ -142,6 +145,7 @@ class CuriositySACLoss(SACLoss):
         num_qvalue_nets: int = 2,
         alpha_init: float = 1.0,
         reference_padding_dilution: bool = False,
+        log_prob_scale: float = 1.0,
         **sac_kwargs,
     ) -> None:
         if "value_network" in sac_kwargs and sac_kwargs["value_network"] is not None:
@@ -149,6 +153,8 @@ class CuriositySACLoss(SACLoss):
         for name, value in (("action_prior_coef", action_prior_coef), ("qvalue_loss_coef", qvalue_loss_coef)):
             if not value >= 0:
                 raise ValueError(f"{name} must be non-negative, got {value}.")
+        if not log_prob_scale > 0:
+            raise ValueError(f"log_prob_scale must be positive, got {log_prob_scale}.")
         super().__init__(
             actor_network,
             qvalue_network,
@@ -160,6 +166,7 @@ class CuriositySACLoss(SACLoss):
         )
         self.register_buffer("action_prior_coef", torch.tensor(float(action_prior_coef)))
         self.register_buffer("qvalue_loss_coef", torch.tensor(float(qvalue_loss_coef)))
+        self.register_buffer("log_prob_scale", torch.tensor(float(log_prob_scale)))
         self.reference_padding_dilution = reference_padding_dilution
         self.curiosity = curiosity
         self._check_curiosity_keys()
@@ -224,6 +231,7 @@ class CuriositySACLoss(SACLoss):
             out.set("intrinsic_reward", mean_intrinsic.detach())
             # SACLoss logs the entropy as a plain mean, padding included; log the mean over valid steps instead.
             out.set("entropy", self._valid_entropy)
+            out.set("alpha", self.log_alpha.detach().exp())  # α itself, without log_prob_scale
         return out
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -246,6 +254,14 @@ class CuriositySACLoss(SACLoss):
         loss = self._reduce_loss(per_step, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
         self._valid_entropy = -self._reduce_loss(log_prob.detach(), tensordict=tensordict, reduction="mean")
         return loss, {"log_prob": log_prob.detach()}
+
+    @property
+    def _alpha(self) -> torch.Tensor:
+        # α enters SACLoss only as α·log π (actor loss and target): scaling it scales log π there.
+        return super()._alpha * self.log_prob_scale
+
+    def _alpha_loss(self, log_prob: torch.Tensor) -> torch.Tensor:
+        return super()._alpha_loss(log_prob * self.log_prob_scale)
 
     def qvalue_v2_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """TorchRL's twin-critic loss × ``qvalue_loss_coef`` (0.5·MSE per critic by default, fact sheet §4.4)."""
