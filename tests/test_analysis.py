@@ -14,6 +14,7 @@ import pytest
 from scipy.stats import ttest_ind
 
 from torchrl_cdd.analysis import (
+    EPISODE_COLUMNS,
     CommandLatents,
     Episodes,
     command_latent_pca,
@@ -499,3 +500,11 @@ def test_cli_figures_and_u_shape(tmp_path, capsys):
                  str(tmp_path / "plan"), "--formats", "png"]) == 0  # fmt: skip
     assert "mean" in capsys.readouterr().out
     assert main(["u-shape", "--exceptions", str(tmp_path / "none"), "--control", str(root)]) == 2
+    # a run that has written only its header is skipped by `figures` and named by the library
+    empty = tmp_path / "fresh" / "cond" / "seed0"
+    empty.mkdir(parents=True)
+    (empty / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
+    assert main(["figures", "--runs", str(tmp_path / "fresh"), "--out", str(tmp_path / "f2")]) == 2
+    assert "has no rows yet" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="without episodes"):
+        condition_curves(load_runs(tmp_path / "fresh"))

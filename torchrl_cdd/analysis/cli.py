@@ -158,7 +158,16 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     root, out = Path(args.runs), Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    runs_by_condition = load_conditions(root)
+    runs_by_condition = {}
+    for name, runs in load_conditions(root).items():
+        kept = [r for r in runs if len(r.episodes)]
+        for r in runs:
+            if not len(r.episodes):
+                print(f"skipping {r.path}: episodes.csv has no rows yet")
+        if kept:
+            runs_by_condition[name] = kept
+    if not runs_by_condition:
+        raise ValueError(f"no run under {root} has any episode yet")
     conditions = {
         name: condition_curves(runs, name=name, window=args.window, exception_window=args.exception_window)
         for name, runs in runs_by_condition.items()

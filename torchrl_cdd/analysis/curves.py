@@ -600,6 +600,9 @@ def condition_curves(
     """The curves of every robot of a condition on the common axis 0 ... the longest run's last epoch."""
     if not runs:
         raise ValueError(f"condition {name!r} has no runs")
+    empty = [str(r.path) for r in runs if len(r.episodes) == 0]
+    if empty:
+        raise ValueError(f"condition {name!r}: runs without episodes (only a header in episodes.csv): {empty}")
     axis = epoch_axis(max(r.episodes.last_epoch for r in runs))
     verbs = sorted(set().union(*(r.episodes.verbs() for r in runs)))
     seeds = [
@@ -624,6 +627,8 @@ def exception_curves(
     """
     curves = []
     for r in runs:
+        if len(r.episodes) == 0:
+            raise ValueError(f"run {r.name!r} ({r.path}) has no episodes (only a header in episodes.csv)")
         if not r.episodes.has_exceptions:
             raise ValueError(f"run {r.name!r} ({r.path}) has no exception episodes (is_exception is 0 everywhere)")
         axis = epoch_axis(r.episodes.last_epoch)
