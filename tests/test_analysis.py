@@ -7,6 +7,7 @@ curves and a synthetic factorised latent.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -188,6 +189,16 @@ def test_quantile_band_and_condition(tmp_path):
     np.testing.assert_allclose(band.lower, np.nanquantile(arr, 0.005, axis=0))
     np.testing.assert_allclose(band.upper, np.nanquantile(arr, 0.995, axis=0))
     assert band.upper[0] == pytest.approx(3.98)
+    rng = np.random.default_rng(0)
+    ragged = rng.random((7, 300))
+    ragged[rng.random(ragged.shape) < 0.4] = np.nan
+    ragged[:, 5] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the all-NaN column
+        expected = np.nanquantile(ragged, [0.005, 0.5, 0.995], axis=0)
+    got = quantile_band(ragged)
+    for ours, theirs in zip((got.lower, got.median, got.upper), expected, strict=True):
+        np.testing.assert_allclose(ours, theirs, equal_nan=True)
 
     runs = [load_run(_fake_run(tmp_path / f"r{i}", seed=i, epochs=600 + 300 * i)) for i in range(3)]
     cond = condition_curves(runs, name="c", window=100)

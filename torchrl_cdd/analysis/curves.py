@@ -30,7 +30,6 @@ share one axis.
 from __future__ import annotations
 
 import csv
-import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -524,10 +523,27 @@ def quantile_band(
     if axis.shape != (arr.shape[1],):
         raise ValueError(f"epochs has shape {axis.shape}, the curves have {arr.shape[1]} points")
     tail = (1.0 - level) / 2.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns
-        lower, median, upper = np.nanquantile(arr, [tail, 0.5, 1.0 - tail], axis=0)
+    lower, median, upper = _nanquantile_columns(arr, (tail, 0.5, 1.0 - tail))
     return Band(axis, median, lower, upper, level, int(arr.shape[0]))
+
+
+def _nanquantile_columns(arr: np.ndarray, qs: Sequence[float]) -> list[np.ndarray]:
+    """``np.nanquantile(arr, q, axis=0)`` with the default linear method, vectorised (numpy's NaN path loops
+    over columns, which is slow for 60,000-epoch curves). All-NaN columns give NaN."""
+    ordered = np.sort(arr, axis=0)  # NaN sorts last
+    valid = np.sum(~np.isnan(arr), axis=0)
+    cols = np.arange(arr.shape[1])
+    out = []
+    for q in qs:
+        pos = q * np.maximum(valid - 1, 0)
+        lo = np.floor(pos).astype(np.int64)
+        hi = np.minimum(lo + 1, np.maximum(valid - 1, 0))
+        frac = pos - lo
+        a, b = ordered[lo, cols], ordered[hi, cols]
+        with np.errstate(invalid="ignore"):
+            value = a + frac * (b - a)
+        out.append(np.where(valid > 0, value, np.nan))
+    return out
 
 
 @dataclass(frozen=True)
