@@ -26,7 +26,7 @@ Steps of :func:`u_shape_score` (numbers are the defaults, fact sheet §5.1):
 
 Note (derived): with the default interior the valley lies in [0.2 n, 0.8 n], so the width is at least 0.8 and the
 6% width gate never fires; it matters only with a wider ``interior``. The depth gate and the "no peaks" check
-do the real filtering. One score of a 60,000-epoch curve takes about 6 s on one CPU core (about 1,100
+do the real filtering. One score of a 60,000-epoch curve takes about 6-12 s on one CPU core (about 1,100
 pairs of isotonic fits, mostly in the local refinement).
 
 The indices for the paper's Fig. 7 red lines are the left peak i_L = argmax of z left of the valley band, the
