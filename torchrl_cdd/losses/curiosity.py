@@ -323,7 +323,7 @@ class KLCuriosityTransform(Transform):
 
     Keyword Args:
         world_model: optional ``TensorDictModuleBase`` run first; it must write the keys ``curiosity`` reads.
-        **curiosity_kwargs: forwarded to :class:`KLCuriosity` when ``curiosity`` is not an instance.
+        ``**curiosity_kwargs``: forwarded to :class:`KLCuriosity` when ``curiosity`` is not an instance.
 
     Examples:
         >>> import torch

@@ -87,7 +87,7 @@ class CuriositySACLoss(SACLoss):
         log_prob_scale: factor on log π wherever it meets α (actor loss, target, α loss). The default 1 uses
             TorchRL's summed log-prob; ``1 / action_dim`` with ``target_entropy=-1.5`` reproduces exactly the
             reference's log-prob averaged over the action dimensions (fact sheet quirk #2).
-        loss_function, target_entropy, num_qvalue_nets, alpha_init, **sac_kwargs: as in ``SACLoss``.
+        loss_function, target_entropy, num_qvalue_nets, alpha_init, ``**sac_kwargs``: as in ``SACLoss``.
 
     Examples:
         >>> import torch
@@ -235,7 +235,7 @@ class CuriositySACLoss(SACLoss):
         return out
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """α·log π(a|h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I), a ~ π(·|h) reparameterised.
+        """``α·log π(a | h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I)``, with ``a ~ π(· | h)`` reparameterised.
 
         Fact sheet §4.5; the Q networks enter with detached parameters, so only the actor gets a gradient.
         """
