@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-__all__ = ["xavier_init_", "xavier_normal_blocks_", "check_features", "check_finite", "flatten_batch"]
+__all__ = ["xavier_init_", "xavier_normal_blocks_", "check_features", "check_finite", "flatten_batch", "run_gru"]
 
 
 def xavier_init_(module: nn.Module) -> nn.Module:
@@ -119,3 +119,16 @@ def flatten_batch(x: torch.Tensor, feature_dims: int) -> tuple[torch.Tensor, tor
     """Merge every leading (batch) dimension of ``x`` into one; return it and the batch shape to restore."""
     batch = x.shape[: x.dim() - feature_dims]
     return x.reshape(-1, *x.shape[x.dim() - feature_dims :]), batch
+
+
+def run_gru(cell: nn.GRUCell, seq: torch.Tensor) -> torch.Tensor:
+    """Run ``cell`` over ``seq`` ``[N, L, input]`` from a zero state; return every state ``[N, L, hidden]``.
+
+    Equals a one-layer ``nn.GRU(batch_first=True)`` with the same weights, for the voices' 3-token sequences.
+    """
+    h = seq.new_zeros(seq.shape[0], cell.hidden_size)
+    states = []
+    for i in range(seq.shape[1]):
+        h = cell(seq[:, i], h)
+        states.append(h)
+    return torch.stack(states, 1)

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
-from torchrl_cdd.modules._utils import flatten_batch, xavier_init_
+from torchrl_cdd.modules._utils import flatten_batch, run_gru, xavier_init_
 from torchrl_cdd.modules.encoders import DROPOUT
 
 __all__ = ["VisionDecoder", "TouchDecoder", "ProprioceptionDecoder", "VoiceDecoder"]
@@ -103,7 +103,8 @@ class ProprioceptionDecoder(_VectorDecoder):
 class VoiceDecoder(nn.Module):
     """dec_cw / dec_fw: Linear → BatchNorm1d → PReLU → Dropout → (3, 64) → GRU(64) → Linear 18 logits per token.
 
-    Paper Table S7, fact sheet §3.3 (the reference's unused softmax "std" head is left out).
+    Paper Table S7, fact sheet §3.3 (the reference's unused softmax "std" head is left out). The GRU starts from a
+    zero state and is a :class:`~torch.nn.GRUCell` unrolled over the tokens (same parameters as ``nn.GRU``).
 
     Args:
         in_features: decoder input size (h_t + enc(a_t)).
@@ -130,12 +131,12 @@ class VoiceDecoder(nn.Module):
         self.linear = nn.Sequential(
             nn.Linear(in_features, width), nn.BatchNorm1d(width), nn.PReLU(), nn.Dropout(dropout)
         )
-        self.gru = nn.GRU(hidden_size, hidden_size, batch_first=True)
+        self.gru = nn.GRUCell(hidden_size, hidden_size)
         self.logits = nn.Linear(hidden_size, num_tokens)
         xavier_init_(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         flat, batch = flatten_batch(x, 1)
         seq = self.linear(flat).view(-1, self.sequence_length, self.hidden_size)
-        out, _ = self.gru(seq)
+        out = run_gru(self.gru, seq)
         return self.logits(out).reshape(*batch, self.sequence_length, self.num_tokens)

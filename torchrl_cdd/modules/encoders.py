@@ -17,7 +17,7 @@ from torch import nn
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
-from torchrl_cdd.modules._utils import check_features, check_finite, flatten_batch, xavier_init_
+from torchrl_cdd.modules._utils import check_features, check_finite, flatten_batch, run_gru, xavier_init_
 
 __all__ = [
     "VisionEncoder",
@@ -106,7 +106,9 @@ class VoiceEncoder(nn.Module):
     """enc_cw / enc_fw: a small RNN over the voice's token ids (Table S7; fact sheet §3.1).
 
     Embedding(18, 8) → PReLU → Dropout → Linear 8 → 64 → PReLU → GRU(64) over the tokens (final state) → PReLU →
-    Linear 64 → 256. The command and the feedback voice each get their own instance.
+    Linear 64 → 256. The command and the feedback voice each get their own instance. The GRU is a
+    :class:`~torch.nn.GRUCell` unrolled over the 3 tokens (same parameters as a one-layer ``nn.GRU``; it keeps
+    ``torch.compile`` from breaking the graph on ``nn.GRU``).
 
     The reference takes one-hot rows and their argmax; here the env already gives int64 token ids ``[*, 3]``.
 
@@ -140,7 +142,7 @@ class VoiceEncoder(nn.Module):
         self.token_net = nn.Sequential(
             nn.PReLU(), nn.Dropout(dropout), nn.Linear(embedding_dim, hidden_size), nn.PReLU()
         )
-        self.gru = nn.GRU(hidden_size, hidden_size, batch_first=True)
+        self.gru = nn.GRUCell(hidden_size, hidden_size)
         self.head = nn.Sequential(nn.PReLU(), nn.Linear(hidden_size, out_features))
         xavier_init_(self)
 
@@ -157,8 +159,8 @@ class VoiceEncoder(nn.Module):
             )
         flat, batch = flatten_batch(tokens, 1)
         x = self.token_net(self.embedding(flat))
-        _, last = self.gru(x)
-        return self.head(last[0]).reshape(*batch, self.out_features)
+        last = run_gru(self.gru, x)[:, -1]
+        return self.head(last).reshape(*batch, self.out_features)
 
 
 class ActionEncoder(nn.Module):
