@@ -1,0 +1,720 @@
+"""The PyBullet world of the paper: a truck-crane robot, five shapes in six colours, a floor (fact sheet §1).
+
+:class:`Arena` owns one PyBullet client (``p.DIRECT`` unless ``gui=True``), so several arenas live side by side in
+one process or in worker processes. It has no randomness of its own: the environment decides what goes where.
+It imports neither torch nor torchrl.
+
+One agent step (:meth:`Arena.step`, fact sheet §1.4) runs ``n_substeps`` = 20 physics substeps of ``time_step`` =
+0.005 s. The base is kinematic: at each substep its velocity is reset from wheel speeds interpolated linearly from
+the measured ones to the commanded ones. The two arm joints run under velocity control, their targets interpolated
+the same way, clamped to ±8 rad/s and, when a joint is past a software limit, to a restoring speed. That clamp runs
+at *every* substep. The reference overwrote only planned substeps 1 and 2 (its quirk #4).
+
+Sensors (read them after :meth:`reset` or :meth:`step`):
+
+* :meth:`Arena.vision`: float32 (4, 16, 16), R, G, B and depth in [0, 1], from an eye on the centre of the body's
+  front face (fact sheet §1.7, 90° × 90° field of view, far plane 9). There is no geometry in front of the eye, so
+  the reference's possible occlusion by its black ``camera_1`` disc (quirk #16) cannot happen. The arm and hand are
+  in view when lowered, as in the paper's Fig. S (vision). The image is rendered at twice the size with PyBullet's
+  tiny renderer and averaged over 2×2 blocks, as the reference resized 32 → 16.
+
+  Depth (``depth="linear"``, the default) is the metric distance along the view axis divided by the far plane:
+  0 at the eye, 1 at the far plane and beyond (sky). The same distance gives the same value in every image.
+  ``depth="reference"`` gives the reference's instead: the raw non-linear z-buffer, min-max normalised per image
+  (left unchanged when the image is constant).
+* :meth:`Arena.touch`: float32 (16,), body 6, arm 4, hand 6 (fact sheet §1.8). Per sensor, the fraction of the step's
+  substeps in contact with each task object is summed over the objects, then squashed by
+  (tanh(10·(x − 0.5)) + 1)/2 (``touch_squash=True``, the reference's ``tanh_touch``). With ``touch_squash=False``
+  the sum is clipped to 1 (only reachable when both objects touch the same slab).
+  Contacts come from ONE ``getContactPoints(robot, object)`` per object per substep, bucketed by link index.
+* :meth:`Arena.proprioception`: float32 (4,), [yaw, pitch, yaw speed, pitch speed] (fact sheet §1.9): angles
+  normalised by the software limits, (angle - min)/(max - min), speeds as (speed + 8)/16. Not clipped.
+
+:meth:`Arena.step` returns :class:`~torchrl_cdd.envs.measurements.StepMeasurements`, the inputs of the success rules
+(fact sheet §1.10).
+
+Objects: two copies of each shape are preloaded. Idle copies are parked far away, static (mass 0) and invisible
+(alpha 0), so they cost neither physics nor rendering time. :meth:`Arena.reset` teleports the two task objects
+into place, gives them their mass back and colours them (fast resets, fact sheet §1.2).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+import pybullet as p
+
+from torchrl_cdd.envs import urdf
+from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
+from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
+
+__all__ = ["Arena", "DepthMode", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
+
+DepthMode = Literal["linear", "reference"]
+RenderView = Literal["shoulder", "agent", "above"]
+
+NUM_TOUCH_SENSORS = len(urdf.SENSOR_NAMES)
+IMAGE_CHANNELS = 4
+_COPIES_PER_SHAPE = 2
+_PARK_Z = -100.0
+#: A contact point counts for a slab when it lies within this distance of the slab's box (world units).
+_SLAB_TOLERANCE = 0.02
+
+
+def _touch_squash(x: np.ndarray) -> np.ndarray:
+    """The reference's ``tanh_touch`` squash (fact sheet §1.8): (tanh(10·(x − 0.5)) + 1)/2."""
+    return (np.tanh(10.0 * (x - 0.5)) + 1.0) / 2.0
+
+
+class Arena:
+    """The paper's world: one robot, two task objects, a floor, in one PyBullet client (fact sheet §1).
+
+    Args:
+        n_substeps: physics substeps per agent step (reference ``steps_per_step = 20``). Not called ``frame_skip``
+            on purpose (TorchRL would wrap an env carrying that name, torchrl notes §1.1).
+        time_step: physics time step in seconds (0.005, fact sheet §1.1).
+        image_size: side of the agent's square camera image (16, fact sheet §1.7).
+        gui: open a PyBullet GUI window instead of a DIRECT client.
+        solver_iterations: ``numSolverIterations`` (1, fact sheet §1.1).
+        gravity: gravity along z (-9.8).
+        floor_height: z of the floor's top surface (1.0, fact sheet §1.2).
+        object_linear_damping, object_angular_damping: object damping (1 and 100, fact sheet §1.1).
+        max_wheel_speed: wheel speed at action ±1 (10, fact sheet §1.4); top speed is 1 unit per agent step.
+        angular_scaler: yaw rate = (right − left)·``angular_scaler`` (0.4, fact sheet §1.4).
+        max_joint_speed: arm joint speed at action ±1 and the speed clamp (8 rad/s, fact sheet §1.4).
+        joint_force: velocity-motor force of the arm joints (30000, fact sheet §1.4).
+        camera_fov: vertical and horizontal field of view in degrees (90, fact sheet §1.7).
+        camera_near: near plane, measured from the eye on the body's front face. The reference's eye sat 0.9
+            behind that face with near = 0.91, i.e. its near plane also lay just beyond the front face.
+        camera_far: far plane from the eye (9, fact sheet §1.7); it also normalises linear depth.
+        camera_supersample: render at ``image_size·camera_supersample`` and average blocks (2, as the reference
+            rendered 32×32 and resized to 16×16).
+        depth: ``"linear"`` (metric depth / far, default) or ``"reference"`` (per-image min-max of the raw z-buffer).
+        touch_squash: apply the reference's tanh squash to touch (True, fact sheet §1.8).
+    """
+
+    def __init__(
+        self,
+        *,
+        n_substeps: int = 20,
+        time_step: float = 0.005,
+        image_size: int = 16,
+        gui: bool = False,
+        solver_iterations: int = 1,
+        gravity: float = -9.8,
+        floor_height: float = 1.0,
+        object_linear_damping: float = 1.0,
+        object_angular_damping: float = 100.0,
+        max_wheel_speed: float = 10.0,
+        angular_scaler: float = 0.4,
+        max_joint_speed: float = urdf.JOINT_MAX_SPEED,
+        joint_force: float = 30000.0,
+        camera_fov: float = 90.0,
+        camera_near: float = 0.05,
+        camera_far: float = 9.0,
+        camera_supersample: int = 2,
+        depth: DepthMode = "linear",
+        touch_squash: bool = True,
+    ) -> None:
+        if not (isinstance(n_substeps, int) and n_substeps >= 1):
+            raise ValueError(f"n_substeps must be a positive int, got {n_substeps!r}")
+        if not time_step > 0:
+            raise ValueError(f"time_step must be > 0, got {time_step!r}")
+        if not (isinstance(image_size, int) and image_size >= 1):
+            raise ValueError(f"image_size must be a positive int, got {image_size!r}")
+        if not (isinstance(camera_supersample, int) and camera_supersample >= 1):
+            raise ValueError(f"camera_supersample must be a positive int, got {camera_supersample!r}")
+        if depth not in ("linear", "reference"):
+            raise ValueError(f"depth must be 'linear' or 'reference', got {depth!r}")
+        if not 0 < camera_near < camera_far:
+            raise ValueError(f"need 0 < camera_near < camera_far, got {camera_near!r}, {camera_far!r}")
+        if not 0 < camera_fov < 180:
+            raise ValueError(f"camera_fov must be in (0, 180) degrees, got {camera_fov!r}")
+        self.n_substeps = n_substeps
+        self.time_step = float(time_step)
+        self.image_size = image_size
+        self.floor_height = float(floor_height)
+        self.max_wheel_speed = float(max_wheel_speed)
+        self.angular_scaler = float(angular_scaler)
+        self.max_joint_speed = float(max_joint_speed)
+        self.joint_force = float(joint_force)
+        self.camera_fov = float(camera_fov)
+        self.camera_near = float(camera_near)
+        self.camera_far = float(camera_far)
+        self.camera_supersample = camera_supersample
+        self.depth = depth
+        self.touch_squash = bool(touch_squash)
+        self.object_linear_damping = float(object_linear_damping)
+        self.object_angular_damping = float(object_angular_damping)
+        #: Accumulated wall-clock seconds per phase ("physics", "contacts", "camera") when ``profile`` is True.
+        self.profile = False
+        self.timings: dict[str, float] = {"physics": 0.0, "contacts": 0.0, "camera": 0.0}
+
+        self._client = p.connect(p.GUI if gui else p.DIRECT)
+        if self._client < 0:
+            raise RuntimeError("could not connect to PyBullet")
+        cid = self._client
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, float(gravity), physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.time_step,
+            numSolverIterations=int(solver_iterations),
+            numSubSteps=1,
+            deterministicOverlappingPairs=1,
+            physicsClientId=cid,
+        )
+        assets = urdf.ASSET_DIR
+        self._floor = p.loadURDF(
+            str(assets / "floor.urdf"), [0.0, 0.0, self.floor_height], useFixedBase=True, physicsClientId=cid
+        )
+        self._robot_rest_z = self.floor_height + 1.0 + urdf.SLAB_THICKNESS / 2
+        self._robot = p.loadURDF(str(assets / "robot.urdf"), [0.0, 0.0, self._robot_rest_z], physicsClientId=cid)
+        links = {
+            p.getJointInfo(self._robot, j, physicsClientId=cid)[12].decode(): j
+            for j in range(p.getNumJoints(self._robot, physicsClientId=cid))
+        }
+        self._yaw_joint = links["joint_1"]
+        self._pitch_joint = links["joint_2"]
+        self._arm_joints = [self._yaw_joint, self._pitch_joint]
+        self._wheel_joints = [links["left_wheel"], links["right_wheel"]]
+        # touch slabs: boxes (centre, half size + tolerance) in the frame of the link carrying them (-1 = body)
+        slabs = urdf.sensor_slabs()
+        self._slab_link = np.array([-1 if s.link == "body" else links[s.link] for s in slabs], dtype=np.int64)
+        self._slab_centre = np.array([s.centre for s in slabs], dtype=np.float64)
+        self._slab_half = np.array([s.size for s in slabs], dtype=np.float64) / 2 + _SLAB_TOLERANCE
+        self._hand_rear_offset = np.array(self._slab_centre[urdf.SENSOR_NAMES.index(urdf.HAND_REAR_SENSOR)])
+        self._n_body_sensors = len(urdf.BODY_SENSORS)
+        for j in self._arm_joints:
+            p.changeDynamics(self._robot, j, maxJointVelocity=10000.0, physicsClientId=cid)
+        # wheels spin freely for show; the base itself is kinematic
+        p.setJointMotorControlArray(
+            self._robot,
+            self._wheel_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=[0.0, 0.0],
+            forces=[50.0, 50.0],
+            physicsClientId=cid,
+        )
+
+        # preload two copies of every shape, parked: static, invisible and far from everything
+        self._pool: list[list[int]] = []
+        self._inertia: dict[int, tuple[float, tuple[float, float, float], tuple[float, float, float]]] = {}
+        for shape, name in enumerate(urdf.SHAPE_FILES):
+            copies = []
+            for copy in range(_COPIES_PER_SHAPE):
+                body = p.loadURDF(str(assets / name), self._park_position(shape, copy), physicsClientId=cid)
+                info = p.getDynamicsInfo(body, -1, physicsClientId=cid)
+                self._inertia[body] = (info[0], tuple(info[2]), tuple(info[3]))
+                p.changeDynamics(
+                    body,
+                    -1,
+                    linearDamping=self.object_linear_damping,
+                    angularDamping=self.object_angular_damping,
+                    maxJointVelocity=10000.0,
+                    physicsClientId=cid,
+                )
+                self._park(body, shape, copy)
+                copies.append(body)
+            self._pool.append(copies)
+
+        half = math.tan(math.radians(self.camera_fov) / 2) * self.camera_near
+        self._projection = p.computeProjectionMatrix(
+            -half, half, -half, half, self.camera_near, self.camera_far, physicsClientId=cid
+        )
+        self._eye_offset = 1.0 + 0.02  # just ahead of the body's front face (2×2×2 body, fact sheet §1.3)
+
+        self._objects: list[tuple[int, int]] = []
+        self._bodies: list[int] = []
+        self._counts = np.zeros((0, NUM_TOUCH_SENSORS), dtype=np.int64)
+        self._vision: np.ndarray | None = None
+        self._closed = False
+        self.reset([], [])
+
+    # ------------------------------------------------------------------------------------------------ set-up
+    @staticmethod
+    def _park_position(shape: int, copy: int) -> list[float]:
+        return [1000.0 + 10.0 * shape, 1000.0 + 10.0 * copy, _PARK_Z]
+
+    def _park(self, body: int, shape: int, copy: int) -> None:
+        cid = self._client
+        p.changeDynamics(body, -1, mass=0.0, physicsClientId=cid)
+        p.resetBasePositionAndOrientation(body, self._park_position(shape, copy), [0, 0, 0, 1], physicsClientId=cid)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        p.changeVisualShape(body, -1, rgbaColor=[1.0, 1.0, 1.0, 0.0], physicsClientId=cid)
+
+    def _place_object(self, body: int, x: float, y: float) -> None:
+        """Stand ``body`` upright with its base on the floor at (x, y), yawed to face the robot, at rest."""
+        cid = self._client
+        rx, ry, _ = self.robot_pose()
+        yaw = math.atan2(ry - y, rx - x)
+        orn = p.getQuaternionFromEuler([0.0, 0.0, yaw])
+        com = self._inertia[body][2]  # inertial-frame offset from the base-disc centre (upright: along z)
+        z = self.floor_height + urdf.OBJECT_BASE_HALF_HEIGHT + 1e-3
+        p.resetBasePositionAndOrientation(body, [x, y, z + com[2]], orn, physicsClientId=cid)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+
+    def reset(self, objects: Sequence[tuple[int, int]], positions: Sequence[tuple[float, float]]) -> None:
+        """Start an episode (fact sheet §1.3, §1.6).
+
+        Args:
+            objects: ``[(colour, shape), ...]``, at most two per shape (normally two objects in all).
+            positions: ``[(x, y), ...]`` base-centre positions in world units, one per object.
+
+        The robot goes to the origin facing +x at rest with the arm at yaw 0, pitch -π/4 (the midpoints of its
+        limits); the objects stand at their positions, coloured; the touch record is zeroed.
+        """
+        self._check_open()
+        if len(objects) != len(positions):
+            raise ValueError(f"got {len(objects)} objects but {len(positions)} positions")
+        wanted: list[tuple[int, int]] = []
+        for i, obj in enumerate(objects):
+            if len(obj) != 2:
+                raise ValueError(f"objects[{i}] must be (colour, shape), got {obj!r}")
+            colour, shape = int(obj[0]), int(obj[1])
+            if not 0 <= colour < len(COLOURS):
+                raise ValueError(f"objects[{i}]: colour {colour} out of range 0..{len(COLOURS) - 1}")
+            if not 0 <= shape < len(SHAPES):
+                raise ValueError(f"objects[{i}]: shape {shape} out of range 0..{len(SHAPES) - 1}")
+            wanted.append((colour, shape))
+        for i, pos in enumerate(positions):
+            if len(pos) != 2 or not all(math.isfinite(float(v)) for v in pos):
+                raise ValueError(f"positions[{i}] must be two finite numbers (x, y), got {pos!r}")
+        for shape in range(len(SHAPES)):
+            n = sum(1 for _, s in wanted if s == shape)
+            if n > _COPIES_PER_SHAPE:
+                raise ValueError(f"at most {_COPIES_PER_SHAPE} objects of shape {SHAPES[shape]!r}, got {n}")
+
+        cid = self._client
+        for body in self._bodies:  # park the previous episode's objects
+            shape, copy = self._locate(body)
+            self._park(body, shape, copy)
+        self._bodies = []
+        self._objects = []
+        self.set_robot_pose(0.0, 0.0, 0.0, arm_yaw=0.0, arm_pitch=sum(urdf.PITCH_LIMITS) / 2)
+        used = [0] * len(SHAPES)
+        for (colour, shape), (x, y) in zip(wanted, positions, strict=True):
+            body = self._pool[shape][used[shape]]
+            used[shape] += 1
+            mass, inertia, _ = self._inertia[body]
+            p.changeDynamics(body, -1, mass=mass, localInertiaDiagonal=inertia, physicsClientId=cid)
+            self._place_object(body, float(x), float(y))
+            p.changeVisualShape(body, -1, rgbaColor=list(COLOUR_RGBA[colour]), physicsClientId=cid)
+            self._bodies.append(body)
+            self._objects.append((colour, shape))
+        self._counts = np.zeros((len(self._bodies), NUM_TOUCH_SENSORS), dtype=np.int64)
+        self._vision = None
+
+    def _locate(self, body: int) -> tuple[int, int]:
+        for shape, copies in enumerate(self._pool):
+            if body in copies:
+                return shape, copies.index(body)
+        raise KeyError(body)
+
+    # ------------------------------------------------------------------------------------------------ stepping
+    def _base_velocity(self) -> tuple[float, float, float]:
+        """(forward speed, yaw rate, heading) of the base now."""
+        cid = self._client
+        lin, ang = p.getBaseVelocity(self._robot, physicsClientId=cid)
+        yaw = self.robot_pose()[2]
+        return lin[0] * math.cos(yaw) + lin[1] * math.sin(yaw), ang[2], yaw
+
+    def _wheel_speeds(self) -> tuple[float, float]:
+        """Wheel speeds recovered from the base velocity (fact sheet §1.4): v ∓ (ω/angular_scaler)/2."""
+        v, w, _ = self._base_velocity()
+        d = w / self.angular_scaler / 2.0
+        return v - d, v + d
+
+    def step(self, action: np.ndarray) -> StepMeasurements:
+        """Run one agent step of ``n_substeps`` physics substeps (fact sheet §1.4) and measure it (§1.10).
+
+        Args:
+            action: float array (4,) in [-1, 1]: [left wheel, right wheel, yaw speed, pitch speed].
+        """
+        self._check_open()
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (4,):
+            raise ValueError(f"action must have shape (4,), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        if np.any(np.abs(a) > 1.0 + 1e-6):
+            raise ValueError(f"action must lie in [-1, 1], got {a.tolist()}")
+        cid, robot = self._client, self._robot
+        prof = self.profile
+        t0 = time.perf_counter() if prof else 0.0
+        t_contacts = 0.0
+
+        start_pose = self.robot_pose()
+        start_objects = [self._object_xy(b) for b in self._bodies]
+        left0, right0 = self._wheel_speeds()
+        left1, right1 = float(a[0]) * self.max_wheel_speed, float(a[1]) * self.max_wheel_speed
+        joint_states = p.getJointStates(robot, self._arm_joints, physicsClientId=cid)
+        qd0 = [joint_states[0][1], joint_states[1][1]]
+        qd1 = [float(a[2]) * self.max_joint_speed, float(a[3]) * self.max_joint_speed]
+        p.setJointMotorControlArray(
+            robot,
+            self._wheel_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=[left1 / 0.4, right1 / 0.4],  # cosmetic rolling spin (wheel radius 0.4)
+            forces=[50.0, 50.0],
+            physicsClientId=cid,
+        )
+        limits = (urdf.YAW_LIMITS, urdf.PITCH_LIMITS)
+        vmax, force = self.max_joint_speed, [self.joint_force, self.joint_force]
+        n = self.n_substeps
+        contacts: list[tuple] = []  # (object, substep, link, frame index, x, y, z) per contact point
+        frames: list[tuple] = []  # (position, orientation) of the body then the pitch link, per substep with contacts
+        for k in range(1, n + 1):
+            f = k / n
+            left = left0 + (left1 - left0) * f
+            right = right0 + (right1 - right0) * f
+            _, orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
+            yaw = math.atan2(2.0 * (orn[3] * orn[2] + orn[0] * orn[1]), 1.0 - 2.0 * (orn[1] ** 2 + orn[2] ** 2))
+            v = (left + right) / 2.0
+            p.resetBaseVelocity(
+                robot,
+                [v * math.cos(yaw), v * math.sin(yaw), 0.0],
+                [0.0, 0.0, (right - left) * self.angular_scaler],
+                physicsClientId=cid,
+            )
+            if k > 1:
+                joint_states = p.getJointStates(robot, self._arm_joints, physicsClientId=cid)
+            targets = []
+            for j in range(2):
+                angle = joint_states[j][0]
+                target = min(max(qd0[j] + (qd1[j] - qd0[j]) * f, -vmax), vmax)
+                lo, hi = limits[j]
+                if angle > hi:  # past a limit: at least the restoring speed back into range (fact sheet §1.4)
+                    target = min(target, (hi - angle) * vmax)
+                elif angle < lo:
+                    target = max(target, (lo - angle) * vmax)
+                targets.append(target)
+            p.setJointMotorControlArray(
+                robot,
+                self._arm_joints,
+                p.VELOCITY_CONTROL,
+                targetVelocities=targets,
+                forces=force,
+                physicsClientId=cid,
+            )
+            p.stepSimulation(physicsClientId=cid)
+            tc = time.perf_counter() if prof else 0.0
+            frames_read = False
+            for i, body in enumerate(self._bodies):
+                points = p.getContactPoints(robot, body, physicsClientId=cid)
+                if points:
+                    if not frames_read:  # the frames of the two links that carry slabs, after this substep
+                        frames.append(p.getBasePositionAndOrientation(robot, physicsClientId=cid))
+                        frames.append(p.getLinkState(robot, self._pitch_joint, physicsClientId=cid)[4:6])
+                        frames_read = True
+                    frame = len(frames) - 2
+                    for pt in points:
+                        contacts.append((i, k, pt[3], frame, *pt[5]))
+            if prof:
+                t_contacts += time.perf_counter() - tc
+        tc = time.perf_counter() if prof else 0.0
+        counts = self._bucket_contacts(contacts, frames, len(self._bodies))
+        if prof:
+            t_contacts += time.perf_counter() - tc
+        self._counts = counts
+        self._vision = None
+        if prof:
+            self.timings["contacts"] += t_contacts
+            self.timings["physics"] += time.perf_counter() - t0 - t_contacts
+        return self._measure(start_pose, start_objects)
+
+    def _bucket_contacts(self, contacts: list[tuple], frames: list[tuple], n_objects: int) -> np.ndarray:
+        """Substeps in contact per (object, slab) this step: int (n_objects, 16), from the step's contact points.
+
+        Each point's position on the robot goes into the frame of the link it lies on (the body, or the pitch link
+        that carries the arm and hand) at its substep, and counts for every slab whose box (plus
+        ``_SLAB_TOLERANCE``) contains it; a slab counts at most once per substep and object. Points on the joint
+        cubes touch no slab, as in the reference; an edge contact can touch two slabs, as the reference's
+        overlapping slabs could.
+        """
+        counts = np.zeros((n_objects, NUM_TOUCH_SENSORS), dtype=np.int64)
+        if not contacts:
+            return counts
+        c = np.asarray(contacts, dtype=np.float64)
+        obj, sub, link, frame = (c[:, j].astype(np.int64) for j in range(4))
+        frame = frame + (link != -1)  # frames hold (body, pitch link) pairs
+        origin = np.array([f[0] for f in frames], dtype=np.float64)
+        rot = np.array([p.getMatrixFromQuaternion(f[1]) for f in frames], dtype=np.float64).reshape(-1, 3, 3)
+        local = np.einsum("nij,ni->nj", rot[frame], c[:, 4:7] - origin[frame])  # R^T (x - origin)
+        inside = np.all(np.abs(local[:, None, :] - self._slab_centre[None]) <= self._slab_half[None], axis=-1)
+        inside &= link[:, None] == self._slab_link[None]
+        hit_point, hit_slab = np.nonzero(inside)
+        if hit_point.size:
+            key = np.unique((obj[hit_point] * (self.n_substeps + 1) + sub[hit_point]) * NUM_TOUCH_SENSORS + hit_slab)
+            np.add.at(counts, (key // NUM_TOUCH_SENSORS // (self.n_substeps + 1), key % NUM_TOUCH_SENSORS), 1)
+        return counts
+
+    def _measure(
+        self, start_pose: tuple[float, float, float], start_objects: list[tuple[float, float]]
+    ) -> StepMeasurements:
+        """The rules' inputs for the step just run (fact sheet §1.10)."""
+        cid = self._client
+        x, y, yaw = self.robot_pose()
+        c0, s0 = math.cos(start_pose[2]), math.sin(start_pose[2])
+        touched = self._counts > 0
+        objects = []
+        for i, body in enumerate(self._bodies):
+            ox, oy = self._object_xy(body)
+            dx, dy = ox - x, oy - y
+            angle = math.atan2(dy, dx) - yaw
+            angle = math.atan2(math.sin(angle), math.cos(angle))
+            mx, my = ox - start_objects[i][0], oy - start_objects[i][1]
+            colour, shape = self._objects[i]
+            objects.append(
+                ObjectMeasurement(
+                    colour=colour,
+                    shape=shape,
+                    angle=angle,
+                    distance=math.hypot(dx, dy),
+                    touching=bool(touched[i].any()),
+                    touching_body=bool(touched[i, : self._n_body_sensors].any()),
+                    movement_forward=mx * c0 + my * s0,
+                    movement_left=-mx * s0 + my * c0,
+                )
+            )
+        left, right = self._wheel_speeds()
+        yaw_speed = p.getJointState(self._robot, self._yaw_joint, physicsClientId=cid)[1]
+        robot = RobotMeasurement(
+            hand_height=self.hand_height(), left_wheel_speed=left, right_wheel_speed=right, yaw_speed=yaw_speed
+        )
+        return StepMeasurements(robot=robot, objects=tuple(objects))
+
+    # ------------------------------------------------------------------------------------------------ sensors
+    def _camera_matrices(self) -> tuple[list[float], list[float], np.ndarray]:
+        """View matrix of the agent's eye (centre of the body's front face), its eye position and forward axis."""
+        pos, orn = p.getBasePositionAndOrientation(self._robot, physicsClientId=self._client)
+        rot = np.asarray(p.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
+        forward, up = rot[:, 0], rot[:, 2]
+        eye = np.asarray(pos) + self._eye_offset * forward
+        view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=self._client)
+        return view, eye.tolist(), forward
+
+    def _render(
+        self, width: int, height: int, view: Sequence[float], projection: Sequence[float], figure: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Tiny-renderer RGBA (uint8) and z-buffer; ``figure`` uses stronger directional light and shadows."""
+        _, _, rgba, depth, _ = p.getCameraImage(
+            width,
+            height,
+            viewMatrix=view,
+            projectionMatrix=projection,
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=[-0.5, -0.8, 1.0] if figure else [-0.4, -0.3, 1.0],
+            lightAmbientCoeff=0.45 if figure else 0.6,
+            lightDiffuseCoeff=0.6 if figure else 0.45,
+            lightSpecularCoeff=0.0,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self._client,
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
+        depth = np.asarray(depth, dtype=np.float32).reshape(height, width)
+        return rgba, depth
+
+    def vision(self) -> np.ndarray:
+        """The agent's camera: float32 (4, image_size, image_size) in [0, 1], channels R, G, B, depth (§1.7)."""
+        self._check_open()
+        if self._vision is not None:
+            return self._vision.copy()
+        t0 = time.perf_counter() if self.profile else 0.0
+        view, _, _ = self._camera_matrices()
+        k, n = self.camera_supersample, self.image_size
+        rgba, zbuf = self._render(n * k, n * k, view, self._projection)
+        rgb = rgba[..., :3].astype(np.float32) / 255.0
+        zbuf = np.nan_to_num(zbuf, nan=1.0)
+        if self.depth == "linear":
+            near, far = self.camera_near, self.camera_far
+            depth = (far * near / (far - (far - near) * zbuf)) / far
+        else:  # reference: raw z-buffer, per-image min-max (fact sheet §1.7)
+            lo, hi = float(zbuf.min()), float(zbuf.max())
+            depth = (zbuf - lo) / (hi - lo) if hi > lo else zbuf
+        image = np.concatenate([rgb, depth[..., None].astype(np.float32)], axis=-1)  # (nk, nk, 4)
+        if k > 1:
+            image = image.reshape(n, k, n, k, IMAGE_CHANNELS).mean(axis=(1, 3))
+        out = np.ascontiguousarray(np.clip(image, 0.0, 1.0).transpose(2, 0, 1), dtype=np.float32)
+        self._vision = out
+        if self.profile:
+            self.timings["camera"] += time.perf_counter() - t0
+        return out.copy()
+
+    def touch(self) -> np.ndarray:
+        """float32 (16,) in [0, 1]: per-sensor contact fraction of the last step, summed over objects (§1.8)."""
+        self._check_open()
+        raw = self._counts.sum(axis=0) / float(self.n_substeps)
+        out = _touch_squash(raw) if self.touch_squash else np.minimum(raw, 1.0)
+        return out.astype(np.float32)
+
+    def touch_fractions(self) -> np.ndarray:
+        """float (n_objects, 16): the last step's fraction of substeps each sensor touched each object (unsquashed)."""
+        return self._counts / float(self.n_substeps)
+
+    def proprioception(self) -> np.ndarray:
+        """float32 (4,): [yaw, pitch, yaw speed, pitch speed], normalised as in fact sheet §1.9 (not clipped)."""
+        self._check_open()
+        states = p.getJointStates(self._robot, self._arm_joints, physicsClientId=self._client)
+        (ylo, yhi), (plo, phi) = urdf.YAW_LIMITS, urdf.PITCH_LIMITS
+        vmax = self.max_joint_speed
+        return np.array(
+            [
+                (states[0][0] - ylo) / (yhi - ylo),
+                (states[1][0] - plo) / (phi - plo),
+                (states[0][1] + vmax) / (2 * vmax),
+                (states[1][1] + vmax) / (2 * vmax),
+            ],
+            dtype=np.float32,
+        )
+
+    # ------------------------------------------------------------------------------------------------ rendering
+    def render(self, view: RenderView = "shoulder", size: int = 256) -> np.ndarray:
+        """An RGB picture, uint8 (size, size, 3), for videos and figures.
+
+        Views: ``"shoulder"`` (behind and above the robot's right shoulder, looking ahead), ``"agent"`` (the
+        agent's own 16×16 colour image, upscaled with nearest neighbours), ``"above"`` (top-down on the robot).
+        """
+        self._check_open()
+        if not (isinstance(size, int) and size >= 1):
+            raise ValueError(f"size must be a positive int, got {size!r}")
+        if view == "agent":
+            rgb = self.vision()[:3].transpose(1, 2, 0)
+            rows = (np.arange(size) * self.image_size) // size
+            return (rgb[rows][:, rows] * 255.0 + 0.5).astype(np.uint8)
+        cid = self._client
+        x, y, yaw = self.robot_pose()
+        c, s = math.cos(yaw), math.sin(yaw)
+        z = self._robot_rest_z
+        if view == "shoulder":
+            eye = [x - 7.0 * c + 9.0 * s, y - 7.0 * s - 9.0 * c, z + 6.0]
+            target = [x + 3.5 * c, y + 3.5 * s, z]
+            up = [0.0, 0.0, 1.0]
+            fov = 55.0
+        elif view == "above":
+            eye = [x, y, z + 28.0]
+            target = [x, y, z]
+            up = [c, s, 0.0]
+            fov = 50.0
+        else:
+            raise ValueError(f"unknown view {view!r}; views are 'shoulder', 'agent', 'above'")
+        view_m = p.computeViewMatrix(eye, target, up, physicsClientId=cid)
+        proj = p.computeProjectionMatrixFOV(fov, 1.0, 0.1, 100.0, physicsClientId=cid)
+        rgba, _ = self._render(size, size, view_m, proj, figure=True)
+        return np.ascontiguousarray(rgba[..., :3])
+
+    # ------------------------------------------------------------------------------------------------ state
+    @property
+    def client(self) -> int:
+        """The PyBullet physics client id."""
+        return self._client
+
+    @property
+    def robot_id(self) -> int:
+        return self._robot
+
+    @property
+    def object_ids(self) -> tuple[int, ...]:
+        """PyBullet body ids of the task objects, in the order given to :meth:`reset`."""
+        return tuple(self._bodies)
+
+    @property
+    def objects(self) -> tuple[tuple[int, int], ...]:
+        """The task objects' (colour, shape), in the order given to :meth:`reset`."""
+        return tuple(self._objects)
+
+    def robot_pose(self) -> tuple[float, float, float]:
+        """(x, y, yaw) of the robot's body centre; yaw of the body x axis from world +x (radians)."""
+        pos, orn = p.getBasePositionAndOrientation(self._robot, physicsClientId=self._client)
+        yaw = math.atan2(2.0 * (orn[3] * orn[2] + orn[0] * orn[1]), 1.0 - 2.0 * (orn[1] ** 2 + orn[2] ** 2))
+        return pos[0], pos[1], yaw
+
+    def _object_xy(self, body: int) -> tuple[float, float]:
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self._client)
+        com = self._inertia[body][2]
+        if com == (0.0, 0.0, 0.0):
+            return pos[0], pos[1]
+        rot = p.getMatrixFromQuaternion(orn)  # base-disc centre = COM - R·offset
+        return (
+            pos[0] - (rot[0] * com[0] + rot[1] * com[1] + rot[2] * com[2]),
+            pos[1] - (rot[3] * com[0] + rot[4] * com[1] + rot[5] * com[2]),
+        )
+
+    def object_poses(self) -> list[tuple[float, float, float]]:
+        """(x, y, yaw) of every task object's base centre, in the order given to :meth:`reset`."""
+        out = []
+        for body in self._bodies:
+            _, orn = p.getBasePositionAndOrientation(body, physicsClientId=self._client)
+            yaw = p.getEulerFromQuaternion(orn)[2]
+            out.append((*self._object_xy(body), yaw))
+        return out
+
+    def arm_angles(self) -> tuple[float, float]:
+        """(yaw, pitch) of the arm joints in radians (pitch 0 = horizontal, -π/2 = straight up)."""
+        states = p.getJointStates(self._robot, self._arm_joints, physicsClientId=self._client)
+        return states[0][0], states[1][0]
+
+    def arm_speeds(self) -> tuple[float, float]:
+        """(yaw, pitch) joint speeds in rad/s."""
+        states = p.getJointStates(self._robot, self._arm_joints, physicsClientId=self._client)
+        return states[0][1], states[1][1]
+
+    def hand_height(self) -> float:
+        """World z of the hand's rear touch slab centre (the rules' hand height, fact sheet §1.10)."""
+        state = p.getLinkState(self._robot, self._pitch_joint, computeForwardKinematics=1, physicsClientId=self._client)
+        rot = p.getMatrixFromQuaternion(state[5])
+        off = self._hand_rear_offset
+        return state[4][2] + rot[6] * off[0] + rot[7] * off[1] + rot[8] * off[2]
+
+    def set_robot_pose(
+        self, x: float, y: float, yaw: float, arm_yaw: float | None = None, arm_pitch: float | None = None
+    ) -> None:
+        """Teleport the robot, at rest, to (x, y) facing ``yaw``; optionally set the arm angles (at rest)."""
+        self._check_open()
+        values = [x, y, yaw] + [v for v in (arm_yaw, arm_pitch) if v is not None]
+        if not all(math.isfinite(float(v)) for v in values):
+            raise ValueError(f"pose values must be finite, got {values}")
+        cid = self._client
+        orn = p.getQuaternionFromEuler([0.0, 0.0, float(yaw)])
+        p.resetBasePositionAndOrientation(
+            self._robot, [float(x), float(y), self._robot_rest_z], orn, physicsClientId=cid
+        )
+        p.resetBaseVelocity(self._robot, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        if arm_yaw is not None:
+            p.resetJointState(self._robot, self._yaw_joint, float(arm_yaw), 0.0, physicsClientId=cid)
+        if arm_pitch is not None:
+            p.resetJointState(self._robot, self._pitch_joint, float(arm_pitch), 0.0, physicsClientId=cid)
+        for j in self._wheel_joints:
+            p.resetJointState(self._robot, j, 0.0, 0.0, physicsClientId=cid)
+        self._vision = None
+
+    def set_object_position(self, index: int, x: float, y: float) -> None:
+        """Teleport task object ``index`` upright and at rest to base-centre (x, y)."""
+        self._check_open()
+        if not 0 <= index < len(self._bodies):
+            raise IndexError(f"object index {index} out of range (there are {len(self._bodies)} objects)")
+        if not (math.isfinite(float(x)) and math.isfinite(float(y))):
+            raise ValueError(f"position must be finite, got ({x!r}, {y!r})")
+        self._place_object(self._bodies[index], float(x), float(y))
+        self._vision = None
+
+    # ------------------------------------------------------------------------------------------------ teardown
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("this Arena is closed")
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            with contextlib.suppress(p.error):
+                p.disconnect(physicsClientId=self._client)
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
