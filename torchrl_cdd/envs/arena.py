@@ -12,16 +12,23 @@ at *every* substep. The reference overwrote only planned substeps 1 and 2 (its q
 
 Sensors (read them after :meth:`reset` or :meth:`step`):
 
-* :meth:`Arena.vision`: float32 (4, 16, 16), R, G, B and depth in [0, 1], from an eye on the centre of the body's
-  front face (fact sheet §1.7, 90° × 90° field of view, far plane 9). There is no geometry in front of the eye, so
-  the reference's possible occlusion by its black ``camera_1`` disc (quirk #16) cannot happen. The arm and hand are
-  in view when lowered, as in the paper's Fig. S (vision). The image is rendered at twice the size with PyBullet's
-  tiny renderer and averaged over 2×2 blocks, as the reference resized 32 → 16.
+* :meth:`Arena.vision`: float32 (4, 16, 16), R, G, B and depth in [0, 1] (fact sheet §1.7): the eye sits 0.1 ahead
+  of the body centre, inside the body, looking along the heading with a 90° × 90° field of view; near plane 0.92
+  (1.02 ahead of the centre), far plane 9. Every part of the robot's own front lies behind the near plane, and the
+  camera lens is drawn *on* the front face, so nothing opaque sits in front of the eye: the reference's possible
+  occlusion by its black ``camera_1`` disc, whose front cap stood 0.95 ahead of the eye (quirk #16), cannot
+  happen. The arm and hand come into view when lowered, as in the paper's vision figure. The image is rendered at
+  twice the size with PyBullet's tiny renderer and averaged over 2×2 blocks, as the reference resized 32 → 16.
 
   Depth (``depth="linear"``, the default) is the metric distance along the view axis divided by the far plane:
-  0 at the eye, 1 at the far plane and beyond (sky). The same distance gives the same value in every image.
-  ``depth="reference"`` gives the reference's instead: the raw non-linear z-buffer, min-max normalised per image
-  (left unchanged when the image is constant).
+  0.1 at the near plane, 1 at the far plane and beyond (sky). The same distance gives the same value in every
+  image. ``depth="reference"`` gives the reference's instead: the raw non-linear z-buffer, min-max normalised per
+  image (left unchanged when the image is constant).
+
+  The tiny renderer can stall on a face that lies almost exactly in the plane of the eye (parallel to the image
+  and within ~1e-4 of it). The robot is built so that none of its faces comes near that plane, whatever the arm
+  does; an object's flat facet could only get there while it stands beside the body, aligned to ~1e-4 in both
+  angle and distance, which is the same (negligible) risk the reference ran.
 * :meth:`Arena.touch`: float32 (16,), body 6, arm 4, hand 6 (fact sheet §1.8). Per sensor, the fraction of the step's
   substeps in contact with each task object is summed over the objects, then squashed by
   (tanh(10·(x − 0.5)) + 1)/2 (``touch_squash=True``, the reference's ``tanh_touch``). With ``touch_squash=False``
@@ -89,8 +96,10 @@ class Arena:
         max_joint_speed: arm joint speed at action ±1 and the speed clamp (8 rad/s, fact sheet §1.4).
         joint_force: velocity-motor force of the arm joints (30000, fact sheet §1.4).
         camera_fov: vertical and horizontal field of view in degrees (90, fact sheet §1.7).
-        camera_near: near plane, measured from the eye on the body's front face. The reference's eye sat 0.9
-            behind that face with near = 0.91, i.e. its near plane also lay just beyond the front face.
+        camera_eye_offset: the eye's distance ahead of the body centre along the heading (0.1, fact sheet §1.7).
+        camera_near: near plane from the eye (0.92: the reference's 0.91 plus 0.01, so that the near plane,
+            1.02 ahead of the body centre, lies beyond every part of the robot's own front, cosmetic edge
+            outlines included, yet before the front touch slab's face at 1.03 where a touching object starts).
         camera_far: far plane from the eye (9, fact sheet §1.7); it also normalises linear depth.
         camera_supersample: render at ``image_size·camera_supersample`` and average blocks (2, as the reference
             rendered 32×32 and resized to 16×16).
@@ -115,7 +124,8 @@ class Arena:
         max_joint_speed: float = urdf.JOINT_MAX_SPEED,
         joint_force: float = 30000.0,
         camera_fov: float = 90.0,
-        camera_near: float = 0.05,
+        camera_eye_offset: float = 0.1,
+        camera_near: float = 0.92,
         camera_far: float = 9.0,
         camera_supersample: int = 2,
         depth: DepthMode = "linear",
@@ -226,7 +236,7 @@ class Arena:
         self._projection = p.computeProjectionMatrix(
             -half, half, -half, half, self.camera_near, self.camera_far, physicsClientId=cid
         )
-        self._eye_offset = 1.0 + 0.02  # just ahead of the body's front face (2×2×2 body, fact sheet §1.3)
+        self._eye_offset = float(camera_eye_offset)
 
         self._objects: list[tuple[int, int]] = []
         self._bodies: list[int] = []

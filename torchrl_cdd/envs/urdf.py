@@ -281,7 +281,7 @@ def _box_slabs(
     return out
 
 
-def _outline(box: _Solid, width: float = 0.04) -> list[_Solid]:
+def _outline(box: _Solid, width: float = 0.03) -> list[_Solid]:
     """Thin visual bars along the 12 edges of ``box`` (the reference's white outlines, cosmetic)."""
     (cx, cy, cz), (sx, sy, sz) = box.xyz, box.size
     bars = []

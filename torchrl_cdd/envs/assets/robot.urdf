@@ -36,62 +36,62 @@
     </visual>
     <visual>
       <origin xyz="0 -1 -1" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="0 -1 1" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="0 1 -1" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="0 1 1" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1 0 -1" rpy="0 0 0"/>
-      <geometry><box size="0.04 2.04 0.04"/></geometry>
+      <geometry><box size="0.03 2.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1 0 1" rpy="0 0 0"/>
-      <geometry><box size="0.04 2.04 0.04"/></geometry>
+      <geometry><box size="0.03 2.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1 0 -1" rpy="0 0 0"/>
-      <geometry><box size="0.04 2.04 0.04"/></geometry>
+      <geometry><box size="0.03 2.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1 0 1" rpy="0 0 0"/>
-      <geometry><box size="0.04 2.04 0.04"/></geometry>
+      <geometry><box size="0.03 2.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1 -1 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.04"/></geometry>
+      <geometry><box size="0.03 0.03 2.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1 1 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.04"/></geometry>
+      <geometry><box size="0.03 0.03 2.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1 -1 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.04"/></geometry>
+      <geometry><box size="0.03 0.03 2.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1 1 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.04"/></geometry>
+      <geometry><box size="0.03 0.03 2.03"/></geometry>
       <material name="white"/>
     </visual>
     <collision>
@@ -206,122 +206,122 @@
     </visual>
     <visual>
       <origin xyz="1.95 -0.4 -0.4" rpy="0 0 0"/>
-      <geometry><box size="7.04 0.04 0.04"/></geometry>
+      <geometry><box size="7.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1.95 -0.4 0.4" rpy="0 0 0"/>
-      <geometry><box size="7.04 0.04 0.04"/></geometry>
+      <geometry><box size="7.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1.95 0.4 -0.4" rpy="0 0 0"/>
-      <geometry><box size="7.04 0.04 0.04"/></geometry>
+      <geometry><box size="7.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="1.95 0.4 0.4" rpy="0 0 0"/>
-      <geometry><box size="7.04 0.04 0.04"/></geometry>
+      <geometry><box size="7.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1.55 0 -0.4" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.84 0.04"/></geometry>
+      <geometry><box size="0.03 0.83 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1.55 0 0.4" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.84 0.04"/></geometry>
+      <geometry><box size="0.03 0.83 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.45 0 -0.4" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.84 0.04"/></geometry>
+      <geometry><box size="0.03 0.83 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.45 0 0.4" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.84 0.04"/></geometry>
+      <geometry><box size="0.03 0.83 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1.55 -0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.84"/></geometry>
+      <geometry><box size="0.03 0.03 0.83"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="-1.55 0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.84"/></geometry>
+      <geometry><box size="0.03 0.03 0.83"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.45 -0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.84"/></geometry>
+      <geometry><box size="0.03 0.03 0.83"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.45 0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 0.84"/></geometry>
+      <geometry><box size="0.03 0.03 0.83"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="4.7 -0.6 -2.3" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="4.7 -0.6 0.2" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="4.7 0.6 -2.3" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="4.7 0.6 0.2" rpy="0 0 0"/>
-      <geometry><box size="2.04 0.04 0.04"/></geometry>
+      <geometry><box size="2.03 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="3.7 0 -2.3" rpy="0 0 0"/>
-      <geometry><box size="0.04 1.24 0.04"/></geometry>
+      <geometry><box size="0.03 1.23 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="3.7 0 0.2" rpy="0 0 0"/>
-      <geometry><box size="0.04 1.24 0.04"/></geometry>
+      <geometry><box size="0.03 1.23 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.7 0 -2.3" rpy="0 0 0"/>
-      <geometry><box size="0.04 1.24 0.04"/></geometry>
+      <geometry><box size="0.03 1.23 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.7 0 0.2" rpy="0 0 0"/>
-      <geometry><box size="0.04 1.24 0.04"/></geometry>
+      <geometry><box size="0.03 1.23 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="3.7 -0.6 -1.05" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.54"/></geometry>
+      <geometry><box size="0.03 0.03 2.53"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="3.7 0.6 -1.05" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.54"/></geometry>
+      <geometry><box size="0.03 0.03 2.53"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.7 -0.6 -1.05" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.54"/></geometry>
+      <geometry><box size="0.03 0.03 2.53"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
       <origin xyz="5.7 0.6 -1.05" rpy="0 0 0"/>
-      <geometry><box size="0.04 0.04 2.54"/></geometry>
+      <geometry><box size="0.03 0.03 2.53"/></geometry>
       <material name="white"/>
     </visual>
     <collision>
