@@ -503,3 +503,30 @@ def test_world_model_on_cuda():
     td = wm(episode_batch(lengths=[5, 3, 1]).cuda())
     assert td[keys.HIDDEN].is_cuda
     free_energy_like(td).backward()
+
+
+def test_sparse_dropout_matches_dropout_statistics():
+    """SparseDropout drops i.i.d. with probability p and rescales survivors, like nn.Dropout (fact sheet §3)."""
+    from torchrl_cdd.modules._utils import SparseDropout
+
+    torch.manual_seed(0)
+    p = 0.001
+    drop = SparseDropout(p).train()
+    x = torch.ones(200, 50_000, requires_grad=True)
+    y = drop(x)
+    dropped = y == 0
+    n = x.numel()
+    # the count is Binomial(n, p): within 5 standard deviations
+    assert abs(dropped.sum().item() - n * p) < 5 * math.sqrt(n * p * (1 - p))
+    # spread evenly (no clustering at the start): each half holds about half of the drops
+    first = dropped[:100].sum().item() / max(dropped.sum().item(), 1)
+    assert 0.45 < first < 0.55
+    torch.testing.assert_close(y[~dropped], torch.full_like(y[~dropped], 1 / (1 - p)))
+    y.sum().backward()
+    assert torch.equal(x.grad == 0, dropped)
+    # channels-last input keeps its layout and the gradient mask matches the output mask
+    z = torch.randn(64, 64, 8, 8).contiguous(memory_format=torch.channels_last).requires_grad_()
+    out = drop(z)
+    out.backward(torch.ones_like(out))
+    assert torch.equal(out == 0, z.grad == 0)
+    assert drop.eval()(x) is x

@@ -14,9 +14,21 @@ import math
 from collections.abc import Sequence
 
 import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
 from torch import nn
 
-__all__ = ["xavier_init_", "xavier_normal_blocks_", "check_features", "check_finite", "flatten_batch", "run_gru"]
+__all__ = [
+    "xavier_init_",
+    "xavier_normal_blocks_",
+    "check_features",
+    "check_finite",
+    "flatten_batch",
+    "run_gru",
+    "SparseDropout",
+    "DirectTensorDictModule",
+]
 
 
 def xavier_init_(module: nn.Module) -> nn.Module:
@@ -132,3 +144,89 @@ def run_gru(cell: nn.GRUCell, seq: torch.Tensor) -> torch.Tensor:
         h = cell(seq[:, i], h)
         states.append(h)
     return torch.stack(states, 1)
+
+
+class _MaskedScale(torch.autograd.Function):
+    """y = x · scale with the elements at ``index`` set to zero (and the same for the gradient)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, index: tuple[torch.Tensor, ...], scale: float) -> torch.Tensor:
+        ctx.index = index
+        ctx.scale = scale
+        out = x * scale
+        out.index_put_(index, out.new_zeros(()))
+        return out
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None, None]:
+        grad_in = grad * ctx.scale
+        grad_in.index_put_(ctx.index, grad_in.new_zeros(()))
+        return grad_in, None, None
+
+
+class SparseDropout(nn.Dropout):
+    """:class:`torch.nn.Dropout` for tiny ``p`` (the reference's 0.001): same distribution, far fewer random draws.
+
+    Each element is dropped independently with probability ``p`` and the survivors are scaled by 1 / (1 − p),
+    exactly as ``nn.Dropout``. Instead of one Bernoulli draw per element, the gaps between dropped elements are
+    drawn from a geometric distribution (an i.i.d. Bernoulli sequence has i.i.d. geometric gaps), so a
+    4-million-element activation needs about 4,000 draws. Above ``p = 0.01`` it falls back to ``nn.Dropout``.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        if self.p > 0.01 or self.inplace or torch.compiler.is_compiling():
+            return super().forward(x)
+        n = x.numel()
+        if n == 0:
+            return x
+        positions = _bernoulli_positions(n, self.p, x.device)
+        index = torch.unravel_index(positions, x.shape)
+        return _MaskedScale.apply(x, index, 1.0 / (1.0 - self.p))
+
+
+def _bernoulli_positions(n: int, p: float, device: torch.device) -> torch.Tensor:
+    """Indices of the successes of n i.i.d. Bernoulli(p) trials, via geometric gaps (global torch generator)."""
+    expected = n * p
+    draws = int(expected + 8.0 * math.sqrt(expected + 1.0) + 16)
+    gaps = torch.empty(draws, dtype=torch.float64, device=device).geometric_(p)
+    ends = gaps.cumsum(0)
+    while ends[-1] < n:  # rare: not enough gaps to cover n trials
+        more = torch.empty(draws, dtype=torch.float64, device=device).geometric_(p).cumsum(0) + ends[-1]
+        ends = torch.cat([ends, more])
+    positions = (ends[ends <= n] - 1).long()
+    return positions
+
+
+class DirectTensorDictModule(TensorDictModuleBase):
+    """A minimal :class:`~tensordict.nn.TensorDictModule`: read ``in_keys``, call ``module``, ``set`` ``out_keys``.
+
+    Why not ``TensorDictModule``: in tensordict 0.14.3, ``TensorDictModule`` passes every output through
+    ``TensorDict.from_any``, which calls ``importlib.util.find_spec("pandas")`` for each plain tensor; without pandas
+    installed that is a file-system search of ~65 µs per output, about a third of the acting step here. This module
+    writes the tensors directly. It supports what the agent needs (tensor inputs and outputs, nested keys) and
+    nothing else (no ``dispatch`` keyword calls, no ``selected_out_keys``).
+
+    Args:
+        module: the network; called as ``module(*[td[k] for k in in_keys])``; returns a tensor or a tuple.
+        in_keys: keys read.
+        out_keys: keys written, one per returned tensor.
+    """
+
+    def __init__(self, module: nn.Module, in_keys: Sequence[NestedKey], out_keys: Sequence[NestedKey]) -> None:
+        super().__init__()
+        self.module = module
+        self.in_keys = list(in_keys)
+        self.out_keys = list(out_keys)
+
+    def forward(self, tensordict: TensorDictBase, tensordict_out: TensorDictBase | None = None) -> TensorDictBase:
+        out = self.module(*(tensordict.get(key) for key in self.in_keys))
+        if isinstance(out, torch.Tensor):
+            out = (out,)
+        if len(out) != len(self.out_keys):
+            raise RuntimeError(f"{type(self.module).__name__} returned {len(out)} tensors for out_keys {self.out_keys}")
+        target = tensordict if tensordict_out is None else tensordict_out
+        for key, value in zip(self.out_keys, out, strict=True):
+            target.set(key, value)
+        return target

@@ -21,7 +21,6 @@ copies (``num_qvalue_nets=2``) and their targets.
 from __future__ import annotations
 
 import torch
-from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import Bounded
@@ -29,7 +28,7 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
-from torchrl_cdd.modules._utils import check_features, xavier_init_
+from torchrl_cdd.modules._utils import DirectTensorDictModule, check_features, xavier_init_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN
 
@@ -89,7 +88,7 @@ def make_actor(
 
     It writes ``loc``, ``scale``, ``action`` and ``action_log_prob`` (summed over the action dimensions).
     """
-    net = TensorDictModule(
+    net = DirectTensorDictModule(
         ActorNetwork(
             hidden_size=hidden_size, action_size=action_size, width=width, scale_min=scale_min, scale_max=scale_max
         ),

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
-from torchrl_cdd.modules._utils import flatten_batch, run_gru, xavier_init_
+from torchrl_cdd.modules._utils import SparseDropout, flatten_batch, run_gru, xavier_init_
 from torchrl_cdd.modules.encoders import DROPOUT
 
 __all__ = ["VisionDecoder", "TouchDecoder", "ProprioceptionDecoder", "VoiceDecoder"]
@@ -33,6 +33,10 @@ class VisionDecoder(nn.Module):
 
     Paper Table S2, fact sheet §3.3. With the defaults the conv maps 64 → 16 channels on the 8 × 8 grid and the
     pixel shuffle rearranges them into the (4, 16, 16) RGB-D image.
+
+    The Linear's outputs are read as an (8, 8, 64) grid, channels last, and viewed as (64, 8, 8) without a copy: the
+    BatchNorm and the convolution then run on channels-last memory, which is faster on CPU. This only relabels the
+    Linear's output units (same function class, same i.i.d. initialisation) relative to a (64, 8, 8) reshape.
 
     Args:
         in_features: decoder input size (h_t + enc(a_t)).
@@ -60,7 +64,7 @@ class VisionDecoder(nn.Module):
         self.image_shape = (c, h, w)
         self.grid = (channels, h // upscale, w // upscale)
         self.linear = nn.Linear(in_features, channels * self.grid[1] * self.grid[2])
-        self.features = nn.Sequential(nn.BatchNorm2d(channels), nn.PReLU(), nn.Dropout(dropout))
+        self.features = nn.Sequential(nn.BatchNorm2d(channels), nn.PReLU(), SparseDropout(dropout))
         self.conv = nn.Conv2d(
             channels, c * upscale * upscale, kernel_size, padding=kernel_size // 2, padding_mode="reflect"
         )
@@ -69,7 +73,8 @@ class VisionDecoder(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         flat, batch = flatten_batch(x, 1)
-        grid = self.features(self.linear(flat).view(-1, *self.grid))
+        c, h, w = self.grid
+        grid = self.features(self.linear(flat).view(-1, h, w, c).permute(0, 3, 1, 2))
         image = self.shuffle(self.conv(grid))
         return _unit_interval(image).reshape(*batch, *self.image_shape)
 
@@ -129,7 +134,7 @@ class VoiceDecoder(nn.Module):
         self.num_tokens = num_tokens
         width = sequence_length * hidden_size
         self.linear = nn.Sequential(
-            nn.Linear(in_features, width), nn.BatchNorm1d(width), nn.PReLU(), nn.Dropout(dropout)
+            nn.Linear(in_features, width), nn.BatchNorm1d(width), nn.PReLU(), SparseDropout(dropout)
         )
         self.gru = nn.GRUCell(hidden_size, hidden_size)
         self.logits = nn.Linear(hidden_size, num_tokens)

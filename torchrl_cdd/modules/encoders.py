@@ -5,7 +5,9 @@ sees one flat batch) and returns ``[*batch, out_features]``. Inputs are validate
 dtype, a NaN or an out-of-range token gives a one-line error naming the modality.
 
 Default sizes are the reference's (fact sheet §3): vision 1024 → 128, touch 16 → 20, proprioception 4 → 4,
-voices 3 tokens → 256, action 4 → 8. Dropout is 0.001 where the reference has it.
+voices 3 tokens → 256, action 4 → 8. Dropout is 0.001 where the reference has it (as
+:class:`~torchrl_cdd.modules._utils.SparseDropout`, the same distribution as ``nn.Dropout`` with far fewer random
+draws).
 """
 
 from __future__ import annotations
@@ -17,7 +19,14 @@ from torch import nn
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
-from torchrl_cdd.modules._utils import check_features, check_finite, flatten_batch, run_gru, xavier_init_
+from torchrl_cdd.modules._utils import (
+    SparseDropout,
+    check_features,
+    check_finite,
+    flatten_batch,
+    run_gru,
+    xavier_init_,
+)
 
 __all__ = [
     "VisionEncoder",
@@ -59,7 +68,7 @@ class VisionEncoder(nn.Module):
         in_features = 1
         for s in self.image_shape:
             in_features *= s
-        self.net = nn.Sequential(nn.Linear(in_features, out_features), nn.PReLU(), nn.Dropout(dropout))
+        self.net = nn.Sequential(nn.Linear(in_features, out_features), nn.PReLU(), SparseDropout(dropout))
         xavier_init_(self)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
@@ -140,7 +149,7 @@ class VoiceEncoder(nn.Module):
         self.name = name
         self.embedding = nn.Embedding(num_tokens, embedding_dim)
         self.token_net = nn.Sequential(
-            nn.PReLU(), nn.Dropout(dropout), nn.Linear(embedding_dim, hidden_size), nn.PReLU()
+            nn.PReLU(), SparseDropout(dropout), nn.Linear(embedding_dim, hidden_size), nn.PReLU()
         )
         self.gru = nn.GRUCell(hidden_size, hidden_size)
         self.head = nn.Sequential(nn.PReLU(), nn.Linear(hidden_size, out_features))

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import TensorDictPrimer
 
 from torchrl_cdd import keys
+from torchrl_cdd.modules._utils import DirectTensorDictModule
 from torchrl_cdd.modules.vrnn import VRNN
 from torchrl_cdd.modules.world_model import CDDWorldModel
 
@@ -119,9 +120,10 @@ def make_acting_policy(world_model: CDDWorldModel, actor: TensorDictModuleBase) 
     The returned policy is in eval mode. Use it with ``Collector(env, policy, auto_register_policy_transforms=True)``.
     """
     encoders = [
-        TensorDictModule(world_model.encoders[m], in_keys=[m], out_keys=[keys.embedding(m)]) for m in keys.MODALITIES
+        DirectTensorDictModule(world_model.encoders[m], in_keys=[m], out_keys=[keys.embedding(m)])
+        for m in keys.MODALITIES
     ]
-    copy = TensorDictModule(_Copy(), in_keys=[keys.ACTION], out_keys=[("next", keys.PREV_ACTION)])
+    copy = DirectTensorDictModule(_Copy(), in_keys=[keys.ACTION], out_keys=[("next", keys.PREV_ACTION)])
     policy = CDDActingPolicy(*encoders, VRNNCell(world_model.vrnn), actor, copy, mode_sensitive=world_model.encoders)
     if world_model.vrnn.agent_voice_encoder is not None:
         policy._mode_layers += [m for m in world_model.vrnn.agent_voice_encoder.modules() if isinstance(m, nn.Dropout)]
