@@ -1,0 +1,42 @@
+"""Training: builders, episode replay, the optimisation stepper, hooks, evaluation and checkpoints."""
+
+from torchrl_cdd.trainers.builders import (
+    CDDAgent,
+    CDDLosses,
+    make_agent,
+    make_collector,
+    make_env,
+    make_env_factory,
+    make_losses,
+    make_optimizers,
+)
+from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_cdd.trainers.evaluation import Evaluator, run_episode
+from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeSampler, make_replay_buffer
+from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter
+from torchrl_cdd.trainers.run import CDDTrainingRun, seed_everything
+from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
+
+__all__ = [
+    "CDDAgent",
+    "CDDLosses",
+    "CDDOptimizationStepper",
+    "CDDTrainingRun",
+    "CheckpointError",
+    "EpisodeRecord",
+    "EpisodeReplayBuffer",
+    "EpisodeSampler",
+    "Evaluator",
+    "ResultsWriter",
+    "load_checkpoint",
+    "make_agent",
+    "make_collector",
+    "make_env",
+    "make_env_factory",
+    "make_losses",
+    "make_optimizers",
+    "make_replay_buffer",
+    "run_episode",
+    "save_checkpoint",
+    "seed_everything",
+]

@@ -57,7 +57,12 @@ def _commanded_goal(td: TensorDictBase) -> Goal:
 
 @torch.no_grad()
 def run_episode(
-    env: EnvBase, policy: TensorDictModuleBase, *, goal: Goal | None = None, deterministic: bool = False, max_steps: int = 30
+    env: EnvBase,
+    policy: TensorDictModuleBase,
+    *,
+    goal: Goal | None = None,
+    deterministic: bool = False,
+    max_steps: int = 30,
 ) -> EpisodeOutcome:
     """Play one episode; ``env`` must already carry the policy's primers (see :class:`Evaluator`)."""
     reset_td = None
@@ -99,26 +104,43 @@ class Evaluator:
         self.vocabulary = vocabulary
         self.is_exception = is_exception
         self.max_steps = max_steps
-        self.envs = {split: TransformedEnv(make_env(split), get_env_transforms_from_module(policy)) for split in ("train", "test")}
+        self.envs = {
+            split: TransformedEnv(make_env(split), get_env_transforms_from_module(policy))
+            for split in ("train", "test")
+        }
 
     def generalisation_test(self, epoch: int) -> EpisodeRecord:
         """One stochastic episode on a sampled unlearned (test-split) goal, as the reference runs every 50 epochs."""
         outcome = run_episode(self.envs["test"], self.policy, max_steps=self.max_steps)
-        return outcome.record(epoch=epoch, phase="test", vocabulary=self.vocabulary, is_exception=self.is_exception(outcome.goal))
+        return outcome.record(
+            epoch=epoch, phase="test", vocabulary=self.vocabulary, is_exception=self.is_exception(outcome.goal)
+        )
 
-    def sweep(self, epoch: int, *, modes: Iterable[bool] = (True, False)) -> list[EpisodeRecord]:
-        """Every learned and every unlearned goal once per action mode (deterministic, then stochastic)."""
+    def sweep(
+        self, epoch: int, *, modes: Iterable[bool] = (True, False), max_goals: int | None = None
+    ) -> list[EpisodeRecord]:
+        """Every learned and every unlearned goal once per action mode (deterministic, then stochastic).
+
+        ``max_goals`` keeps only the first goals of each split (for smoke runs)."""
         records = []
         for deterministic in modes:
             phase = "sweep_deterministic" if deterministic else "sweep_stochastic"
             for split in ("train", "test"):
-                for goal in self.vocabulary.goals(split):
-                    out = run_episode(self.envs[split], self.policy, goal=goal, deterministic=deterministic, max_steps=self.max_steps)
-                    records.append(out.record(epoch=epoch, phase=phase, vocabulary=self.vocabulary, is_exception=self.is_exception(goal)))
+                for goal in self.vocabulary.goals(split)[:max_goals]:
+                    out = run_episode(
+                        self.envs[split], self.policy, goal=goal, deterministic=deterministic, max_steps=self.max_steps
+                    )
+                    records.append(
+                        out.record(
+                            epoch=epoch, phase=phase, vocabulary=self.vocabulary, is_exception=self.is_exception(goal)
+                        )
+                    )
         return records
 
     def state_dict(self) -> dict:
-        return {split: env.base_env.rng_state() for split, env in self.envs.items() if hasattr(env.base_env, "rng_state")}
+        return {
+            split: env.base_env.rng_state() for split, env in self.envs.items() if hasattr(env.base_env, "rng_state")
+        }
 
     def load_state_dict(self, state: dict) -> None:
         for split, s in state.items():

@@ -1,0 +1,205 @@
+"""The training loop: episode replay, checkpoints, an end-to-end smoke run, exact resume and config validation."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint, make_replay_buffer, save_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = dict(
+    vocabulary=1,
+    batch_size=4,
+    replay_capacity=16,
+    test_every=3,
+    rolling_window=10,
+    sweep_every=4,
+    sweep_max_goals=1,
+    scalar_every=2,
+    strip_every=0,
+    progress_bar=False,
+    keep_every=0,
+)
+
+
+def _episode(i: int, length: int) -> TensorDict:
+    return TensorDict(
+        {
+            "x": torch.full((1, length, 2), float(i)),
+            ("collector", "mask"): torch.ones(1, length, dtype=torch.bool),
+            ("next", "x"): torch.full((1, length, 2), float(i)),
+        },
+        [1, length],
+    )
+
+
+# ---------------------------------------------------------------------------------------------------- replay
+def test_replay_pads_keeps_last_episodes_and_samples_distinct() -> None:
+    rb = make_replay_buffer(capacity=3, max_steps=5, batch_size=2, seed=0)
+    rb.extend(_episode(0, 2))
+    first = rb.sample()
+    assert first.batch_size == torch.Size([1, 5])  # all of them while fewer than batch_size are stored
+    assert first["collector", "mask"].sum().item() == 2  # padding is masked out
+    for i in range(1, 5):
+        rb.extend(_episode(i, 3))
+    assert len(rb) == 3
+    stored = sorted(rb[:]["x"][:, 0, 0].tolist())
+    assert stored == [2.0, 3.0, 4.0]  # FIFO: the oldest episodes were dropped
+    for _ in range(20):
+        ids = rb.sample()["x"][:, 0, 0]
+        assert ids.unique().numel() == ids.numel() == 2  # without replacement within a batch
+
+
+def test_replay_sampling_is_seeded_and_checkpointable() -> None:
+    def filled(seed: int):
+        rb = make_replay_buffer(capacity=8, max_steps=4, batch_size=3, seed=seed)
+        for i in range(8):
+            rb.extend(_episode(i, 4))
+        return rb
+
+    a, b = filled(7), filled(7)
+    assert torch.equal(a.sample()["x"], b.sample()["x"])
+    state = a.state_dict()
+    expected = a.sample()["x"]
+    c = filled(99)
+    c.load_state_dict(state)
+    assert torch.equal(c.sample()["x"], expected)
+
+
+def test_replay_rejects_overlong_and_unmasked_episodes() -> None:
+    rb = make_replay_buffer(capacity=3, max_steps=4, batch_size=2)
+    with pytest.raises(ValueError, match="more than max_steps"):
+        rb.extend(_episode(0, 5))
+    with pytest.raises(KeyError, match="mask"):
+        rb.extend(TensorDict({"x": torch.zeros(1, 3)}, [1, 3]))
+
+
+# ---------------------------------------------------------------------------------------------------- checkpoints
+def test_checkpoint_round_trip_and_errors(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path / "c.pt", epoch=3, state={"w": torch.arange(3)}, fingerprint={"seed": 1})
+    assert not list(tmp_path.glob("*.tmp"))  # the temporary file was renamed away
+    loaded = load_checkpoint(path, fingerprint={"seed": 1})
+    assert loaded["epoch"] == 3 and torch.equal(loaded["state"]["w"], torch.arange(3))
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+    with pytest.raises(CheckpointError, match="seed: checkpoint has 1, this run has 2"):
+        load_checkpoint(path, fingerprint={"seed": 2})
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_checkpoint(corrupt)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": 1}, other)
+    with pytest.raises(CheckpointError, match="not a torchrl-cdd checkpoint"):
+        load_checkpoint(other)
+
+
+# ---------------------------------------------------------------------------------------------------- training
+def _read(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def _params(run: CDDTrainingRun) -> dict[str, torch.Tensor]:
+    out = {f"wm.{k}": v.detach().clone() for k, v in run.agent.world_model.state_dict().items()}
+    out.update({f"sac.{k}": v.detach().clone() for k, v in run.losses.sac.state_dict().items()})
+    return out
+
+
+def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = CDDTrainingRun(tmp_path, epochs=6, seed=0, checkpoint_every=3, **SMALL)
+    before = {k: v.clone() for k, v in run.agent.world_model.state_dict().items()}
+    rates = run.train()
+    assert run.state.epoch == 6
+    assert "train/success" in rates
+    episodes = _read(tmp_path / "episodes.csv")
+    phases = [r["phase"] for r in episodes]
+    assert phases.count("train") == 6
+    assert phases.count("test") == 3  # epochs 0, 3 and 6
+    assert {"sweep_deterministic", "sweep_stochastic"} <= set(phases)
+    assert all(r["split"] == "train" for r in episodes if r["phase"] == "train")
+    assert all(r["split"] == "test" for r in episodes if r["phase"] == "test")
+    tags = {r["tag"] for r in _read(tmp_path / "scalars.csv")}
+    for tag in (
+        "loss/qvalue",
+        "loss/actor",
+        "loss/alpha",
+        "loss/complexity_vision",
+        "loss/accuracy_touch",
+        "curiosity/vision",
+        "train/success",
+        "time/epoch_s",
+    ):
+        assert tag in tags, tag
+    events = EventAccumulator(str(next((tmp_path / "tb").rglob("events.out.tfevents*")).parent))
+    events.Reload()
+    assert {"loss/qvalue", "curiosity/touch", "train/success"} <= set(events.Tags()["scalars"])
+    assert (tmp_path / "checkpoints" / "last.pt").exists()
+    after = run.agent.world_model.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before if after[k].is_floating_point())
+
+
+def test_resume_continues_exactly(tmp_path: Path) -> None:
+    straight = CDDTrainingRun(tmp_path / "straight", epochs=6, seed=3, checkpoint_every=0, **SMALL)
+    straight.train()
+    first = CDDTrainingRun(tmp_path / "resumed", epochs=3, seed=3, checkpoint_every=3, **SMALL)
+    first.train()
+    resumed = CDDTrainingRun(tmp_path / "resumed", epochs=6, seed=3, checkpoint_every=3, **SMALL)
+    assert resumed.state.epoch == 3
+    resumed.train()
+    a, b = _params(straight), _params(resumed)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    rows = lambda p: [
+        (r["epoch"], r["phase"], r["verb"], r["colour"], r["shape"], r["success"]) for r in _read(p / "episodes.csv")
+    ]  # noqa: E731
+    assert rows(tmp_path / "straight") == rows(tmp_path / "resumed")
+
+
+def test_resume_rejects_a_mismatched_checkpoint(tmp_path: Path) -> None:
+    CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=2, **SMALL).train()
+    with pytest.raises(CheckpointError, match="seed"):
+        CDDTrainingRun(tmp_path, epochs=4, seed=1, checkpoint_every=2, **SMALL)
+
+
+def _train_cli(*overrides: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "train_cdd.py"), *overrides, f"hydra.run.dir={cwd}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("optim.lr=-1", "optim.lr"),
+        ("loss.curiosity=lots", "loss.curiosity"),
+        ("replay.batch_size=0", "replay.batch_size"),
+        ("env.vocabulary=7", "env.vocabulary"),
+    ],
+)
+def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, message: str) -> None:
+    proc = _train_cli("preset=smoke", override, cwd=tmp_path)
+    assert proc.returncode != 0
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_train_cli_smoke_preset(tmp_path: Path) -> None:
+    proc = _train_cli("preset=smoke", "epochs=4", "logger.progress_bar=false", "eval.sweep_every=0", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (tmp_path / "config.yaml").exists()
+    assert len([r for r in _read(tmp_path / "episodes.csv") if r["phase"] == "train"]) == 4

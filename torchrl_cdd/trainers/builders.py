@@ -1,0 +1,188 @@
+"""Factories that assemble the paper's agent from the package's components (TorchRL sota-implementations style).
+
+Each factory takes explicit keyword arguments whose defaults are the paper's (or the reference's) values; only
+``examples/train_cdd.py`` reads a config and passes its values here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+
+import torch
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase, ParallelEnv
+from torchrl.objectives import SoftUpdate
+
+from torchrl_cdd.envs.cdd_env import CDDEnv
+from torchrl_cdd.language import ExceptionMap, Split, Vocabulary
+from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
+from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
+from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
+
+__all__ = [
+    "CDDAgent",
+    "CDDLosses",
+    "make_env",
+    "make_env_factory",
+    "make_agent",
+    "make_losses",
+    "make_collector",
+    "make_replay_buffer",
+    "make_optimizers",
+]
+
+
+# ============================================================================================== environments
+def make_env(
+    *,
+    vocabulary: int | str | Vocabulary = 3,
+    split: Split = "train",
+    exceptions: str | ExceptionMap | None = None,
+    max_steps: int = 30,
+    seed: int | None = None,
+    clip_actions: bool = False,
+    reference_control_feedback: bool = False,
+    device: torch.device | str = "cpu",
+) -> CDDEnv:
+    """One :class:`~torchrl_cdd.envs.CDDEnv` (fact sheet §1-§2 defaults)."""
+    return CDDEnv(
+        vocabulary=vocabulary,
+        split=split,
+        exceptions=exceptions,
+        max_steps=max_steps,
+        seed=seed,
+        clip_actions=clip_actions,
+        reference_control_feedback=reference_control_feedback,
+        device=device,
+    )
+
+
+def make_env_factory(**env_kwargs) -> Callable[[], CDDEnv]:
+    """A picklable constructor for worker processes (each opens its own PyBullet client)."""
+    return partial(make_env, **env_kwargs)
+
+
+# ============================================================================================== agent
+@dataclass
+class CDDAgent:
+    """The world model, the actor, the critic template and the acting policy that shares their weights."""
+
+    world_model: CDDWorldModel
+    actor: nn.Module
+    critic: nn.Module
+    policy: nn.Module
+
+    def to(self, device: torch.device | str) -> CDDAgent:
+        for m in (self.world_model, self.actor, self.critic, self.policy):
+            m.to(device)
+        return self
+
+
+def make_agent(*, hidden_size: int = 256, agent_voice: bool = False, device: torch.device | str = "cpu") -> CDDAgent:
+    """The paper's agent (Tables S2-S7; fact sheet §3) with every size at its default."""
+    world_model = CDDWorldModel(hidden_size=hidden_size, agent_voice=agent_voice)
+    actor = make_actor(hidden_size=hidden_size)
+    critic = make_critic(hidden_size=hidden_size, agent_voice=agent_voice)
+    policy = make_acting_policy(world_model, actor)
+    return CDDAgent(world_model, actor, critic, policy).to(device)
+
+
+# ============================================================================================== losses
+@dataclass
+class CDDLosses:
+    """The three loss modules of one update and the critics' target updater."""
+
+    free_energy: FreeEnergyLoss
+    curiosity: KLCuriosity
+    sac: CuriositySACLoss
+    target_updater: SoftUpdate
+
+
+def make_losses(
+    agent: CDDAgent,
+    *,
+    curiosity: str = "all",
+    dkl_max: float = 1.0,
+    gamma: float = 0.9,
+    tau: float = 0.1,
+    target_entropy_per_dim: float = -1.5,
+    action_prior_coef: float = 0.05,
+    reference_padding: bool = False,
+) -> CDDLosses:
+    """Free energy (paper Eq. 1), KL curiosity (Eq. 3, Table S9) and SAC with the Q target of Eq. 4.
+
+    ``target_entropy_per_dim`` is the reference's per-dimension target (its log-prob is a mean over the four action
+    dimensions, quirk #2); the summed log-prob used here targets ``4 * target_entropy_per_dim``.
+    """
+    if not 0.0 < tau <= 1.0:
+        raise ValueError(f"tau must be in (0, 1], got {tau}")
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=reference_padding)
+    kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max)
+    action_size = agent.world_model.action_size
+    sac = CuriositySACLoss(
+        agent.actor,
+        agent.critic,
+        action_prior_coef=action_prior_coef,
+        target_entropy=action_size * target_entropy_per_dim,
+        reference_padding_dilution=reference_padding,
+    )
+    sac.make_value_estimator(gamma=gamma)
+    return CDDLosses(free_energy, kl_curiosity, sac, SoftUpdate(sac, tau=tau))
+
+
+# ============================================================================================== optimisers
+def make_optimizers(
+    losses: CDDLosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
+) -> dict[str, torch.optim.Optimizer]:
+    """Adam with lr 3e-4 and weight decay 1e-5 for each of world model, critics, actor and α (fact sheet §4.7)."""
+    if not lr > 0:
+        raise ValueError(f"lr must be positive, got {lr}")
+    if not weight_decay >= 0:
+        raise ValueError(f"weight_decay must be non-negative, got {weight_decay}")
+    sac = losses.sac
+
+    def adam(params) -> torch.optim.Adam:
+        return torch.optim.Adam(list(params), lr=lr, weight_decay=weight_decay)
+
+    return {
+        "world_model": adam(losses.free_energy.world_model.parameters()),
+        "critic": adam(sac.qvalue_network_params.values(True, True)),
+        "actor": adam(sac.actor_network_params.values(True, True)),
+        "alpha": adam([sac.log_alpha]),
+    }
+
+
+# ============================================================================================== collection
+def make_collector(
+    env_factory: Callable[[], EnvBase],
+    policy: nn.Module,
+    *,
+    num_envs: int = 1,
+    max_steps: int = 30,
+    device: torch.device | str = "cpu",
+) -> Collector:
+    """A :class:`~torchrl.collectors.Collector` that yields ``num_envs`` whole episodes per batch, padded, with
+    ``("collector", "mask")`` (``trajs_per_batch``, ``traj_format="padded"``), and the policy's primers registered
+    on the environment (``auto_register_policy_transforms=True``)."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+    create_env = env_factory if num_envs == 1 else partial(ParallelEnv, num_envs, env_factory)
+    return Collector(
+        create_env,
+        policy,
+        frames_per_batch=max_steps * num_envs,
+        total_frames=-1,
+        trajs_per_batch=num_envs,
+        traj_format="padded",
+        max_frames_per_traj=max_steps,
+        auto_register_policy_transforms=True,
+        device=device,
+    )
+
+
+__all__ += ["EpisodeReplayBuffer"]

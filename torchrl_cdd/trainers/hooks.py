@@ -1,0 +1,427 @@
+"""Trainer hooks of the developmental learning loop: episode statistics, evaluation, logging, checkpoints, progress.
+
+Each hook is a :class:`~torchrl.trainers.TrainerHookBase` registered at its stage of the TorchRL
+:class:`~torchrl.trainers.Trainer` loop. They share one :class:`RunState` (the epoch counter and the stop flag),
+since TorchRL's trainer counts frames while the paper's schedule counts epochs (one epoch = one collected batch of
+episodes + its updates).
+
+TensorBoard tags follow the project's taxonomy: ``train/*``, ``eval/learned/<verb>``, ``eval/unlearned/<verb>``,
+``curiosity/<modality>``, ``loss/<term>``, ``time/*``, ``behaviour/strip``.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tensordict import TensorDictBase
+from torchrl._utils import timeit
+from torchrl.trainers import Trainer, TrainerHookBase
+
+from torchrl_cdd import keys
+from torchrl_cdd.language import VERBS, ExceptionMap, Goal, Vocabulary
+from torchrl_cdd.trainers.checkpoint import save_checkpoint
+from torchrl_cdd.trainers.evaluation import Evaluator
+from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter, RollingSuccess
+
+__all__ = [
+    "RunState",
+    "EpisodeStatistics",
+    "EvaluationHook",
+    "LossLogger",
+    "CheckpointHook",
+    "ProgressHook",
+    "episode_records",
+    "verb_tag",
+]
+
+
+def verb_tag(verb: int) -> str:
+    """A TensorBoard-friendly verb name: ``"touch the top"`` -> ``"touch_the_top"``."""
+    return VERBS[verb].replace(" ", "_")
+
+
+@dataclass
+class RunState:
+    """Shared by the hooks: the completed epochs, the target, and a stop request (Ctrl-C)."""
+
+    epochs: int
+    epoch: int = 0
+    stop_requested: bool = False
+    started: float = field(default_factory=time.monotonic)
+    epoch_times: list[float] = field(default_factory=list)
+
+
+def episode_records(
+    batch: TensorDictBase, *, epoch: int, vocabulary: Vocabulary, exceptions: ExceptionMap, phase: str = "train"
+) -> list[EpisodeRecord]:
+    """One :class:`EpisodeRecord` per row of a padded ``[N, T]`` batch of whole episodes."""
+    mask = batch.get(keys.MASK)
+    nxt = batch.get("next")
+    success = (nxt.get(keys.SUCCESS).squeeze(-1) & mask).any(-1)
+    reward = (nxt.get(keys.REWARD).squeeze(-1) * mask).sum(-1)
+    steps = mask.sum(-1)
+    command = batch.get(keys.COMMAND)[:, 0]
+    out = []
+    for i in range(batch.batch_size[0]):
+        goal = Goal.from_tokens(command[i].tolist())
+        out.append(
+            EpisodeRecord(
+                epoch=epoch,
+                phase=phase,
+                verb=goal.verb,
+                colour=goal.colour,
+                shape=goal.shape,
+                split=vocabulary.split_of(goal),
+                is_exception=int(exceptions.is_exception(goal)),
+                success=int(success[i]),
+                reward=float(reward[i]),
+                steps=int(steps[i]),
+            )
+        )
+    return out
+
+
+class _Rates:
+    """Rolling success rates keyed by a tag."""
+
+    def __init__(self, window: int) -> None:
+        self.window = window
+        self.rates: dict[str, RollingSuccess] = {}
+
+    def add(self, tag: str, success: int) -> None:
+        self.rates.setdefault(tag, RollingSuccess(self.window)).add(success)
+
+    def values(self) -> dict[str, float]:
+        return {tag: r.rate for tag, r in self.rates.items()}
+
+    def state_dict(self) -> dict:
+        return {"window": self.window, "rates": {k: r.state_dict() for k, r in self.rates.items()}}
+
+    def load_state_dict(self, state: Mapping) -> None:
+        self.window = state["window"]
+        self.rates = {}
+        for k, s in state["rates"].items():
+            self.rates[k] = RollingSuccess(s["window"])
+            self.rates[k].load_state_dict(s)
+
+
+class EpisodeStatistics(TrainerHookBase):
+    """Records every episode (training and evaluation) to ``episodes.csv`` and keeps rolling success rates.
+
+    Rates: ``train/success`` (all training episodes), ``train/learned/<verb>`` (learned goals; exception goals go to
+    ``train/exception`` instead, as the reference's ``wins_exception``), ``eval/unlearned/<verb>`` and
+    ``eval/unlearned`` from the periodic generalisation test, and sweep rates ``eval/sweep/<mode>/<split>/<verb>``.
+    """
+
+    def __init__(
+        self,
+        state: RunState,
+        results: ResultsWriter,
+        *,
+        vocabulary: Vocabulary,
+        exceptions: ExceptionMap,
+        window: int = 500,
+    ) -> None:
+        self.state = state
+        self.results = results
+        self.vocabulary = vocabulary
+        self.exceptions = exceptions
+        self.rates = _Rates(window)
+        self.last_sweep: dict[str, float] = {}
+
+    def add(self, records: list[EpisodeRecord]) -> None:
+        self.results.episodes(records)
+        sweep_counts: dict[str, list[int]] = {}
+        for r in records:
+            verb = verb_tag(r.verb)
+            if r.phase == "train":
+                self.rates.add("train/success", r.success)
+                if r.is_exception:
+                    self.rates.add("train/exception", r.success)
+                else:
+                    self.rates.add(f"train/learned/{verb}", r.success)
+            elif r.phase == "test":
+                self.rates.add("eval/unlearned", r.success)
+                self.rates.add(f"eval/unlearned/{verb}", r.success)
+            else:
+                mode = r.phase.removeprefix("sweep_")
+                which = "learned" if r.split == "train" else "unlearned"
+                for tag in (f"eval/sweep_{mode}/{which}", f"eval/sweep_{mode}/{which}/{verb}"):
+                    sweep_counts.setdefault(tag, []).append(r.success)
+        if sweep_counts:
+            self.last_sweep = {tag: float(np.mean(v)) for tag, v in sweep_counts.items()}
+
+    def __call__(self, batch: TensorDictBase) -> None:
+        # pre_steps_log: the batch of training episodes just collected; it belongs to the coming epoch
+        self.add(
+            episode_records(batch, epoch=self.state.epoch + 1, vocabulary=self.vocabulary, exceptions=self.exceptions)
+        )
+
+    def summary(self) -> dict[str, float]:
+        out = {k: v for k, v in self.rates.values().items() if not math.isnan(v)}
+        learned = [v for k, v in out.items() if k.startswith("train/learned/")]
+        if learned:
+            out["train/learned"] = float(np.mean(learned))
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rates": self.rates.state_dict(), "last_sweep": dict(self.last_sweep)}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.rates.load_state_dict(state_dict["rates"])
+        self.last_sweep = dict(state_dict["last_sweep"])
+
+    def register(self, trainer: Trainer, name: str = "episode_statistics") -> None:
+        trainer.register_op("pre_steps_log", self)
+        trainer.register_module(name, self)
+
+
+class LossLogger(TrainerHookBase):
+    """Collects the stepper's metrics; every ``every`` epochs writes their means to TensorBoard and scalars.csv."""
+
+    def __init__(
+        self,
+        state: RunState,
+        results: ResultsWriter,
+        statistics: EpisodeStatistics,
+        logger: Any | None,
+        *,
+        every: int = 10,
+    ) -> None:
+        self.state = state
+        self.results = results
+        self.statistics = statistics
+        self.logger = logger
+        self.every = every
+        self._sums: dict[str, float] = {}
+        self._count = 0
+
+    @staticmethod
+    def tag(name: str) -> str:
+        if name.startswith("curiosity_"):
+            return "curiosity/" + name.removeprefix("curiosity_")
+        if name.startswith("loss_"):
+            return "loss/" + name.removeprefix("loss_")
+        return "train/" + name
+
+    def __call__(self, optim_steps: int, average_losses: TensorDictBase | None) -> None:
+        if average_losses is None:
+            return
+        for k, v in average_losses.items():
+            self._sums[k] = self._sums.get(k, 0.0) + float(v)
+        self._count += 1
+
+    def flush(self) -> None:
+        """Write the averages since the last flush, the rolling success rates and the timings."""
+        epoch = self.state.epoch
+        values = {self.tag(k): v / self._count for k, v in self._sums.items()} if self._count else {}
+        values.update(self.statistics.summary())
+        values.update(self.statistics.last_sweep)
+        times = self.state.epoch_times[-self.every :]
+        if times:
+            values["time/epoch_s"] = float(np.mean(times))
+        for k, v in timeit.todict(percall=True, prefix="time").items():
+            values[k.replace("time/hook/", "time/")] = float(v)
+        self.results.scalars(epoch, values)
+        if self.logger is not None:
+            for tag, v in values.items():
+                self.logger.log_scalar(tag, v, step=epoch)
+        self._sums, self._count = {}, 0
+
+    def after_epoch(self) -> None:
+        if self.state.epoch % self.every == 0 or self.state.epoch == self.state.epochs:
+            self.flush()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"sums": dict(self._sums), "count": self._count}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self._sums, self._count = dict(state_dict["sums"]), int(state_dict["count"])
+
+    def register(self, trainer: Trainer, name: str = "loss_logger") -> None:
+        trainer.register_op("post_optim_complete_log", self)
+        trainer.register_module(name, self)
+
+
+class EvaluationHook(TrainerHookBase):
+    """The reference's generalisation test every ``test_every`` epochs, full sweeps every ``sweep_every`` epochs,
+    and a behaviour image strip every ``strip_every`` epochs."""
+
+    def __init__(
+        self,
+        state: RunState,
+        evaluator: Evaluator,
+        statistics: EpisodeStatistics,
+        *,
+        test_every: int = 50,
+        sweep_every: int = 5000,
+        sweep_max_goals: int | None = None,
+        strip_every: int = 0,
+        strip_writer: Callable[[int], None] | None = None,
+    ) -> None:
+        self.state = state
+        self.evaluator = evaluator
+        self.statistics = statistics
+        self.test_every = test_every
+        self.sweep_every = sweep_every
+        self.sweep_max_goals = sweep_max_goals
+        self.strip_every = strip_every
+        self.strip_writer = strip_writer
+
+    def run(self, epoch: int) -> None:
+        if self.test_every and epoch % self.test_every == 0:
+            self.statistics.add([self.evaluator.generalisation_test(epoch)])
+        if self.sweep_every and epoch > 0 and (epoch % self.sweep_every == 0 or epoch == self.state.epochs):
+            self.statistics.add(self.evaluator.sweep(epoch, max_goals=self.sweep_max_goals))
+        if self.strip_writer is not None and self.strip_every and epoch > 0 and epoch % self.strip_every == 0:
+            self.strip_writer(epoch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"evaluator": self.evaluator.state_dict()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.evaluator.load_state_dict(state_dict["evaluator"])
+
+    def register(self, trainer: Trainer, name: str = "evaluation") -> None:
+        trainer.register_module(name, self)
+
+
+class CheckpointHook(TrainerHookBase):
+    """Atomic checkpoints every ``every`` epochs (``last.pt``, plus ``epoch_<N>.pt`` every ``keep_every``), on a
+    stop request (Ctrl-C) and at the end. ``gather`` returns the full state to save."""
+
+    def __init__(
+        self,
+        state: RunState,
+        directory: str | Path,
+        gather: Callable[[], dict[str, Any]],
+        fingerprint: Mapping[str, Any],
+        *,
+        every: int = 1000,
+        keep_every: int = 0,
+    ) -> None:
+        self.state = state
+        self.directory = Path(directory)
+        self.gather = gather
+        self.fingerprint = dict(fingerprint)
+        self.every = every
+        self.keep_every = keep_every
+
+    @property
+    def last_path(self) -> Path:
+        return self.directory / "last.pt"
+
+    def save(self) -> Path:
+        path = save_checkpoint(
+            self.last_path, epoch=self.state.epoch, state=self.gather(), fingerprint=self.fingerprint
+        )
+        if self.keep_every and self.state.epoch % self.keep_every == 0:
+            save_checkpoint(
+                self.directory / f"epoch_{self.state.epoch}.pt",
+                epoch=self.state.epoch,
+                state=self.gather(),
+                fingerprint=self.fingerprint,
+            )
+        return path
+
+    def after_epoch(self) -> None:
+        e = self.state.epoch
+        if (self.every and e % self.every == 0) or self.state.stop_requested or e >= self.state.epochs:
+            self.save()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "checkpoint") -> None:
+        trainer.register_module(name, self)
+
+
+class ProgressHook(TrainerHookBase):
+    """Counts epochs, runs the per-epoch hooks in order, shows a progress bar with ETA and success rates, stops the
+    trainer after the last epoch or on Ctrl-C (the first Ctrl-C asks for a checkpoint and a clean stop; a second
+    one interrupts at once)."""
+
+    def __init__(
+        self,
+        state: RunState,
+        trainer: Trainer,
+        statistics: EpisodeStatistics,
+        after_epoch: list[Callable[[], None]],
+        *,
+        progress_bar: bool = True,
+    ) -> None:
+        self.state = state
+        self.trainer = trainer
+        self.statistics = statistics
+        self.after_epoch = after_epoch
+        self.progress_bar = progress_bar
+        self._bar = None
+        self._last = time.monotonic()
+        self._previous_handler = None
+
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        if self.state.stop_requested:
+            raise KeyboardInterrupt
+        self.state.stop_requested = True
+        print("\nCtrl-C: saving a checkpoint after this epoch and stopping (Ctrl-C again to abort at once)")
+
+    def setup(self) -> None:
+        self._previous_handler = signal.getsignal(signal.SIGINT)
+        try:
+            signal.signal(signal.SIGINT, self._on_sigint)
+        except ValueError:  # not the main thread: leave Ctrl-C alone
+            self._previous_handler = None
+        if self.progress_bar:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=self.state.epochs, initial=self.state.epoch, unit="epoch", dynamic_ncols=True)
+        self._last = time.monotonic()
+
+    def shutdown(self) -> None:
+        if self._previous_handler is not None:
+            signal.signal(signal.SIGINT, self._previous_handler)
+        if self._bar is not None:
+            self._bar.close()
+
+    def __call__(self) -> None:
+        now = time.monotonic()
+        self.state.epoch_times.append(now - self._last)
+        del self.state.epoch_times[:-1000]
+        self._last = now
+        self.state.epoch += 1
+        for op in self.after_epoch:
+            op()
+        if self._bar is not None:
+            s = self.statistics.summary()
+            post = {
+                k.split("/")[-1] if k != "train/success" else "train": f"{v:.2f}"
+                for k, v in s.items()
+                if k in ("train/success", "train/learned", "eval/unlearned")
+            }
+            self._bar.set_postfix(post, refresh=False)
+            self._bar.update(1)
+        if self.state.epoch >= self.state.epochs or self.state.stop_requested:
+            self.trainer._stop_training = True
+            self.trainer._stop_reason = "epochs reached" if not self.state.stop_requested else "Ctrl-C"
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "progress") -> None:
+        trainer.register_op("setup", self.setup)
+        trainer.register_op("post_steps", self)
+        trainer.register_op("shutdown", self.shutdown)
+        trainer.register_module(name, self)

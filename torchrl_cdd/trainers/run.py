@@ -1,0 +1,352 @@
+"""The paper's developmental learning loop on a TorchRL Collector and Trainer, with resumable checkpoints.
+
+One epoch (pseudocode Algorithm 1; fact sheet §0, §4):
+
+1. the :class:`~torchrl.collectors.Collector` yields one whole training episode (at most 30 steps), padded, with
+   ``("collector", "mask")``;
+2. TorchRL's :class:`~torchrl.trainers.ReplayBufferTrainer` stores it in the episode replay (the last 256);
+3. it samples 32 distinct episodes (all of them while fewer are stored);
+4. :class:`~torchrl_cdd.trainers.CDDOptimizationStepper` does the update (free energy; critics and the soft target
+   update; the actor and α every 2nd update);
+5. hooks: the episode statistics, the generalisation test every 50 epochs and sweeps, TensorBoard and CSV logs,
+   checkpoints, the progress bar.
+
+What TorchRL's Trainer does not express, and this module adds around it: the schedule counts epochs (the Trainer
+counts frames, and episodes have different lengths), so :class:`~torchrl_cdd.trainers.hooks.ProgressHook` counts
+epochs and stops the Trainer; and an exact resume needs the training environment's random state *before* the
+collector's automatic reset into the next episode, which the Trainer's checkpointing does not capture, so
+:class:`CDDTrainingRun` writes its own checkpoints (atomically) with every random state.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.record.loggers import TensorboardLogger
+from torchrl.trainers import ReplayBufferTrainer, Trainer
+
+from torchrl_cdd.language import exception_map
+from torchrl_cdd.language import vocabulary as make_vocabulary
+from torchrl_cdd.trainers.builders import make_agent, make_collector, make_env, make_losses, make_optimizers
+from torchrl_cdd.trainers.checkpoint import CheckpointError, capture_rng_state, load_checkpoint, restore_rng_state
+from torchrl_cdd.trainers.evaluation import Evaluator
+from torchrl_cdd.trainers.hooks import (
+    CheckpointHook,
+    EpisodeStatistics,
+    EvaluationHook,
+    LossLogger,
+    ProgressHook,
+    RunState,
+)
+from torchrl_cdd.trainers.replay import make_replay_buffer
+from torchrl_cdd.trainers.results import ResultsWriter
+from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
+from torchrl_cdd.trainers.strip import behaviour_strip
+
+__all__ = ["CDDTrainingRun", "seed_everything"]
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, NumPy and torch (CPU and CUDA)."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _positive_int(name: str, value: Any, *, allow_zero: bool = False) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < (0 if allow_zero else 1):
+        raise ValueError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} int, got {value!r}")
+    return value
+
+
+class CDDTrainingRun:
+    """Everything of one training run, built from explicit keyword arguments (defaults: the paper's run).
+
+    Args:
+        run_dir: where ``episodes.csv``, ``scalars.csv``, TensorBoard events (``tb/``) and ``checkpoints/`` go.
+
+    Keyword Args:
+        epochs: training epochs (episodes + updates); the paper: 60,000.
+        seed: seeds every random source (the same seed gives the same numbers on CPU).
+        vocabulary, exceptions, max_steps, num_envs, clip_actions, reference_control_feedback: the environment
+            (:func:`~torchrl_cdd.trainers.make_env`).
+        hidden_size, agent_voice: the agent (:func:`~torchrl_cdd.trainers.make_agent`).
+        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, action_prior_coef, reference_padding:
+            the losses (:func:`~torchrl_cdd.trainers.make_losses`).
+        updates_per_epoch: gradient updates per collected batch (the paper: 1).
+        replay_capacity, batch_size: episode replay (256, 32).
+        lr, weight_decay: Adam (3e-4, 1e-5) for every optimiser.
+        logger: ``"tensorboard"`` or ``None``.
+        scalar_every, strip_every, progress_bar: logging.
+        test_every, rolling_window, sweep_every, sweep_max_goals: evaluation.
+        checkpoint_every, keep_every: checkpoints.
+        resume: ``"auto"`` (resume from ``run_dir/checkpoints/last.pt`` when it exists), ``"never"``, or a path.
+        hparams: a flat mapping logged as the run's hyperparameters.
+        device: ``"cpu"`` (default) or a CUDA device.
+    """
+
+    def __init__(
+        self,
+        run_dir: str | Path,
+        *,
+        epochs: int = 60_000,
+        seed: int = 0,
+        vocabulary: int | str = 3,
+        exceptions: str | None = "none",
+        max_steps: int = 30,
+        num_envs: int = 1,
+        clip_actions: bool = False,
+        reference_control_feedback: bool = False,
+        hidden_size: int = 256,
+        agent_voice: bool = False,
+        curiosity: str = "all",
+        dkl_max: float = 1.0,
+        gamma: float = 0.9,
+        tau: float = 0.1,
+        actor_delay: int = 2,
+        target_entropy_per_dim: float = -1.5,
+        action_prior_coef: float = 0.05,
+        reference_padding: bool = False,
+        updates_per_epoch: int = 1,
+        replay_capacity: int = 256,
+        batch_size: int = 32,
+        lr: float = 3e-4,
+        weight_decay: float = 1e-5,
+        logger: str | None = "tensorboard",
+        scalar_every: int = 10,
+        strip_every: int = 2000,
+        progress_bar: bool = True,
+        test_every: int = 50,
+        rolling_window: int = 500,
+        sweep_every: int = 5000,
+        sweep_max_goals: int | None = None,
+        checkpoint_every: int = 1000,
+        keep_every: int = 10_000,
+        resume: str | Path = "auto",
+        hparams: Mapping[str, Any] | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.epochs = _positive_int("epochs", epochs)
+        _positive_int("seed", seed, allow_zero=True)
+        for name, value in (
+            ("scalar_every", scalar_every),
+            ("strip_every", strip_every),
+            ("test_every", test_every),
+            ("sweep_every", sweep_every),
+            ("checkpoint_every", checkpoint_every),
+            ("keep_every", keep_every),
+        ):
+            _positive_int(name, value, allow_zero=True)
+        _positive_int("updates_per_epoch", updates_per_epoch)
+        if logger not in ("tensorboard", None, "none"):
+            raise ValueError(f"logger must be 'tensorboard' or None, got {logger!r}")
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.device = torch.device(device)
+        self.vocabulary = make_vocabulary(vocabulary)
+        self.exceptions = exception_map(exceptions)
+        self.max_steps = max_steps
+        self.seed = seed
+        self.fingerprint = {
+            "seed": seed,
+            "vocabulary": self.vocabulary.name,
+            "exceptions": self.exceptions.name,
+            "max_steps": max_steps,
+            "num_envs": num_envs,
+            "hidden_size": hidden_size,
+            "agent_voice": agent_voice,
+            "curiosity": curiosity,
+            "replay_capacity": replay_capacity,
+            "batch_size": batch_size,
+        }
+        checkpoint = self._find_checkpoint(resume)
+
+        seed_everything(seed)
+        env_kwargs = dict(
+            vocabulary=self.vocabulary,
+            exceptions=self.exceptions,
+            max_steps=max_steps,
+            clip_actions=clip_actions,
+            reference_control_feedback=reference_control_feedback,
+        )
+        self.agent = make_agent(hidden_size=hidden_size, agent_voice=agent_voice, device=self.device)
+        self.losses = make_losses(
+            self.agent,
+            curiosity=curiosity,
+            dkl_max=dkl_max,
+            gamma=gamma,
+            tau=tau,
+            target_entropy_per_dim=target_entropy_per_dim,
+            action_prior_coef=action_prior_coef,
+            reference_padding=reference_padding,
+        )
+        self.optimizers = make_optimizers(self.losses, lr=lr, weight_decay=weight_decay)
+        self.stepper = CDDOptimizationStepper(self.losses, self.optimizers, actor_delay=actor_delay)
+        self.replay = make_replay_buffer(
+            capacity=replay_capacity, max_steps=max_steps, batch_size=batch_size, seed=seed + 1
+        )
+
+        # The training environment is built here (not in the collector) so that a resumed run can rewind its
+        # random state to the last reset before the collector's first reset replays it.
+        if num_envs == 1:
+            self.train_env = make_env(split="train", seed=seed, device=self.device, **env_kwargs)
+            if checkpoint is not None:
+                self.train_env.set_rng_state(checkpoint["state"]["train_env"], rewind_to_last_reset=True)
+            env_arg: Any = self.train_env
+        else:
+            self.train_env = None
+            from torchrl_cdd.trainers.builders import make_env_factory
+
+            env_arg = make_env_factory(split="train", seed=seed, **env_kwargs)
+        self.collector = make_collector(
+            env_arg, self.agent.policy, num_envs=num_envs, max_steps=max_steps, device=self.device
+        )
+        if num_envs > 1:
+            self.collector.set_seed(seed)
+
+        self.evaluator = Evaluator(
+            lambda split: make_env(
+                split=split, seed=seed + (1000 if split == "train" else 2000), device=self.device, **env_kwargs
+            ),
+            self.agent.policy,
+            vocabulary=self.vocabulary,
+            is_exception=self.exceptions.is_exception,
+            max_steps=max_steps,
+        )
+        self.logger = TensorboardLogger(exp_name="tb", log_dir=str(self.run_dir)) if logger == "tensorboard" else None
+        self.results = ResultsWriter(self.run_dir)
+        self.state = RunState(epochs=self.epochs)
+
+        self.trainer = Trainer(
+            collector=self.collector,
+            total_frames=(self.epochs + 1) * max_steps * num_envs,
+            frame_skip=1,
+            optim_steps_per_batch=updates_per_epoch,
+            loss_module=self.losses.sac,
+            optimization_stepper=self.stepper,
+            logger=None,
+            progress_bar=False,
+            save_trainer_interval=math.inf,
+            log_interval=math.inf,
+        )
+        rb_hook = ReplayBufferTrainer(self.replay, batch_size=batch_size, flatten_tensordicts=False)
+        self.trainer.register_op("batch_process", rb_hook.extend)
+        self.trainer.register_op("process_optim_batch", rb_hook.sample)
+        self.statistics = EpisodeStatistics(
+            self.state, self.results, vocabulary=self.vocabulary, exceptions=self.exceptions, window=rolling_window
+        )
+        self.statistics.register(self.trainer)
+        self.loss_logger = LossLogger(
+            self.state, self.results, self.statistics, self.logger, every=scalar_every or self.epochs
+        )
+        self.loss_logger.register(self.trainer)
+        self.evaluation = EvaluationHook(
+            self.state,
+            self.evaluator,
+            self.statistics,
+            test_every=test_every,
+            sweep_every=sweep_every,
+            sweep_max_goals=sweep_max_goals,
+            strip_every=strip_every if self.logger is not None else 0,
+            strip_writer=self._write_strip,
+        )
+        self.evaluation.register(self.trainer)
+        self.checkpoints = CheckpointHook(
+            self.state,
+            self.run_dir / "checkpoints",
+            self.gather_state,
+            self.fingerprint,
+            every=checkpoint_every,
+            keep_every=keep_every,
+        )
+        self.checkpoints.register(self.trainer)
+        after_epoch = [
+            lambda: self.evaluation.run(self.state.epoch),
+            self.loss_logger.after_epoch,
+            self.checkpoints.after_epoch,
+        ]
+        self.progress = ProgressHook(self.state, self.trainer, self.statistics, after_epoch, progress_bar=progress_bar)
+        self.progress.register(self.trainer)
+
+        if checkpoint is not None:
+            self._restore(checkpoint)
+        elif self.logger is not None and hparams:
+            self.logger.log_hparams(dict(hparams))
+
+    # ------------------------------------------------------------------------------------------ checkpoints
+    def _find_checkpoint(self, resume: str | Path) -> dict[str, Any] | None:
+        if resume in ("never", None, False):
+            return None
+        path = self.run_dir / "checkpoints" / "last.pt" if resume == "auto" else Path(resume)
+        if resume == "auto" and not path.exists():
+            return None
+        return load_checkpoint(path, fingerprint=self.fingerprint)
+
+    def gather_state(self) -> dict[str, Any]:
+        """Everything needed to continue the run exactly: models, optimisers, replay, every RNG, counters."""
+        state = {
+            "world_model": self.agent.world_model.state_dict(),
+            "sac": self.losses.sac.state_dict(),
+            "stepper": self.stepper.state_dict(),
+            "replay": self.replay.state_dict(),
+            "rng": capture_rng_state(),
+            "statistics": self.statistics.state_dict(),
+            "loss_logger": self.loss_logger.state_dict(),
+            "evaluation": self.evaluation.state_dict(),
+            "trainer": {"collected_frames": self.trainer.collected_frames, "optim_count": self.trainer._optim_count},
+            "epoch": self.state.epoch,
+        }
+        if self.train_env is not None:
+            state["train_env"] = self.train_env.rng_state()
+        return state
+
+    def _restore(self, checkpoint: Mapping[str, Any]) -> None:
+        s = checkpoint["state"]
+        try:
+            self.agent.world_model.load_state_dict(s["world_model"])
+            self.losses.sac.load_state_dict(s["sac"])
+            self.stepper.load_state_dict(s["stepper"])
+            self.replay.load_state_dict(s["replay"])
+            self.statistics.load_state_dict(s["statistics"])
+            self.loss_logger.load_state_dict(s["loss_logger"])
+            self.evaluation.load_state_dict(s["evaluation"])
+        except (KeyError, RuntimeError, ValueError) as err:
+            raise CheckpointError(f"checkpoint does not match this run's models or buffers: {err}") from err
+        self.trainer.collected_frames = s["trainer"]["collected_frames"]
+        self.trainer._optim_count = s["trainer"]["optim_count"]
+        self.state.epoch = int(s["epoch"])
+        self.agent.world_model.eval()
+        self.results.truncate(self.state.epoch)
+        restore_rng_state(s["rng"])
+
+    # ------------------------------------------------------------------------------------------ logging
+    def _write_strip(self, epoch: int) -> None:
+        env = self.evaluator.envs["train"]
+        image = behaviour_strip(env, self.agent.policy, max_steps=self.max_steps)
+        self.logger.experiment.add_image("behaviour/strip", image, global_step=epoch, dataformats="HWC")
+
+    # ------------------------------------------------------------------------------------------ running
+    def train(self) -> dict[str, float]:
+        """Run the remaining epochs; returns the final rolling success rates."""
+        if self.state.epoch == 0 and self.evaluation.test_every:
+            self.statistics.add([self.evaluator.generalisation_test(0)])  # the reference also tests at epoch 0
+        if self.state.epoch < self.epochs:
+            try:
+                self.trainer.train()
+            finally:
+                self.close()
+        else:
+            self.close()
+        return self.statistics.summary()
+
+    def close(self) -> None:
+        self.collector.shutdown()
+        self.evaluator.close()
+        if self.logger is not None:
+            self.logger.experiment.flush()

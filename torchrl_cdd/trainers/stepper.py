@@ -1,0 +1,114 @@
+"""One update of the paper's agent as a TorchRL :class:`~torchrl.trainers.OptimizationStepper`.
+
+An update on a batch of sampled episodes (pseudocode Algorithm 1, Parts 2-3; fact sheet §4.2-§4.6):
+
+1. **Free energy.** :class:`~torchrl_cdd.losses.FreeEnergyLoss` runs the world model over the episodes (train
+   mode), sums ``loss_complexity_*`` and ``loss_accuracy_*``, and the world model's Adam steps. The loss leaves the
+   detached per-modality KL and the latents ``hidden`` / ``("next", "hidden")`` in the batch, computed before the
+   step, as the reference does.
+2. **Curiosity.** :class:`~torchrl_cdd.losses.KLCuriosity` writes ``("next", "intrinsic_reward")``.
+3. **SAC.** :class:`~torchrl_cdd.losses.CuriositySACLoss` on the detached latents; the critics step every update,
+   followed by the soft target update (τ = 0.1); the actor and α step every ``actor_delay``-th update.
+
+TorchRL's SAC losses detach what each term must not train (the critics in the actor loss, the actor in the target,
+the log-prob in the α loss), so one backward pass over the selected terms gives every parameter group exactly its
+own gradient.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.trainers import OptimizationStepper
+
+from torchrl_cdd.trainers.builders import CDDLosses
+
+__all__ = ["CDDOptimizationStepper"]
+
+
+def _sum_losses(td: TensorDictBase) -> torch.Tensor:
+    return sum(v for k, v in td.items() if k.startswith("loss_"))
+
+
+class CDDOptimizationStepper(OptimizationStepper):
+    """World model, critics, actor and α updates with their own Adam optimisers (fact sheet §4.7).
+
+    Args:
+        losses: the loss modules and target updater (:func:`~torchrl_cdd.trainers.make_losses`).
+        optimizers: ``{"world_model", "critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.trainers.make_optimizers`).
+        actor_delay: the actor and α step on every ``actor_delay``-th update (the reference: 2).
+    """
+
+    def __init__(
+        self, losses: CDDLosses, optimizers: Mapping[str, torch.optim.Optimizer], *, actor_delay: int = 2
+    ) -> None:
+        missing = {"world_model", "critic", "actor", "alpha"} - set(optimizers)
+        if missing:
+            raise ValueError(f"optimizers lack {sorted(missing)}")
+        if isinstance(actor_delay, bool) or not isinstance(actor_delay, int) or actor_delay < 1:
+            raise ValueError(f"actor_delay must be a positive int, got {actor_delay!r}")
+        self.losses = losses
+        self.optimizers = dict(optimizers)
+        self.actor_delay = actor_delay
+        self.updates = 0
+
+    def update(self, batch: TensorDictBase) -> TensorDictBase:
+        """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
+        losses, opt = self.losses, self.optimizers
+        world_model = losses.free_energy.world_model
+        world_model.train()
+        try:
+            fe = losses.free_energy(batch)
+            opt["world_model"].zero_grad(set_to_none=True)
+            _sum_losses(fe).backward()
+            opt["world_model"].step()
+        finally:
+            world_model.eval()
+
+        losses.curiosity(batch)
+        self.updates += 1
+        actor_step = self.updates % self.actor_delay == 0
+        sac = losses.sac(batch)
+        selected = [sac["loss_qvalue"]] + ([sac["loss_actor"], sac["loss_alpha"]] if actor_step else [])
+        for name in ("critic",) + (("actor", "alpha") if actor_step else ()):
+            opt[name].zero_grad(set_to_none=True)
+        sum(selected).backward()
+        opt["critic"].step()
+        if actor_step:
+            opt["actor"].step()
+            opt["alpha"].step()
+        losses.target_updater.step()
+
+        metrics = TensorDict({}, [])
+        for td in (fe, sac):
+            for k, v in td.items():
+                if isinstance(v, torch.Tensor) and v.numel() == 1:
+                    metrics.set(k, v.detach().reshape(()))
+        for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
+            metrics.set(f"curiosity_{m}", _masked_mean(v, batch))
+        metrics.set("intrinsic_reward", _masked_mean(batch.get(("next", "intrinsic_reward")), batch))
+        metrics.set("actor_updated", torch.tensor(float(actor_step)))
+        return metrics
+
+    def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
+        return self.update(sub_batch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"updates": self.updates, "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> None:
+        self.updates = int(state_dict["updates"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state_dict["optimizers"][k])
+
+
+def _masked_mean(value: torch.Tensor, batch: TensorDictBase) -> torch.Tensor:
+    mask = batch.get(("collector", "mask"), None)
+    value = value.detach()
+    if mask is None:
+        return value.mean()
+    mask = mask.reshape(mask.shape + (1,) * (value.dim() - mask.dim())).expand_as(value)
+    return value[mask].mean() if mask.any() else value.new_zeros(())
