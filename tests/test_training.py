@@ -161,9 +161,13 @@ def test_resume_continues_exactly(tmp_path: Path) -> None:
     assert a.keys() == b.keys()
     for k in a:
         assert torch.equal(a[k], b[k]), k
-    rows = lambda p: [
-        (r["epoch"], r["phase"], r["verb"], r["colour"], r["shape"], r["success"]) for r in _read(p / "episodes.csv")
-    ]  # noqa: E731
+
+    def rows(p: Path) -> list[tuple[str, ...]]:
+        return [
+            (r["epoch"], r["phase"], r["verb"], r["colour"], r["shape"], r["success"])
+            for r in _read(p / "episodes.csv")
+        ]
+
     assert rows(tmp_path / "straight") == rows(tmp_path / "resumed")
 
 
