@@ -53,8 +53,8 @@ def agent_parameter_counts(
             ``SACLoss`` ensemble built from one template).
 
     Returns:
-        ``{"world_model": n, "world_model.encoders": n, "world_model.encoders.vision": n, ...,
-        "actor": n, "critic_0": n, "critic_1": n, "total": n}``.
+        A dict with the keys ``world_model``, ``world_model.<child>`` and ``world_model.<child>.<grandchild>``
+        (e.g. ``world_model.encoders.vision``), ``actor``, ``critic_0``, ``critic_1``, ... and ``total``.
     """
     out: dict[str, int] = {}
     for name, n in count_parameters(world_model, depth=2, trainable_only=trainable_only).items():

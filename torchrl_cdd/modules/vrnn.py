@@ -351,8 +351,10 @@ class VRNN(nn.Module):
         if is_init is not None:
             keep = (~is_init.reshape(n, t_len, 1).bool()).to(prev_action.dtype)
             prev_action = prev_action * keep
+            # frames where some row restarts (one host sync here instead of a multiply at every frame)
+            resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
         else:
-            keep = None
+            keep, resets = None, set()
         belief = prev_action.new_zeros(n, self.hidden_size) if initial_belief is None else initial_belief
         check_features("initial_belief", belief, (self.hidden_size,), batch_shape=(n,))
 
@@ -369,7 +371,7 @@ class VRNN(nn.Module):
 
         beliefs, hiddens, locs, scales, latents = [], [], [], [], []
         for t in range(t_len):
-            if keep is not None:
+            if t in resets:
                 belief = belief * keep[:, t]
             pre = torch.addmm(drive[:, t], belief, w_belief_t)
             loc = torch.tanh(pre[:, :d])
