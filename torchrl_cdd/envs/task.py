@@ -15,6 +15,7 @@ theta, d2, shuffle), so a seeded generator gives the same episodes.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -62,14 +63,20 @@ def _check_split(split: str) -> None:
         raise ValueError(f"split must be one of {_SPLITS}, got {split!r}")
 
 
+@functools.lru_cache(maxsize=64)
+def _goals_by_verb(vocabulary: Vocabulary, split: Split) -> tuple[tuple[Goal, ...], ...]:
+    """The split's goals grouped by verb, verbs without goals left out (cached: vocabularies are frozen)."""
+    groups = (vocabulary.goals(split, verb=v) for v in vocabulary.verbs)
+    return tuple(g for g in groups if g)
+
+
 def sample_goal(rng: np.random.Generator, vocabulary: Vocabulary, split: Split = "train") -> Goal:
     """A goal of ``split``: its verb uniform over the split's verbs, then uniform over that verb's goals."""
     _check_split(split)
-    verbs = [v for v in vocabulary.verbs if vocabulary.goals(split, verb=v)]
-    if not verbs:
+    by_verb = _goals_by_verb(vocabulary, split)
+    if not by_verb:
         raise ValueError(f"vocabulary {vocabulary.name!r} has no goals in split {split!r}")
-    verb = verbs[int(rng.integers(len(verbs)))]
-    goals = vocabulary.goals(split, verb=verb)
+    goals = by_verb[int(rng.integers(len(by_verb)))]
     return goals[int(rng.integers(len(goals)))]
 
 

@@ -1,0 +1,167 @@
+"""The same task behind ``gymnasium.Env``, for users outside TorchRL: :class:`CDDGymEnv`.
+
+Registered as ``"torchrl_cdd/CDD-v0"`` when :mod:`torchrl_cdd.envs` is imported::
+
+    import gymnasium as gym
+    import torchrl_cdd.envs  # noqa: F401  (registers the id)
+
+    env = gym.make("torchrl_cdd/CDD-v0", vocabulary=3, split="train")
+    obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
+
+It runs the very same :class:`~torchrl_cdd.envs.core.CDDCore` as :class:`~torchrl_cdd.envs.cdd_env.CDDEnv`
+(goal sampling, rules, voices, input checks); only the containers differ. The env truncates at ``max_steps``
+itself, so the registration adds no ``TimeLimit``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from torchrl_cdd import keys
+from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore
+from torchrl_cdd.envs.rules import RuleThresholds
+from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, ExceptionMap, Goal, Split, Vocabulary, tokens_to_text
+
+__all__ = ["CDDGymEnv", "GYM_ID", "register_gym_env"]
+
+GYM_ID = "torchrl_cdd/CDD-v0"
+
+_OBSERVATION_KEYS = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.COMMAND, keys.FEEDBACK)
+
+
+class CDDGymEnv(gymnasium.Env):
+    """Curiosity-driven development task as a ``gymnasium.Env`` with a ``Dict`` observation space.
+
+    Observation keys: ``vision`` (4, 16, 16) float32 in [0, 1], ``touch`` (16,) float32 in [0, 1],
+    ``proprioception`` (4,) float32 (unbounded), ``command`` and ``feedback`` (3,) int64 token ids in [0, 18).
+    ``info`` holds ``success`` (bool), ``goal`` (the real goal's indices), ``goal_is_train``, ``command_text``,
+    ``feedback_text`` and ``is_exception``.
+
+    Args:
+        render_mode: ``None`` or ``"rgb_array"``.
+        render_view: the view :meth:`render` shows: "shoulder", "agent" or "above".
+        render_size: the rendered picture's side in pixels (256).
+        Everything else as :class:`~torchrl_cdd.envs.cdd_env.CDDEnv`. Seeding goes through ``reset(seed=...)``.
+
+    ``reset(options={"goal": g})`` runs the *commanded* goal ``g`` (a Goal, a phrase or (verb, colour, shape)
+    indices) instead of sampling one.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        *,
+        vocabulary: int | str | Vocabulary = 3,
+        split: Split = "train",
+        exceptions: str | ExceptionMap | None = None,
+        max_steps: int = 30,
+        clip_actions: bool = False,
+        reference_control_feedback: bool = False,
+        arena_kwargs: Mapping[str, Any] | None = None,
+        rule_thresholds: RuleThresholds | None = None,
+        win_reward_value: float = 10.0,
+        step_discount: float = 0.99,
+        min_object_distance: float = 4.0,
+        max_object_distance: float = 8.0,
+        render_mode: str | None = None,
+        render_view: str = "shoulder",
+        render_size: int = 256,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_view = render_view
+        self.render_size = int(render_size)
+        self._core = CDDCore(
+            vocabulary=vocabulary,
+            split=split,
+            exceptions=exceptions,
+            max_steps=max_steps,
+            clip_actions=clip_actions,
+            reference_control_feedback=reference_control_feedback,
+            rule_thresholds=rule_thresholds,
+            win_reward_value=win_reward_value,
+            step_discount=step_discount,
+            min_object_distance=min_object_distance,
+            max_object_distance=max_object_distance,
+            arena_kwargs=arena_kwargs,
+        )
+        size = self._core.image_size
+        self.observation_space = spaces.Dict(
+            {
+                keys.VISION: spaces.Box(0.0, 1.0, shape=(4, size, size), dtype=np.float32),
+                keys.TOUCH: spaces.Box(0.0, 1.0, shape=(TOUCH_SIZE,), dtype=np.float32),
+                keys.PROPRIOCEPTION: spaces.Box(-np.inf, np.inf, shape=(PROPRIOCEPTION_SIZE,), dtype=np.float32),
+                keys.COMMAND: spaces.MultiDiscrete([NUM_TOKENS] * VOICE_LENGTH, dtype=np.int64),
+                keys.FEEDBACK: spaces.MultiDiscrete([NUM_TOKENS] * VOICE_LENGTH, dtype=np.int64),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
+
+    # -------------------------------------------------------------------------------------------- properties
+    @property
+    def arena(self):
+        """The PyBullet world (privileged state for oracles and tests)."""
+        return self._core.arena
+
+    @property
+    def goal(self) -> Goal:
+        return self._core.goal
+
+    @property
+    def real_goal(self) -> Goal:
+        return self._core.real_goal
+
+    # ------------------------------------------------------------------------------------------ gymnasium API
+    def _split(self, full: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        obs = {k: full[k].copy() for k in _OBSERVATION_KEYS}
+        task = self._core._require_task()
+        info = {
+            keys.SUCCESS: bool(full[keys.SUCCESS][0]),
+            keys.GOAL: full[keys.GOAL].copy(),
+            keys.GOAL_IS_TRAIN: bool(full[keys.GOAL_IS_TRAIN][0]),
+            "is_exception": task.is_exception,
+            "command_text": task.commanded.text,
+            "feedback_text": _voice_text(full[keys.FEEDBACK]),
+        }
+        return obs, info
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        goal = None if options is None else options.get("goal")
+        return self._split(self._core.reset(self.np_random, goal=goal))
+
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        result = self._core.step(action)
+        obs, info = self._split(result.observation)
+        info["wrong_object"] = result.outcome.wrong_object
+        return obs, float(result.reward), bool(result.terminated), bool(result.truncated), info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        return self._core.render(view=self.render_view, size=self.render_size)
+
+    def close(self) -> None:
+        if not getattr(self, "_closed", False):
+            self._core.close()
+            self._closed = True
+
+
+def _voice_text(tokens: np.ndarray) -> str:
+    return tokens_to_text([int(t) for t in tokens])
+
+
+def register_gym_env() -> None:
+    """Register :data:`GYM_ID` with gymnasium (idempotent)."""
+    if GYM_ID not in gymnasium.registry:
+        gymnasium.register(id=GYM_ID, entry_point="torchrl_cdd.envs.gym:CDDGymEnv")
