@@ -9,14 +9,23 @@ Prints:
 * the ratios to the reference implementation's figures on a machine like this one (fact sheet / issue 3: one whole
   update 0.88 s, one acting step 12 ms).
 
+Options: ``--bf16`` runs the world model under ``torch.autocast(dtype=torch.bfloat16)`` (bf16 matmuls and convs,
+AMX where the CPU has it; changes the numerics, not the default); ``--compile`` also times the acting step after
+``torch.compile`` (the first call compiles, about a minute here).
+
+Wall-clock figures depend on what else runs on the machine: the script prints the load average before and after,
+and the CPU time of this process next to the wall time.
+
 Usage::
 
-    python benchmarks/model_speed.py [--threads 2] [--repeats 20] [--agent-voice] [--device cpu]
+    python benchmarks/model_speed.py [--threads 2] [--repeats 20] [--agent-voice] [--bf16] [--compile] [--device cpu]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import resource
 import statistics
 import time
@@ -58,25 +67,34 @@ def episode_batch(batch: int, steps: int, *, lengths: torch.Tensor | None = None
     return td.to(device)
 
 
-def time_world_model(wm: CDDWorldModel, td: TensorDict, repeats: int) -> list[float]:
+def time_world_model(
+    wm: CDDWorldModel, td: TensorDict, repeats: int, *, bf16: bool = False
+) -> tuple[list[float], list[float]]:
+    """Forward + backward of a free-energy-like sum; returns (wall times, process CPU times) after 3 warm-ups."""
     wm.train()
-    times = []
+    walls, cpus = [], []
+    autocast = torch.autocast(device_type=td.device.type, dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
     for i in range(repeats + 3):
         batch = td.clone(False)
-        t0 = time.perf_counter()
-        out = wm(batch)
-        loss = sum(out.get(keys.kl(m)).mean() + out.get(keys.prediction(m)).float().mean() for m in keys.MODALITIES)
-        loss = loss + out.get(("next", keys.HIDDEN)).mean()
+        t0, c0 = time.perf_counter(), time.process_time()
+        with autocast:
+            out = wm(batch)
+            loss = sum(
+                out.get(keys.kl(m)).float().mean() + out.get(keys.prediction(m)).float().mean() for m in keys.MODALITIES
+            )
+            loss = loss + out.get(("next", keys.HIDDEN)).float().mean()
         loss.backward()
         if td.device.type == "cuda":
             torch.cuda.synchronize()
         if i >= 3:  # warm-up
-            times.append(time.perf_counter() - t0)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
         wm.zero_grad(set_to_none=True)
-    return times
+    return walls, cpus
 
 
 def time_acting(policy, device: str, repeats: int) -> list[float]:
+    """Batch-1 acting steps (inference mode, stochastic actions), carrying h and a like the collector does."""
     g = torch.Generator().manual_seed(1)
     step = TensorDict(
         {
@@ -112,8 +130,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--acting-repeats", type=int, default=500)
     parser.add_argument("--agent-voice", action="store_true", help="the reference's layer shapes (agent_voice=True)")
+    parser.add_argument("--bf16", action="store_true", help="world model under bf16 autocast (not the default)")
+    parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd acting step")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
+    load_before = os.getloadavg()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 
@@ -130,33 +151,50 @@ def main() -> None:
         f"critic {counts['critic_0']:,} (x2), trainable total {counts['total']:,}"
     )
 
-    full = episode_batch(32, 31, device=args.device)
-    t_full = time_world_model(wm, full, args.repeats)
-    # a padding mix: lengths spread over 1..31 steps (a late-training batch with many early successes)
-    lengths = torch.linspace(1, 31, 32).round().long()
-    mixed = episode_batch(32, 31, lengths=lengths, device=args.device)
-    t_mixed = time_world_model(wm, mixed, args.repeats)
+    print(f"load average before: {load_before[0]:.2f} (1 min), {load_before[1]:.2f} (5 min) on {os.cpu_count()} CPUs")
+
+    # 32 episodes of 30 steps = 31 frames each (the reference's batch, fact sheet §4.1)
+    full = episode_batch(32, 30, device=args.device)
+    t_full, c_full = time_world_model(wm, full, args.repeats, bf16=args.bf16)
+    # a padding mix: lengths spread over 1..30 steps (a batch with many early successes)
+    lengths = torch.linspace(1, 30, 32).round().long()
+    mixed = episode_batch(32, 30, lengths=lengths, device=args.device)
+    t_mixed, _ = time_world_model(wm, mixed, args.repeats, bf16=args.bf16)
     med_full = statistics.median(t_full)
+    tag = " (bf16 autocast)" if args.bf16 else ""
     print(
-        f"world model fwd+bwd, 32 x 31 steps, all valid:   median {med_full * 1e3:7.1f} ms "
-        f"(min {min(t_full) * 1e3:.1f}; target <= 150 ms; reference whole update {REFERENCE_UPDATE_S * 1e3:.0f} ms, "
+        f"world model fwd+bwd{tag}, 32 episodes x 31 frames, all valid: median {med_full * 1e3:.1f} ms, "
+        f"min {min(t_full) * 1e3:.1f} ms, CPU time median {statistics.median(c_full) * 1e3:.1f} ms "
+        f"(target <= 150 ms; reference whole update {REFERENCE_UPDATE_S * 1e3:.0f} ms, "
         f"ratio {med_full / REFERENCE_UPDATE_S:.2f})"
     )
     print(
-        f"world model fwd+bwd, 32 x 31 steps, {int(lengths.sum())}/{32 * 31} valid: median "
-        f"{statistics.median(t_mixed) * 1e3:7.1f} ms"
+        f"world model fwd+bwd{tag}, {int(lengths.sum())}/{32 * 30} valid steps: median "
+        f"{statistics.median(t_mixed) * 1e3:.1f} ms, min {min(t_mixed) * 1e3:.1f} ms"
     )
 
     policy = make_acting_policy(wm, actor)
     t_act = time_acting(policy, args.device, args.acting_repeats)
     med_act = statistics.median(t_act)
     print(
-        f"acting step (encoders + VRNN cell + actor), batch 1: median {med_act * 1e3:.3f} ms "
-        f"(p90 {sorted(t_act)[int(0.9 * len(t_act))] * 1e3:.3f} ms; target <= 1.5 ms; reference {REFERENCE_ACT_S * 1e3:.0f} ms, "
-        f"ratio {med_act / REFERENCE_ACT_S:.3f})"
+        f"acting step (encoders + VRNN cell + actor), batch 1: median {med_act * 1e3:.3f} ms, "
+        f"min {min(t_act) * 1e3:.3f} ms, p90 {sorted(t_act)[int(0.9 * len(t_act))] * 1e3:.3f} ms "
+        f"(target <= 1.5 ms; reference {REFERENCE_ACT_S * 1e3:.0f} ms, ratio {med_act / REFERENCE_ACT_S:.3f})"
     )
+    if args.compile:
+        compiled = torch.compile(policy)
+        t0 = time.perf_counter()
+        time_acting(compiled, args.device, 1)
+        print(f"torch.compile of the acting step: {time.perf_counter() - t0:.1f} s")
+        t_c = time_acting(compiled, args.device, args.acting_repeats)
+        print(
+            f"compiled acting step, batch 1: median {statistics.median(t_c) * 1e3:.3f} ms, "
+            f"min {min(t_c) * 1e3:.3f} ms (ratio to the reference {statistics.median(t_c) / REFERENCE_ACT_S:.3f})"
+        )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (max RSS of this process): {peak_mb:.0f} MiB")
+    load_after = os.getloadavg()
+    print(f"load average after: {load_after[0]:.2f} (1 min), {load_after[1]:.2f} (5 min)")
     if args.device == "cuda":
         print(f"peak CUDA memory: {torch.cuda.max_memory_allocated() / 2**20:.0f} MiB")
 
