@@ -669,6 +669,15 @@ class Arena:
         states = p.getJointStates(self._robot, self._arm_joints, physicsClientId=self._client)
         return states[0][0], states[1][0]
 
+    def base_velocity(self) -> tuple[float, float]:
+        """(forward speed, yaw rate) of the body now, in units/s and rad/s."""
+        v, w, _ = self._base_velocity()
+        return v, w
+
+    def wheel_speeds(self) -> tuple[float, float]:
+        """(left, right) wheel speeds recovered from the base velocity, in the action's units (fact sheet §1.4)."""
+        return self._wheel_speeds()
+
     def arm_speeds(self) -> tuple[float, float]:
         """(yaw, pitch) joint speeds in rad/s."""
         states = p.getJointStates(self._robot, self._arm_joints, physicsClientId=self._client)
