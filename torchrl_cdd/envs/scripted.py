@@ -257,9 +257,9 @@ class OracleController:
                 forward = float(np.clip(0.6 * err_d, -0.8, 0.8)) * math.cos(phi)
             lw, rw = self._wheels(forward, self._face(turn_to))
             v, w = self.arena.base_velocity()
-            if abs(err_d) < 0.25 and abs(phi - bearing) < 0.04 and abs(yaw_now - start_yaw) < 0.05:
-                if abs(v) < 0.5 and abs(w) < 0.3:
-                    plan.phase = "lower"
+            aligned = abs(err_d) < 0.25 and abs(phi - bearing) < 0.04 and abs(yaw_now - start_yaw) < 0.05
+            if aligned and abs(v) < 0.5 and abs(w) < 0.3:
+                plan.phase = "lower"
             return (lw, rw, *self._arm(start_yaw, _MID_PITCH))
         if plan.phase == "lower":
             lw, rw = self._wheels(0.0, 0.0)
