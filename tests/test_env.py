@@ -138,7 +138,7 @@ def test_task_sampling_is_seeded_and_exceptions_swap_the_goal_object():
 def test_check_env_specs(env):
     from torchrl.envs.utils import check_env_specs
 
-    check_env_specs(env, seed=0)
+    check_env_specs(env, seed=0, break_when_any_done="both")
     spec = env.observation_spec
     assert spec[keys.VISION].shape == (4, 16, 16) and spec[keys.COMMAND].shape == (3,)
     assert spec[keys.COMMAND].dtype == torch.int64 and spec[keys.PROPRIOCEPTION].shape == (4,)
@@ -261,7 +261,7 @@ def test_bad_actions_raise_naming_the_problem(env, action, message):
     td = env.reset()
     td.set(keys.ACTION, action)
     with pytest.raises(ValueError, match=message):
-        env._step(td)  # EnvBase.step would first fail on the spec shape for some of these
+        env.step(td)
 
 
 def test_clip_actions_option():
@@ -374,6 +374,9 @@ def test_serial_env():
     assert td.batch_size == (2, 35)
     assert td["next", keys.DONE].any()  # an episode ended and the env auto-reset
     assert (td[keys.COMMAND] > 0).all()
+    # A batched reset can command a goal per worker (the evaluation sweep).
+    td = benv.reset(TensorDict({keys.GOAL: torch.tensor([[0, 0, 0], [5, 1, 1]])}, [2]))
+    assert td[keys.COMMAND].tolist() == [[1, 7, 13], [6, 8, 14]]
     benv.close()
 
 
