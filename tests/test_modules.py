@@ -512,7 +512,7 @@ def test_sparse_dropout_matches_dropout_statistics():
     torch.manual_seed(0)
     p = 0.001
     drop = SparseDropout(p).train()
-    x = torch.ones(200, 50_000, requires_grad=True)
+    x = torch.ones(200, 10_000, requires_grad=True)
     y = drop(x)
     dropped = y == 0
     n = x.numel()

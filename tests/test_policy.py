@@ -267,19 +267,37 @@ def test_collection_is_seeded(agent):
     torch.testing.assert_close(runs[0][keys.HIDDEN], runs[1][keys.HIDDEN], rtol=0, atol=0)
 
 
-@pytest.mark.slow
 def test_collector_with_the_cdd_env(agent):
-    """The real environment (INTERFACES §2), two short episodes in one batch (slow: PyBullet rendering)."""
+    """The real environment (INTERFACES §2), two short episodes in one batch."""
     cdd_env = pytest.importorskip("torchrl_cdd.envs.cdd_env")
-    _, _, policy = agent
+    wm, _, policy = agent
     env = cdd_env.CDDEnv(max_steps=3, seed=0)
     collector = Collector(env, policy, frames_per_batch=6, total_frames=6, auto_register_policy_transforms=True)
     try:
         data = next(iter(collector))
     finally:
         collector.shutdown()
-        env.close()
     _check_episode_starts(data)
+    # the lead's layout: one whole episode per batch, [1, T] with a mask, straight into the world model
+    env = cdd_env.CDDEnv(max_steps=3, seed=1)
+    collector = Collector(
+        env,
+        policy,
+        frames_per_batch=3,
+        total_frames=-1,
+        trajs_per_batch=1,
+        traj_format="padded",
+        auto_register_policy_transforms=True,
+    )
+    try:
+        episode = next(iter(collector))
+    finally:
+        collector.shutdown()
+    assert episode.batch_dims == 2 and episode.shape[0] == 1 and keys.MASK in episode
+    wm.train()
+    out = wm(episode.clone())
+    assert out["next", keys.HIDDEN].shape == (*episode.shape, 256)
+    assert torch.isfinite(out["next", keys.kl(keys.VISION)]).all()
 
 
 @pytest.mark.slow
