@@ -94,16 +94,14 @@ class _Copy(nn.Module):
 class CDDActingPolicy(TensorDictSequential):
     """``TensorDictSequential(encoders, VRNN cell, actor, copy a_t → ("next", "prev_action"))``.
 
-    Built by :func:`make_acting_policy`. It refuses to run while its encoders or decoders are in training mode,
-    since acting uses BatchNorm's running statistics (fact sheet §4.7).
+    Built by :func:`make_acting_policy`. It refuses to run while any of its BatchNorm or Dropout layers (the shared
+    encoders') is in training mode, since acting uses BatchNorm's running statistics (fact sheet §4.7).
     """
 
-    def __init__(self, *modules: TensorDictModuleBase, mode_sensitive: nn.Module) -> None:
+    def __init__(self, *modules: TensorDictModuleBase) -> None:
         super().__init__(*modules)
-        # modules whose behaviour differs between train and eval (BatchNorm, Dropout), checked at each call
-        self._mode_layers = [
-            m for m in mode_sensitive.modules() if isinstance(m, (nn.modules.batchnorm._BatchNorm, nn.Dropout))
-        ]
+        # layers whose behaviour differs between train and eval (BatchNorm, Dropout), checked at each call
+        self._mode_layers = [m for m in self.modules() if isinstance(m, (nn.modules.batchnorm._BatchNorm, nn.Dropout))]
 
     def forward(self, tensordict: TensorDictBase, *args, **kwargs) -> TensorDictBase:
         if any(layer.training for layer in self._mode_layers):
@@ -124,7 +122,4 @@ def make_acting_policy(world_model: CDDWorldModel, actor: TensorDictModuleBase) 
         for m in keys.MODALITIES
     ]
     copy = DirectTensorDictModule(_Copy(), in_keys=[keys.ACTION], out_keys=[("next", keys.PREV_ACTION)])
-    policy = CDDActingPolicy(*encoders, VRNNCell(world_model.vrnn), actor, copy, mode_sensitive=world_model.encoders)
-    if world_model.vrnn.agent_voice_encoder is not None:
-        policy._mode_layers += [m for m in world_model.vrnn.agent_voice_encoder.modules() if isinstance(m, nn.Dropout)]
-    return policy.eval()
+    return CDDActingPolicy(*encoders, VRNNCell(world_model.vrnn), actor, copy).eval()
