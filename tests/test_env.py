@@ -189,6 +189,22 @@ def test_seeded_rollouts_are_bit_identical():
     e2.close()
 
 
+def test_rng_state_round_trip_and_rewind():
+    from torchrl_cdd.envs import CDDEnv
+
+    e = CDDEnv(seed=21)
+    e.reset()
+    state = e.rng_state()
+    tasks = [(e.reset(), e.task)[1] for _ in range(3)]
+    e.set_rng_state(state)
+    assert [(e.reset(), e.task)[1] for _ in range(3)] == tasks  # same draws after restoring
+    state = e.rng_state()  # also records the generator just before the last reset (which drew tasks[2])
+    e.set_rng_state(state, rewind_to_last_reset=True)
+    e.reset()
+    assert e.task == tasks[2]
+    e.close()
+
+
 def test_feedback_in_next_observation_names_the_step_in_progress(env):
     goal = Goal.parse("watch red pillar")
     td = env.reset(TensorDict({keys.GOAL: torch.tensor([goal.verb, goal.colour, goal.shape])}, []))

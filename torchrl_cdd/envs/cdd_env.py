@@ -31,7 +31,6 @@ Bad input: a NaN/inf action, a non-float dtype or a shape other than (4,) raises
 from __future__ import annotations
 
 import copy
-
 from collections.abc import Mapping
 from typing import Any
 
