@@ -8,7 +8,9 @@ One agent step (:meth:`Arena.step`, fact sheet §1.4) runs ``n_substeps`` = 20 p
 0.005 s. The base is kinematic: at each substep its velocity is reset from wheel speeds interpolated linearly from
 the measured ones to the commanded ones. The two arm joints run under velocity control, their targets interpolated
 the same way, clamped to ±8 rad/s and, when a joint is past a software limit, to a restoring speed. That clamp runs
-at *every* substep. The reference overwrote only planned substeps 1 and 2 (its quirk #4).
+at *every* substep (the reference overwrote only planned substeps 1 and 2, its quirk #4); by default each target is
+also capped so that it would not carry the joint across a limit within the substep (``stop_at_limits``), which
+keeps the overshoot below about 0.02 rad instead of the reference's 0.04.
 
 Sensors (read them after :meth:`reset` or :meth:`step`):
 
@@ -105,6 +107,9 @@ class Arena:
             rendered 32×32 and resized to 16×16).
         depth: ``"linear"`` (metric depth / far, default) or ``"reference"`` (per-image min-max of the raw z-buffer).
         touch_squash: apply the reference's tanh squash to touch (True, fact sheet §1.8).
+        stop_at_limits: also cap each substep's joint speed target so that it would not carry the joint past a
+            software limit within the substep (True). The reference only restored a joint once it was past a
+            limit, so its joints overshot by up to about 0.04 rad; ``False`` reproduces that.
     """
 
     def __init__(
@@ -130,6 +135,7 @@ class Arena:
         camera_supersample: int = 2,
         depth: DepthMode = "linear",
         touch_squash: bool = True,
+        stop_at_limits: bool = True,
     ) -> None:
         if not (isinstance(n_substeps, int) and n_substeps >= 1):
             raise ValueError(f"n_substeps must be a positive int, got {n_substeps!r}")
@@ -159,6 +165,7 @@ class Arena:
         self.camera_supersample = camera_supersample
         self.depth = depth
         self.touch_squash = bool(touch_squash)
+        self.stop_at_limits = bool(stop_at_limits)
         self.object_linear_damping = float(object_linear_damping)
         self.object_angular_damping = float(object_angular_damping)
         #: Accumulated wall-clock seconds per phase ("physics", "contacts", "camera") when ``profile`` is True.
@@ -375,6 +382,7 @@ class Arena:
         )
         limits = (urdf.YAW_LIMITS, urdf.PITCH_LIMITS)
         vmax, force = self.max_joint_speed, [self.joint_force, self.joint_force]
+        dt = self.time_step
         n = self.n_substeps
         contacts: list[tuple] = []  # (object, substep, link, frame index, x, y, z) per contact point
         frames: list[tuple] = []  # (position, orientation) of the body then the pitch link, per substep with contacts
@@ -402,6 +410,8 @@ class Arena:
                     target = min(target, (hi - angle) * vmax)
                 elif angle < lo:
                     target = max(target, (lo - angle) * vmax)
+                elif self.stop_at_limits:  # do not plan to cross a limit within this substep
+                    target = min(max(target, (lo - angle) / dt), (hi - angle) / dt)
                 targets.append(target)
             p.setJointMotorControlArray(
                 robot,
