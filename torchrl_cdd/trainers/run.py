@@ -31,7 +31,7 @@ import torch
 from torchrl.record.loggers import TensorboardLogger
 from torchrl.trainers import ReplayBufferTrainer, Trainer
 
-from torchrl_cdd.language import exception_map
+from torchrl_cdd.language import Vocabulary, exception_map
 from torchrl_cdd.language import vocabulary as make_vocabulary
 from torchrl_cdd.trainers.builders import make_agent, make_collector, make_env, make_losses, make_optimizers
 from torchrl_cdd.trainers.checkpoint import CheckpointError, capture_rng_state, load_checkpoint, restore_rng_state
@@ -97,7 +97,7 @@ class CDDTrainingRun:
         *,
         epochs: int = 60_000,
         seed: int = 0,
-        vocabulary: int | str = 3,
+        vocabulary: int | str | Vocabulary = 3,
         exceptions: str | None = "none",
         max_steps: int = 30,
         num_envs: int = 1,
@@ -149,7 +149,7 @@ class CDDTrainingRun:
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.device = torch.device(device)
-        self.vocabulary = make_vocabulary(vocabulary)
+        self.vocabulary = vocabulary if isinstance(vocabulary, Vocabulary) else make_vocabulary(vocabulary)
         self.exceptions = exception_map(exceptions)
         self.max_steps = max_steps
         self.seed = seed
