@@ -1,0 +1,85 @@
+"""Seconds per training epoch at the paper's defaults, split into collect, replay sample and update, plus peak memory.
+
+One epoch = one training episode through the TorchRL Collector + storing it + sampling 32 episodes + one update
+(free energy, critics, soft update, actor and α every 2nd update). The replay is pre-filled with 32 episodes so
+every update sees a full batch of 32 × 30 steps, as in the bulk of a run.
+
+    python benchmarks/epoch_speed.py --epochs 40 --threads 2
+
+Target on a 2-core CPU: <= 0.4 s per epoch (the reference implementation: median 1.95 s, peak memory 1.1 GB).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import time
+
+import torch
+
+from torchrl_cdd.trainers import (
+    CDDOptimizationStepper,
+    make_agent,
+    make_collector,
+    make_env_factory,
+    make_losses,
+    make_optimizers,
+    make_replay_buffer,
+)
+
+REFERENCE_EPOCH_S = 1.95
+REFERENCE_PEAK_GB = 1.1
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--epochs", type=int, default=40, help="timed epochs")
+    parser.add_argument("--warmup", type=int, default=32, help="untimed epochs that fill the replay first")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+
+    agent = make_agent()
+    losses = make_losses(agent)
+    stepper = CDDOptimizationStepper(losses, make_optimizers(losses))
+    collector = make_collector(make_env_factory(seed=args.seed), agent.policy)
+    replay = make_replay_buffer(seed=args.seed)
+    episodes = iter(collector)
+    for _ in range(args.warmup):
+        replay.extend(next(episodes))
+    stepper.update(replay.sample())  # first-call allocations
+
+    collect, sample, update, steps = [], [], [], 0
+    for _ in range(args.epochs):
+        t0 = time.perf_counter()
+        episode = next(episodes)
+        t1 = time.perf_counter()
+        replay.extend(episode)
+        batch = replay.sample()
+        t2 = time.perf_counter()
+        stepper.update(batch)
+        t3 = time.perf_counter()
+        collect.append(t1 - t0)
+        sample.append(t2 - t1)
+        update.append(t3 - t2)
+        steps += int(episode["collector", "mask"].sum())
+    collector.shutdown()
+
+    total = [a + b + c for a, b, c in zip(collect, sample, update)]
+    peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    med = statistics.median
+    print(f"epochs timed: {args.epochs} (batch {tuple(batch.batch_size)}, torch threads {args.threads})")
+    print(f"collect  median {med(collect):.3f} s/epoch  ({steps / sum(collect):.0f} env steps/s incl. the policy)")
+    print(f"sample   median {med(sample):.4f} s/epoch")
+    print(f"update   median {med(update):.3f} s/epoch")
+    print(f"epoch    median {med(total):.3f} s  mean {statistics.mean(total):.3f} s  (target 0.4 s)")
+    print(f"ratio to the reference's {REFERENCE_EPOCH_S} s/epoch: {REFERENCE_EPOCH_S / med(total):.2f}x faster")
+    print(f"peak RSS {peak_gb:.2f} GB (reference {REFERENCE_PEAK_GB} GB)")
+    print(f"60,000 epochs at this speed: {60_000 * med(total) / 3600:.1f} h")
+
+
+if __name__ == "__main__":
+    main()
