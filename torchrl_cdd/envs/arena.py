@@ -607,24 +607,31 @@ class Arena:
             rgb = self.vision()[:3].transpose(1, 2, 0)
             rows = (np.arange(size) * self.image_size) // size
             return (rgb[rows][:, rows] * 255.0 + 0.5).astype(np.uint8)
-        cid = self._client
         x, y, yaw = self.robot_pose()
         c, s = math.cos(yaw), math.sin(yaw)
         z = self._robot_rest_z
         if view == "shoulder":
-            eye = [x - 7.0 * c + 9.0 * s, y - 7.0 * s - 9.0 * c, z + 6.0]
-            target = [x + 3.5 * c, y + 3.5 * s, z]
-            up = [0.0, 0.0, 1.0]
-            fov = 55.0
-        elif view == "above":
-            eye = [x, y, z + 28.0]
-            target = [x, y, z]
-            up = [c, s, 0.0]
-            fov = 50.0
-        else:
-            raise ValueError(f"unknown view {view!r}; views are 'shoulder', 'agent', 'above'")
-        view_m = p.computeViewMatrix(eye, target, up, physicsClientId=cid)
-        proj = p.computeProjectionMatrixFOV(fov, 1.0, 0.1, 100.0, physicsClientId=cid)
+            eye = (x - 7.0 * c + 9.0 * s, y - 7.0 * s - 9.0 * c, z + 6.0)
+            return self.render_from(eye, (x + 3.5 * c, y + 3.5 * s, z), fov=55.0, size=size)
+        if view == "above":
+            return self.render_from((x, y, z + 28.0), (x, y, z), up=(c, s, 0.0), fov=50.0, size=size)
+        raise ValueError(f"unknown view {view!r}; views are 'shoulder', 'agent', 'above'")
+
+    def render_from(
+        self,
+        eye: Sequence[float],
+        target: Sequence[float],
+        up: Sequence[float] = (0.0, 0.0, 1.0),
+        fov: float = 50.0,
+        size: int = 256,
+    ) -> np.ndarray:
+        """An RGB picture, uint8 (size, size, 3), from any camera (world coordinates); for figures."""
+        self._check_open()
+        if not (isinstance(size, int) and size >= 1):
+            raise ValueError(f"size must be a positive int, got {size!r}")
+        cid = self._client
+        view_m = p.computeViewMatrix(list(eye), list(target), list(up), physicsClientId=cid)
+        proj = p.computeProjectionMatrixFOV(float(fov), 1.0, 0.1, 100.0, physicsClientId=cid)
         rgba, _ = self._render(size, size, view_m, proj, figure=True)
         return np.ascontiguousarray(rgba[..., :3])
 
