@@ -23,7 +23,7 @@ Sensors (read them after :meth:`reset` or :meth:`step`):
   twice the size with PyBullet's tiny renderer and averaged over 2×2 blocks, as the reference resized 32 → 16.
 
   Depth (``depth="linear"``, the default) is the metric distance along the view axis divided by the far plane:
-  0.1 at the near plane, 1 at the far plane and beyond (sky). The same distance gives the same value in every
+  about 0.1 at the near plane, 1 at the far plane and beyond (sky). The same distance gives the same value in every
   image. ``depth="reference"`` gives the reference's instead: the raw non-linear z-buffer, min-max normalised per
   image (left unchanged when the image is constant).
 
@@ -35,14 +35,18 @@ Sensors (read them after :meth:`reset` or :meth:`step`):
   substeps in contact with each task object is summed over the objects, then squashed by
   (tanh(10·(x − 0.5)) + 1)/2 (``touch_squash=True``, the reference's ``tanh_touch``). With ``touch_squash=False``
   the sum is clipped to 1 (only reachable when both objects touch the same slab).
-  Contacts come from ONE ``getContactPoints(robot, object)`` per object per substep, bucketed by link index.
+  Contacts come from ONE ``getContactPoints(robot, object)`` per object per substep. The robot's fixed parts are
+  merged into the links that move them (see :mod:`torchrl_cdd.envs.urdf`), so the slabs are collision boxes of
+  the body and of the pitch link rather than links of their own; all of a step's contact points are bucketed at
+  once (NumPy) by the slab box that holds them, in their link's frame at their substep.
 * :meth:`Arena.proprioception`: float32 (4,), [yaw, pitch, yaw speed, pitch speed] (fact sheet §1.9): angles
   normalised by the software limits, (angle - min)/(max - min), speeds as (speed + 8)/16. Not clipped.
 
 :meth:`Arena.step` returns :class:`~torchrl_cdd.envs.measurements.StepMeasurements`, the inputs of the success rules
 (fact sheet §1.10).
 
-Objects: two copies of each shape are preloaded. Idle copies are parked far away, static (mass 0) and invisible
+World: a static 200 × 200 × 1 floor slab with its top at z = 1 and no walls (fact sheet §1.2); gravity -9.8, one
+solver iteration, PyBullet's default friction (§1.1). Objects: two copies of each shape are preloaded. Idle copies are parked far away, static (mass 0) and invisible
 (alpha 0), so they cost neither physics nor rendering time. :meth:`Arena.reset` teleports the two task objects
 into place, gives them their mass back and colours them (fast resets, fact sheet §1.2).
 """
