@@ -27,7 +27,7 @@ def _threads():
 
 
 class ToyCDDEnv(EnvBase):
-    """A synthetic env with the CDD observation/action specs (INTERFACES §2) and episodes of 2 to ``max_steps`` steps."""
+    """A synthetic env with the CDD specs (INTERFACES §2) and episodes of 2 to ``max_steps`` steps."""
 
     def __init__(self, *, max_steps: int = 6, seed: int = 0) -> None:
         super().__init__(device="cpu", batch_size=torch.Size([]))

@@ -9,13 +9,13 @@ One env step t (batch ``[]`` or ``[N]``):
 3. the actor reads ``hidden`` and writes ``loc``, ``scale``, ``action`` (a_t) and ``action_log_prob``;
 4. a copy writes ``("next", "prev_action")`` (= a_t).
 
-``belief`` and ``prev_action`` are primed with zeros by the ``TensorDictPrimer`` that :meth:`VRNNCell.make_tensordict_primer`
-returns; ``Collector(..., auto_register_policy_transforms=True)`` finds it (and adds an ``InitTracker`` for
-``is_init``), as does :func:`torchrl.modules.utils.get_env_transforms_from_module`.
+``belief`` and ``prev_action`` are primed with zeros by the ``TensorDictPrimer`` that
+:meth:`VRNNCell.make_tensordict_primer` returns; ``Collector(..., auto_register_policy_transforms=True)`` finds it
+(and adds an ``InitTracker`` for ``is_init``), as does :func:`torchrl.modules.utils.get_env_transforms_from_module`.
 
-The policy acts in eval mode (fact sheet §4.7: BatchNorm uses its running statistics and dropout is off while acting):
-:func:`make_acting_policy` puts it in eval mode, and calling it while the shared encoders are in training mode
-raises. Call ``world_model.train()`` before an update and ``world_model.eval()`` (or ``policy.eval()``) after.
+The policy acts in eval mode (fact sheet §4.7: BatchNorm uses its running statistics and dropout is off while
+acting): :func:`make_acting_policy` puts it in eval mode, and calling it while the shared encoders are in training
+mode raises. Call ``world_model.train()`` before an update and ``world_model.eval()`` (or ``policy.eval()``) after.
 """
 
 from __future__ import annotations
