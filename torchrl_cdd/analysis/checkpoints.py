@@ -1,0 +1,184 @@
+"""Load a trained agent from a training run's checkpoint, for the analyses that run the model (PCA data, planning).
+
+A checkpoint of :class:`~torchrl_cdd.trainers.CDDTrainingRun` (``run_dir/checkpoints/last.pt`` or
+``epoch_<N>.pt``, see :mod:`torchrl_cdd.trainers.checkpoint`) holds:
+
+* ``fingerprint``: the run's settings; :func:`load_agent` reads ``hidden_size`` and ``agent_voice`` to rebuild the
+  agent with :func:`~torchrl_cdd.trainers.make_agent`, and ``vocabulary``, ``exceptions`` and ``max_steps`` to
+  rebuild its environment;
+* ``state["world_model"]``: the world model's ``state_dict`` (encoders, VRNN, decoders);
+* ``state["sac"]``: the SAC loss's ``state_dict``; the actor's weights are its ``actor_network_params.*`` entries
+  (TorchRL's :class:`~torchrl.objectives.SACLoss` keeps the actor's parameters under that name).
+
+Only what acting needs is restored (no critics, optimisers or replay buffer). Every mismatch raises
+:class:`~torchrl_cdd.trainers.CheckpointError` with a message that names the problem: a missing, truncated or
+foreign file, a fingerprint without the agent's settings, or weights whose names or shapes do not fit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from torchrl_cdd.envs.cdd_env import CDDEnv
+from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Vocabulary, exception_map, vocabulary
+from torchrl_cdd.modules import CDDWorldModel
+from torchrl_cdd.trainers.builders import CDDAgent, make_agent
+from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint
+
+__all__ = ["LoadedAgent", "load_agent", "resolve_checkpoint", "actor_state_dict", "ACTOR_PREFIX"]
+
+#: Where the SAC loss's state_dict keeps the actor's parameters (TorchRL ``SACLoss.actor_network_params``).
+ACTOR_PREFIX = "actor_network_params."
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint file, or a run directory (its ``checkpoints/last.pt``)."""
+    p = Path(path)
+    if p.is_dir():
+        candidate = p / "checkpoints" / "last.pt"
+        if not candidate.is_file():
+            raise CheckpointError(f"{str(p)!r} is a directory without checkpoints/last.pt")
+        return candidate
+    return p
+
+
+def actor_state_dict(sac_state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The actor's ``state_dict`` out of the SAC loss's (its ``actor_network_params.*`` entries, prefix removed)."""
+    out = {k[len(ACTOR_PREFIX) :]: v for k, v in sac_state.items() if k.startswith(ACTOR_PREFIX)}
+    if not out:
+        raise CheckpointError(f"the SAC state holds no actor parameters (no key starts with {ACTOR_PREFIX!r})")
+    return out
+
+
+def _load_weights(module: nn.Module, state: Any, what: str, path: Path) -> None:
+    if not isinstance(state, Mapping):
+        raise CheckpointError(f"checkpoint {str(path)!r}: the {what} state is a {type(state).__name__}, not a dict")
+    try:
+        module.load_state_dict(state, strict=True)
+    except RuntimeError as err:  # missing / unexpected keys, or shape mismatches
+        raise CheckpointError(
+            f"checkpoint {str(path)!r}: the {what} weights do not fit the agent rebuilt from its fingerprint: {err}"
+        ) from err
+
+
+@dataclass
+class LoadedAgent:
+    """A trained agent and the settings of the run it came from.
+
+    Attributes:
+        agent: world model, actor, critic template (untrained: critics are not restored) and the acting policy,
+            in eval mode.
+        epoch: the training epoch the checkpoint was written at.
+        fingerprint: the run's settings (see :class:`~torchrl_cdd.trainers.CDDTrainingRun`).
+        vocabulary, exceptions, max_steps: the run's task.
+        path: the checkpoint file.
+    """
+
+    agent: CDDAgent
+    epoch: int
+    fingerprint: dict[str, Any]
+    vocabulary: Vocabulary
+    exceptions: ExceptionMap
+    max_steps: int
+    path: Path
+    device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+
+    @property
+    def world_model(self) -> CDDWorldModel:
+        return self.agent.world_model
+
+    @property
+    def actor(self) -> nn.Module:
+        return self.agent.actor
+
+    @property
+    def policy(self) -> nn.Module:
+        return self.agent.policy
+
+    def make_env(self, *, split: Split = "all", seed: int | None = None, max_steps: int | None = None) -> CDDEnv:
+        """A :class:`~torchrl_cdd.envs.CDDEnv` with the run's vocabulary and exceptions.
+
+        ``split="all"`` (default) draws a sampled goal, and a reset goal's distractor, from every goal of the
+        vocabulary (train and test), so the distractor is any other object of the goal's verb.
+        """
+        return CDDEnv(
+            vocabulary=self.vocabulary,
+            split=split,
+            exceptions=self.exceptions,
+            max_steps=self.max_steps if max_steps is None else max_steps,
+            seed=seed,
+            device=self.device,
+        )
+
+
+def load_agent(
+    path: str | Path,
+    *,
+    device: torch.device | str = "cpu",
+    vocabulary_override: Vocabulary | None = None,
+) -> LoadedAgent:
+    """Rebuild the agent of a training run and load its trained weights (world model and actor).
+
+    Args:
+        path: a checkpoint file, or a run directory (then ``checkpoints/last.pt``).
+        device: where the agent lives.
+        vocabulary_override: the run's vocabulary, needed only for a custom vocabulary (the fingerprint holds the
+            vocabulary's name, which rebuilds the paper's sets 1-3).
+
+    Raises:
+        CheckpointError: the file is missing, corrupt or not a torchrl-cdd checkpoint; its fingerprint lacks the
+            agent's settings; or its weights do not fit the rebuilt agent.
+    """
+    ckpt = resolve_checkpoint(path)
+    payload = load_checkpoint(ckpt)
+    fingerprint = dict(payload["fingerprint"])
+    state = payload["state"]
+    if not isinstance(state, Mapping):
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: its state is a {type(state).__name__}, not a dict")
+    missing = [k for k in ("hidden_size", "agent_voice") if k not in fingerprint]
+    if missing:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: the fingerprint lacks {missing}, needed to rebuild the agent")
+    for k in ("world_model", "sac"):
+        if k not in state:
+            raise CheckpointError(f"checkpoint {str(ckpt)!r} holds no {k!r} state")
+    hidden_size, agent_voice = fingerprint["hidden_size"], fingerprint["agent_voice"]
+    if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: bad hidden_size {hidden_size!r} in the fingerprint")
+
+    if vocabulary_override is not None:
+        vocab = vocabulary_override
+    else:
+        try:
+            vocab = vocabulary(fingerprint.get("vocabulary", 3))
+        except LanguageError as err:
+            raise CheckpointError(
+                f"checkpoint {str(ckpt)!r}: vocabulary {fingerprint.get('vocabulary')!r} is not one of the paper's "
+                "sets; pass the run's Vocabulary as vocabulary_override"
+            ) from err
+    try:
+        exceptions = exception_map(fingerprint.get("exceptions", "none"))
+    except LanguageError as err:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err}") from err
+
+    agent = make_agent(hidden_size=hidden_size, agent_voice=bool(agent_voice), device="cpu")
+    _load_weights(agent.world_model, state["world_model"], "world model", ckpt)
+    _load_weights(agent.actor, actor_state_dict(state["sac"]), "actor", ckpt)
+    agent.to(device)
+    agent.world_model.eval()
+    agent.policy.eval()
+    return LoadedAgent(
+        agent=agent,
+        epoch=int(payload["epoch"]),
+        fingerprint=fingerprint,
+        vocabulary=vocab,
+        exceptions=exceptions,
+        max_steps=int(fingerprint.get("max_steps", 30)),
+        path=ckpt,
+        device=torch.device(device),
+    )
