@@ -40,6 +40,29 @@ def test_shipped_urdfs_match_the_generator():
         assert (urdf.ASSET_DIR / name).read_text() == text, f"{name} is stale: run python -m torchrl_cdd.envs.urdf"
 
 
+def test_missing_assets_are_regenerated(tmp_path, monkeypatch):
+    monkeypatch.setattr(urdf, "ASSET_DIR", tmp_path / "empty")
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    directory = urdf.asset_directory()
+    assert directory.parent == tmp_path and sorted(p.name for p in directory.iterdir()) == sorted(urdf.assets())
+    assert urdf.asset_directory() == directory  # generated once
+    a = Arena()
+    try:
+        a.reset([(RED, CONE)], [(5.0, 0.0)])
+        assert a.vision()[0, 7:10, 7:9].mean() > 0.5
+    finally:
+        a.close()
+
+
+def test_visual_meshes_are_closed_low_poly_surfaces():
+    text = urdf.shape_obj(CONE)
+    faces = [line for line in text.splitlines() if line.startswith("f ")]
+    assert len(faces) == 44 * urdf.MESH_SIDES  # 11 bands, 10 steps, 2 caps; PyBullet's own cylinders: 11 x 124
+    verts = np.array([[float(v) for v in line.split()[1:]] for line in text.splitlines() if line.startswith("v ")])
+    assert verts[:, 2].min() == pytest.approx(-0.125) and verts[:, 2].max() == pytest.approx(2.625)
+    assert np.hypot(verts[:, 0], verts[:, 1]).max() == pytest.approx(1.5)
+
+
 def test_geometry_of_the_robot_and_shapes():
     assert len(urdf.SENSOR_NAMES) == 16 and urdf.SENSOR_NAMES[:6] == urdf.BODY_SENSORS
     assert urdf.SENSOR_NAMES[6:10] == urdf.ARM_SENSORS and urdf.SENSOR_NAMES[10:] == urdf.HAND_SENSORS

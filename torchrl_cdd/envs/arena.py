@@ -189,7 +189,7 @@ class Arena:
             deterministicOverlappingPairs=1,
             physicsClientId=cid,
         )
-        assets = urdf.ASSET_DIR
+        assets = urdf.asset_directory()
         self._floor = p.loadURDF(
             str(assets / "floor.urdf"), [0.0, 0.0, self.floor_height], useFixedBase=True, physicsClientId=cid
         )

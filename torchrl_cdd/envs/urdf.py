@@ -3,7 +3,11 @@
 The files are written in world units, i.e. with the reference's ``globalScaling`` already applied (robot ×2, shapes
 ×2.5), so they load with ``globalScaling = 1`` and their masses and inertias are consistent with their sizes.
 The generated files ship in ``torchrl_cdd/envs/assets/``; ``python -m torchrl_cdd.envs.urdf`` rewrites them and
-``tests/test_arena.py`` checks that the shipped files match this generator.
+``tests/test_arena.py`` checks that the shipped files match this generator. Round parts are drawn with low-poly
+OBJ meshes (16 sides, :func:`revolution_obj`) of exactly the collision cylinders' profile: PyBullet would turn each
+URDF cylinder into ~124 triangles and the tiny renderer's cost grows with the triangle count (a cone drops from
+1364 to 704 triangles). :func:`asset_directory` regenerates the files into a temporary directory if an install
+lacks some of them.
 
 Robot (fact sheet §1.3; every length below is after the ×2 scaling):
 
@@ -19,14 +23,17 @@ Robot (fact sheet §1.3; every length below is after the ×2 scaling):
   ``arm_sensor_0_{top, bottom, left, right}``, ``hand_sensor_0_{start, stop, top, bottom, left, right}``
   (start = +x, stop = -x, left = +y). They collide but have no visual, so they are invisible.
 
-Shapes (fact sheet §1.5, ×2.5): one rigid link per object whose collision and visual geometry is a stack of
-cylinders on a base disc (r 1.5, 0.25 thick, mass 100); the stack (total mass 10, split by volume) starts at the
-base's top. The link origin is the base disc's centre; every object is 2.625 tall above it.
+Shapes (fact sheet §1.5, ×2.5): one rigid link per object whose collision geometry is a stack of cylinders on a
+base disc (r 1.5, 0.25 thick, mass 100), drawn by one mesh of the same profile; the stack (total mass 10, split by
+volume) starts at the base's top. The link origin is the base disc's centre; every object is 2.625 tall above it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import shutil
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,6 +63,12 @@ __all__ = [
     "shape_urdf",
     "floor_urdf",
     "write_assets",
+    "asset_directory",
+    "revolution_obj",
+    "shape_obj",
+    "sensor_slabs",
+    "SensorSlab",
+    "MESH_SIDES",
 ]
 
 ASSET_DIR = Path(__file__).resolve().parent / "assets"
@@ -155,19 +168,92 @@ def _xyz(v: Sequence[float]) -> str:
     return " ".join(_f(x) for x in v)
 
 
+#: Sides of the low-poly visual meshes of round parts (PyBullet tessellates a URDF cylinder into 32 sides, about
+#: 124 triangles, and the tiny renderer's cost grows with the triangle count).
+MESH_SIDES = 16
+
+
+def revolution_obj(bands: Sequence[tuple[float, float, float]], sides: int = MESH_SIDES, axis: str = "z") -> str:
+    """A Wavefront OBJ of stacked coaxial cylinders: ``bands`` = [(radius, bottom, top), ...] along ``axis``.
+
+    Adjacent bands must touch (each bottom equals the previous top). Sides get radial normals (smooth shading);
+    the caps and the steps between bands are flat rings. Faces wind counter-clockwise seen from outside.
+    """
+    merged: list[list[float]] = []
+    for r, z0, z1 in bands:  # fuse touching bands of equal radius
+        if merged and abs(merged[-1][0] - r) < 1e-12 and abs(merged[-1][2] - z0) < 1e-12:
+            merged[-1][2] = z1
+        else:
+            merged.append([r, z0, z1])
+    shift = {"x": 1, "y": 2, "z": 0}[axis]  # cyclic permutation: local z goes to the axis, orientation kept
+
+    def place(v: tuple[float, float, float]) -> tuple[float, float, float]:
+        out = [0.0, 0.0, 0.0]
+        for i in range(3):
+            out[(i + shift) % 3] = v[i]
+        return out[0], out[1], out[2]
+
+    verts: list[tuple[float, float, float]] = []
+    norms: list[tuple[float, float, float]] = []
+    faces: list[tuple[tuple[int, int], ...]] = []
+    angles = [2 * math.pi * k / sides for k in range(sides)]
+
+    def vertex(v: tuple[float, float, float], n: tuple[float, float, float]) -> tuple[int, int]:
+        verts.append(place(v))
+        norms.append(place(n))
+        return len(verts), len(norms)
+
+    def ring(z: float, r_in: float, r_out: float, up: bool) -> None:
+        n = (0.0, 0.0, 1.0 if up else -1.0)
+        if r_in <= 0.0:
+            c = vertex((0.0, 0.0, z), n)
+            outer = [vertex((r_out * math.cos(a), r_out * math.sin(a), z), n) for a in angles]
+            for k in range(sides):
+                a, b = outer[k], outer[(k + 1) % sides]
+                faces.append((c, a, b) if up else (c, b, a))
+            return
+        inner = [vertex((r_in * math.cos(a), r_in * math.sin(a), z), n) for a in angles]
+        outer = [vertex((r_out * math.cos(a), r_out * math.sin(a), z), n) for a in angles]
+        for k in range(sides):
+            i0, i1, o0, o1 = inner[k], inner[(k + 1) % sides], outer[k], outer[(k + 1) % sides]
+            faces.extend([(i0, o0, o1), (i0, o1, i1)] if up else [(i0, o1, o0), (i0, i1, o1)])
+
+    for r, z0, z1 in merged:
+        bottom = [vertex((r * math.cos(a), r * math.sin(a), z0), (math.cos(a), math.sin(a), 0.0)) for a in angles]
+        top = [vertex((r * math.cos(a), r * math.sin(a), z1), (math.cos(a), math.sin(a), 0.0)) for a in angles]
+        for k in range(sides):
+            b0, b1, t0, t1 = bottom[k], bottom[(k + 1) % sides], top[k], top[(k + 1) % sides]
+            faces.extend([(b0, b1, t1), (b0, t1, t0)])
+    ring(merged[0][1], 0.0, merged[0][0], up=False)
+    for (r_lo, _, z), (r_hi, _, _) in zip(merged, merged[1:], strict=False):
+        if r_lo > r_hi:
+            ring(z, r_hi, r_lo, up=True)
+        elif r_hi > r_lo:
+            ring(z, r_lo, r_hi, up=False)
+    ring(merged[-1][2], 0.0, merged[-1][0], up=True)
+    lines = ["# Generated by torchrl_cdd.envs.urdf (python -m torchrl_cdd.envs.urdf); do not edit."]
+    lines += [f"v {_xyz(v)}" for v in verts]
+    lines += [f"vn {_xyz(n)}" for n in norms]
+    lines += ["f " + " ".join(f"{v}//{n}" for v, n in face) for face in faces]
+    return "\n".join(lines) + "\n"
+
+
 @dataclass(frozen=True)
 class _Solid:
     """A box (size) or a cylinder (radius, length, axis) with a mass, at ``xyz`` in its link frame."""
 
-    kind: str  # "box" | "cylinder"
+    kind: str  # "box" | "cylinder" | "mesh" (visual only)
     xyz: tuple[float, float, float]
     mass: float
     size: tuple[float, float, float] = (0.0, 0.0, 0.0)
     radius: float = 0.0
     length: float = 0.0
     axis: str = "z"  # cylinder axis
+    mesh: str = ""  # mesh file name, next to the URDF
 
     def geometry(self) -> str:
+        if self.kind == "mesh":
+            return f'<mesh filename="{self.mesh}" scale="1 1 1"/>'
         if self.kind == "box":
             return f'<box size="{_xyz(self.size)}"/>'
         return f'<cylinder radius="{_f(self.radius)}" length="{_f(self.length)}"/>'
@@ -338,8 +424,8 @@ def robot_urdf() -> str:
     links: list[str] = []
     joints: list[str] = []
     body_box = _Solid("box", (0.0, 0.0, 0.0), 1000.0, size=_BODY_BOX)
-    lens = _Solid("cylinder", (_BODY_HALF - 0.01, 0.0, 0.0), 0.0, radius=0.35, length=0.02, axis="x")
-    lens_ring = _Solid("cylinder", (_BODY_HALF - 0.025, 0.0, 0.0), 0.0, radius=0.5, length=0.02, axis="x")
+    lens = _Solid("mesh", (_BODY_HALF - 0.01, 0.0, 0.0), 0.0, mesh="lens.obj")
+    lens_ring = _Solid("mesh", (_BODY_HALF - 0.025, 0.0, 0.0), 0.0, mesh="lens_ring.obj")
     slabs = sensor_slabs()
 
     def slab_solids(link: str) -> list[tuple[str, _Solid]]:
@@ -361,7 +447,8 @@ def robot_urdf() -> str:
             (_Solid("box", (0.0, sy, 0.0), 0.0, size=(1.5 * _WHEEL_RADIUS, 0.01, 0.08)), white),
             (_Solid("box", (0.0, sy, 0.0), 0.0, size=(0.08, 0.01, 1.5 * _WHEEL_RADIUS)), white),
         ]
-        links.append(_link(f"{side}_wheel", [wheel], [], [(wheel, black), *spokes]))
+        wheel_mesh = _Solid("mesh", (0.0, 0.0, 0.0), 0.0, mesh="wheel.obj")
+        links.append(_link(f"{side}_wheel", [wheel], [], [(wheel_mesh, black), *spokes]))
         joints.append(
             _joint(f"body_{side}_wheel", "continuous", "body", f"{side}_wheel", (0.0, y, _WHEEL_Z), (0, 1, 0))
         )
@@ -409,13 +496,25 @@ def shape_urdf(shape: int) -> str:
         )
         z += h * k
     name = SHAPE_FILES[shape].removesuffix(".urdf")
+    visual = _Solid("mesh", (0.0, 0.0, 0.0), 0.0, mesh=f"{name}.obj")
     return (
         _HEADER
         + f'<robot name="{name}">\n'
         + _materials({"white": (1.0, 1.0, 1.0, 1.0)})
-        + _link(name, solids, solids, [(s, "white") for s in solids])
+        + _link(name, solids, solids, [(visual, "white")])
         + "</robot>\n"
     )
+
+
+def shape_obj(shape: int) -> str:
+    """The low-poly visual mesh of a shape: the same stack of cylinders as its collision geometry."""
+    k = OBJECT_SIZE
+    z = _BASE_LENGTH * k / 2
+    bands = [(_BASE_RADIUS * k, -z, z)]
+    for r, h in SHAPE_PROFILES[shape]:
+        bands.append((r * k, z, z + h * k))
+        z += h * k
+    return revolution_obj(bands)
 
 
 def floor_urdf(size: float = 200.0, thickness: float = 1.0) -> str:
@@ -431,11 +530,36 @@ def floor_urdf(size: float = 200.0, thickness: float = 1.0) -> str:
 
 
 def assets() -> dict[str, str]:
-    """File name -> URDF text for every shipped asset."""
-    files = {"robot.urdf": robot_urdf(), "floor.urdf": floor_urdf()}
+    """File name -> text of every shipped asset (URDFs and their OBJ visual meshes)."""
+    files = {
+        "robot.urdf": robot_urdf(),
+        "floor.urdf": floor_urdf(),
+        "wheel.obj": revolution_obj([(_WHEEL_RADIUS, -_WHEEL_WIDTH / 2, _WHEEL_WIDTH / 2)], axis="y"),
+        "lens.obj": revolution_obj([(0.35, -0.01, 0.01)], axis="x"),
+        "lens_ring.obj": revolution_obj([(0.5, -0.01, 0.01)], axis="x"),
+    }
     for shape, name in enumerate(SHAPE_FILES):
         files[name] = shape_urdf(shape)
+        files[name.replace(".urdf", ".obj")] = shape_obj(shape)
     return files
+
+
+def asset_directory() -> Path:
+    """A directory holding every asset: the package's own, or (if some file is missing there, e.g. an install
+    that shipped only the URDFs) a copy generated once into the temporary directory."""
+    files = assets()
+    if all((ASSET_DIR / name).is_file() for name in files):
+        return ASSET_DIR
+    digest = hashlib.sha1("".join(files[k] for k in sorted(files)).encode()).hexdigest()[:12]
+    target = Path(tempfile.gettempdir()) / f"torchrl_cdd_assets_{digest}"
+    if not all((target / name).is_file() for name in files):
+        staging = Path(tempfile.mkdtemp(prefix="torchrl_cdd_assets_"))
+        write_assets(staging)
+        try:
+            staging.replace(target)
+        except OSError:  # another process got there first
+            shutil.rmtree(staging, ignore_errors=True)
+    return target
 
 
 def write_assets(directory: str | Path = ASSET_DIR) -> list[Path]:

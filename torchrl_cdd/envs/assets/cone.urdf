@@ -12,57 +12,7 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.5" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.25" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.361111" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.5" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.222222" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.75" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.083333" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.944444" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.25" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.805556" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.5" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.666667" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.75" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.527778" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 2" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.388889" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 2.25" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.25" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 2.5" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.111111" length="0.25"/></geometry>
+      <geometry><mesh filename="cone.obj" scale="1 1 1"/></geometry>
       <material name="white"/>
     </visual>
     <collision>

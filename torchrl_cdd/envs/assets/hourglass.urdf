@@ -12,57 +12,7 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.5" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.25" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.2725" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.5" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.045" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 0.75" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.8175" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.59" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.25" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.3625" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.5" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.59" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.75" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.8175" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 2" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.045" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 2.25" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.2725" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 2.5" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.5" length="0.25"/></geometry>
+      <geometry><mesh filename="hourglass.obj" scale="1 1 1"/></geometry>
       <material name="white"/>
     </visual>
     <collision>

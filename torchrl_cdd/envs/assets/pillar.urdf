@@ -12,12 +12,7 @@
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.5" length="0.25"/></geometry>
-      <material name="white"/>
-    </visual>
-    <visual>
-      <origin xyz="0 0 1.375" rpy="0 0 0"/>
-      <geometry><cylinder radius="1.5" length="2.5"/></geometry>
+      <geometry><mesh filename="pillar.obj" scale="1 1 1"/></geometry>
       <material name="white"/>
     </visual>
     <collision>

@@ -25,13 +25,13 @@
       <material name="grey"/>
     </visual>
     <visual>
-      <origin xyz="0.975 0 0" rpy="0 1.570796 0"/>
-      <geometry><cylinder radius="0.5" length="0.02"/></geometry>
+      <origin xyz="0.975 0 0" rpy="0 0 0"/>
+      <geometry><mesh filename="lens_ring.obj" scale="1 1 1"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="0.99 0 0" rpy="0 1.570796 0"/>
-      <geometry><cylinder radius="0.35" length="0.02"/></geometry>
+      <origin xyz="0.99 0 0" rpy="0 0 0"/>
+      <geometry><mesh filename="lens.obj" scale="1 1 1"/></geometry>
       <material name="black"/>
     </visual>
     <visual>
@@ -130,8 +130,8 @@
       <inertia ixx="0.004333" ixy="0" ixz="0" iyy="0.008" iyz="0" izz="0.004333"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
-      <geometry><cylinder radius="0.4" length="0.2"/></geometry>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><mesh filename="wheel.obj" scale="1 1 1"/></geometry>
       <material name="black"/>
     </visual>
     <visual>
@@ -152,8 +152,8 @@
       <inertia ixx="0.004333" ixy="0" ixz="0" iyy="0.008" iyz="0" izz="0.004333"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0" rpy="1.570796 0 0"/>
-      <geometry><cylinder radius="0.4" length="0.2"/></geometry>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><mesh filename="wheel.obj" scale="1 1 1"/></geometry>
       <material name="black"/>
     </visual>
     <visual>
