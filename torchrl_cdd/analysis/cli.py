@@ -17,6 +17,12 @@ Commands:
     The three PCA panels of saved command latents; ``--tensorboard LOGDIR`` also writes the projector files.
 ``planning --arrays FILE.npz --out DIR``
     The mental-planning strip of a saved rollout and its per-step imagined-vs-real vision error.
+``collect-latents --checkpoint RUN/checkpoints/last.pt --out FILE.npz``
+    Runs the trained agent on every goal of its vocabulary (``--episodes-per-goal`` 5, two distinct objects, a
+    fresh belief per episode) and saves the command latents for ``pca`` (fact sheet §5.2).
+``plan --checkpoint RUN/checkpoints/last.pt --goal "touch the top yellow pillar" --out DIR``
+    Mental planning from a checkpoint (paper Fig. 6): writes ``DIR/mental_planning.npz`` and the strip, and
+    prints the per-step imagined-vs-real vision error.
 """
 
 from __future__ import annotations
@@ -265,6 +271,94 @@ def _cmd_planning(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_threads(command):
+    """Run a model command with ``--threads`` torch CPU threads, restoring the previous setting afterwards."""
+
+    def run(args: argparse.Namespace) -> int:
+        import torch
+
+        before = torch.get_num_threads()
+        if args.threads is not None:
+            torch.set_num_threads(args.threads)
+        try:
+            return command(args)
+        finally:
+            torch.set_num_threads(before)
+
+    return run
+
+
+def _cmd_collect_latents(args: argparse.Namespace) -> int:
+    import time
+
+    from torchrl_cdd.analysis.checkpoints import load_agent
+    from torchrl_cdd.analysis.composition import collect_command_latents
+    from torchrl_cdd.trainers.checkpoint import CheckpointError
+
+    try:
+        loaded = load_agent(args.checkpoint)
+    except CheckpointError as err:
+        raise ValueError(str(err)) from err
+    goals = loaded.vocabulary.goals("all")
+    print(
+        f"checkpoint {loaded.path} (epoch {loaded.epoch}, vocabulary {loaded.vocabulary.name}): "
+        f"{len(goals)} goals x {args.episodes_per_goal} episodes"
+    )
+
+    def progress(done: int, total: int, goal: Goal) -> None:
+        if done == total or done % max(1, total // 10) == 0:
+            print(f"  {done}/{total} goals ({goal.text})", flush=True)
+
+    start = time.perf_counter()
+    data = collect_command_latents(
+        loaded,
+        episodes_per_goal=args.episodes_per_goal,
+        seed=args.seed,
+        deterministic=args.deterministic,
+        max_steps=args.max_steps,
+        progress=progress,
+    )
+    elapsed = time.perf_counter() - start
+    path = data.save(args.out)
+    distinct = bool(np.all(np.any(data.objects[:, 0] != data.objects[:, 1], axis=1)))
+    print(
+        f"{len(data.latents)} points ({data.latents.points.shape[1]}-D) from {len(data.steps)} episodes in "
+        f"{elapsed:.1f} s; success {data.success.mean():.1%}; two distinct objects in every episode: {distinct}"
+    )
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from torchrl_cdd.analysis.checkpoints import load_agent
+    from torchrl_cdd.analysis.planning import mental_plan
+    from torchrl_cdd.trainers.checkpoint import CheckpointError
+
+    try:
+        loaded = load_agent(args.checkpoint)
+    except CheckpointError as err:
+        raise ValueError(str(err)) from err
+    plan = mental_plan(
+        loaded,
+        Goal.parse(args.goal),
+        seed=args.seed,
+        feed=args.feed,
+        deterministic=args.deterministic,
+        max_steps=args.max_steps,
+        view_size=args.view_size,
+    )
+    out = Path(args.out)
+    path = plan.save(out / "mental_planning.npz")
+    written = save_figure(plan.figure(show_depth=args.depth), out / "mental_planning", formats=args.formats)
+    print(plan.title)
+    print("step  vision MSE (imagined vs real)")
+    for t, e in enumerate(plan.error):
+        print(f"{t:4d}  {e:.5f}")
+    print(f"mean over steps 1-{plan.steps}: {plan.error[1:].mean():.5f}" if plan.steps else "no steps")
+    print("wrote " + ", ".join(str(p) for p in [path, *written]))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m torchrl_cdd.analysis", description="Figures and statistics of torchrl-cdd training runs."
@@ -316,6 +410,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", action="store_true", help="add the depth rows")
     formats(p)
     p.set_defaults(func=_cmd_planning)
+
+    p = sub.add_parser("collect-latents", help="command latents of a trained agent over every goal (for pca)")
+    p.add_argument("--checkpoint", required=True, help="a run's checkpoint (or the run directory: checkpoints/last.pt)")
+    p.add_argument("--out", required=True, help="the .npz to write")
+    p.add_argument("--episodes-per-goal", type=int, default=5, help="episodes per goal (5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int, default=None, help="episode step limit (the run's, 30)")
+    p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (torch's default)")
+    p.set_defaults(func=_with_threads(_cmd_collect_latents))
+
+    p = sub.add_parser("plan", help="mental planning from a checkpoint (Fig. 6)")
+    p.add_argument("--checkpoint", required=True, help="a run's checkpoint (or the run directory: checkpoints/last.pt)")
+    p.add_argument("--goal", required=True, help='the command, e.g. "touch the top yellow pillar"')
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--seed", type=int, default=0, help="seeds the scene and the agent's draws")
+    p.add_argument("--max-steps", type=int, default=None, help="step limit (the run's, 30)")
+    p.add_argument("--feed", choices=["imagined", "real"], default="imagined", help="imagined (Fig. 6) or real inputs")
+    p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
+    p.add_argument("--view-size", type=int, default=128, help="side of the shoulder views (128)")
+    p.add_argument("--depth", action="store_true", help="add the depth rows")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (torch's default)")
+    formats(p)
+    p.set_defaults(func=_with_threads(_cmd_plan))
     return parser
 
 
