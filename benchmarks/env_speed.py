@@ -24,16 +24,17 @@ def _episode(rng: np.random.Generator) -> tuple[list[tuple[int, int]], list[tupl
     return objects, positions
 
 
-def arena_speed(steps: int, seed: int = 0) -> dict[str, float]:
+def arena_speed(steps: int, seed: int = 0, clock=time.perf_counter) -> dict[str, float]:
     """Seconds per step of the bare arena (physics incl. the kinematic base and arm control, contacts, camera)."""
     from torchrl_cdd.envs.arena import Arena
 
     arena = Arena()
     rng = np.random.default_rng(seed)
     arena.profile = True
+    arena.profile_clock = clock
     arena.timings = dict.fromkeys(arena.timings, 0.0)
     action = np.zeros(4, dtype=np.float32)
-    t0 = time.perf_counter()
+    t0 = clock()
     for t in range(steps):
         if t % 30 == 0:
             arena.reset(*_episode(rng))
@@ -43,7 +44,7 @@ def arena_speed(steps: int, seed: int = 0) -> dict[str, float]:
         arena.vision()
         arena.touch()
         arena.proprioception()
-    total = time.perf_counter() - t0
+    total = clock() - t0
     out = {k: v / steps for k, v in arena.timings.items()}
     out["total"] = total / steps
     out["other"] = out["total"] - out["physics"] - out["contacts"] - out["camera"]
@@ -51,7 +52,7 @@ def arena_speed(steps: int, seed: int = 0) -> dict[str, float]:
     return out
 
 
-def cdd_env_speed(steps: int, seed: int = 0) -> float:
+def cdd_env_speed(steps: int, seed: int = 0, clock=time.perf_counter) -> float:
     """Steps/s of ``CDDEnv.rollout`` with random actions, auto-reset, one process."""
     import torch
 
@@ -60,9 +61,9 @@ def cdd_env_speed(steps: int, seed: int = 0) -> float:
     torch.set_num_threads(1)
     env = CDDEnv(seed=seed)
     env.rollout(30, break_when_any_done=False)  # warm-up
-    t0 = time.perf_counter()
+    t0 = clock()
     env.rollout(steps, break_when_any_done=False)
-    rate = steps / (time.perf_counter() - t0)
+    rate = steps / (clock() - t0)
     env.close()
     return rate
 
@@ -77,6 +78,7 @@ def collector_speed(frames: int, workers: int = 2, frames_per_batch: int = 300) 
     """Frames/s of a ``MultiSyncCollector`` with ``workers`` processes and a random policy (after one warm-up batch)."""
     from torchrl.collectors import MultiSyncCollector
 
+    frames = max(1, round(frames / frames_per_batch)) * frames_per_batch
     collector = MultiSyncCollector(
         [_make_env] * workers,
         policy=None,
@@ -102,23 +104,31 @@ def main() -> None:
     parser.add_argument("--no-collector", action="store_true", help="skip the 2-worker collector")
     args = parser.parse_args()
 
-    runs = [arena_speed(args.steps, seed=r) for r in range(args.repeats)]
-    best = min(runs, key=lambda r: r["total"])
-    print(f"Arena (one process, random actions, {args.steps} steps, best of {args.repeats}):")
-    print(f"  {1 / best['total']:7.1f} steps/s   ({best['total'] * 1e3:.2f} ms/step)")
-    for part in ("physics", "contacts", "camera", "other"):
-        print(f"    {part:<9} {best[part] * 1e3:6.2f} ms  ({best[part] / best['total']:5.1%})")
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"{os.cpu_count()} CPUs, load average {load:.1f}. 'wall' is elapsed time; 'cpu' is this process's CPU time")
+    print("(what an otherwise idle core would take; it excludes time lost to other processes).")
+    for label, clock in (("wall", time.perf_counter), ("cpu", time.process_time)):
+        runs = [arena_speed(args.steps, seed=r, clock=clock) for r in range(args.repeats)]
+        best = min(runs, key=lambda r: r["total"])
+        print(f"Arena [{label}] (one process, random actions, {args.steps} steps, best of {args.repeats}):")
+        print(f"  {1 / best['total']:7.1f} steps/s   ({best['total'] * 1e3:.2f} ms/step)")
+        for part in ("physics", "contacts", "camera", "other"):
+            print(f"    {part:<9} {best[part] * 1e3:6.2f} ms  ({best[part] / best['total']:5.1%})")
     try:
         import torchrl_cdd.envs.cdd_env  # noqa: F401
     except ImportError as err:  # the env helper's module may not exist yet
         print(f"CDDEnv not available ({err}); skipping the TorchRL figures")
         return
-    env_rate = max(cdd_env_speed(args.steps, seed=r) for r in range(args.repeats))
-    print(f"CDDEnv.rollout (one process):        {env_rate:7.1f} steps/s   (target >= 225; reference ~75)")
-    print(f"  TorchRL overhead over the arena:   {(1 / env_rate - best['total']) * 1e3:6.2f} ms/step")
+    rates = {}
+    for label, clock in (("wall", time.perf_counter), ("cpu", time.process_time)):
+        rates[label] = max(cdd_env_speed(args.steps, seed=r, clock=clock) for r in range(args.repeats))
+        print(f"CDDEnv.rollout [{label}] (one process): {rates[label]:7.1f} steps/s  (target >= 225; reference ~75)")
     if not args.no_collector:
         rate = collector_speed(2 * args.steps, workers=2)
-        print(f"MultiSyncCollector, 2 workers:       {rate:7.1f} frames/s  ({rate / env_rate:.2f}x one process)")
+        ratio = rate / rates["wall"]
+        print(f"MultiSyncCollector, 2 workers [wall]:  {rate:7.1f} frames/s ({ratio:.2f}x one process [wall])")
 
 
 if __name__ == "__main__":

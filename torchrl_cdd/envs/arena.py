@@ -172,8 +172,10 @@ class Arena:
         self.stop_at_limits = bool(stop_at_limits)
         self.object_linear_damping = float(object_linear_damping)
         self.object_angular_damping = float(object_angular_damping)
-        #: Accumulated wall-clock seconds per phase ("physics", "contacts", "camera") when ``profile`` is True.
+        #: Accumulated seconds per phase ("physics", "contacts", "camera") when ``profile`` is True, measured with
+        #: ``profile_clock`` (wall clock by default; ``time.process_time`` gives CPU time, robust to a busy machine).
         self.profile = False
+        self.profile_clock = time.perf_counter
         self.timings: dict[str, float] = {"physics": 0.0, "contacts": 0.0, "camera": 0.0}
 
         self._client = p.connect(p.GUI if gui else p.DIRECT)
@@ -366,7 +368,7 @@ class Arena:
             raise ValueError(f"action must lie in [-1, 1], got {a.tolist()}")
         cid, robot = self._client, self._robot
         prof = self.profile
-        t0 = time.perf_counter() if prof else 0.0
+        t0 = self.profile_clock() if prof else 0.0
         t_contacts = 0.0
 
         start_pose = self.robot_pose()
@@ -426,7 +428,7 @@ class Arena:
                 physicsClientId=cid,
             )
             p.stepSimulation(physicsClientId=cid)
-            tc = time.perf_counter() if prof else 0.0
+            tc = self.profile_clock() if prof else 0.0
             frames_read = False
             for i, body in enumerate(self._bodies):
                 points = p.getContactPoints(robot, body, physicsClientId=cid)
@@ -439,16 +441,16 @@ class Arena:
                     for pt in points:
                         contacts.append((i, k, pt[3], frame, *pt[5]))
             if prof:
-                t_contacts += time.perf_counter() - tc
-        tc = time.perf_counter() if prof else 0.0
+                t_contacts += self.profile_clock() - tc
+        tc = self.profile_clock() if prof else 0.0
         counts = self._bucket_contacts(contacts, frames, len(self._bodies))
         if prof:
-            t_contacts += time.perf_counter() - tc
+            t_contacts += self.profile_clock() - tc
         self._counts = counts
         self._vision = None
         if prof:
             self.timings["contacts"] += t_contacts
-            self.timings["physics"] += time.perf_counter() - t0 - t_contacts
+            self.timings["physics"] += self.profile_clock() - t0 - t_contacts
         return self._measure(start_pose, start_objects)
 
     def _bucket_contacts(self, contacts: list[tuple], frames: list[tuple], n_objects: int) -> np.ndarray:
@@ -549,7 +551,7 @@ class Arena:
         self._check_open()
         if self._vision is not None:
             return self._vision.copy()
-        t0 = time.perf_counter() if self.profile else 0.0
+        t0 = self.profile_clock() if self.profile else 0.0
         view, _, _ = self._camera_matrices()
         k, n = self.camera_supersample, self.image_size
         rgba, zbuf = self._render(n * k, n * k, view, self._projection)
@@ -567,7 +569,7 @@ class Arena:
         out = np.ascontiguousarray(np.clip(image, 0.0, 1.0).transpose(2, 0, 1), dtype=np.float32)
         self._vision = out
         if self.profile:
-            self.timings["camera"] += time.perf_counter() - t0
+            self.timings["camera"] += self.profile_clock() - t0
         return out.copy()
 
     def touch(self) -> np.ndarray:
