@@ -332,23 +332,19 @@ def oracle_success_table(
     Goals are drawn per verb from the vocabulary's ``split`` (default all 180 goals of set 3), objects by the env.
     """
     from torchrl_cdd.envs.cdd_env import CDDEnv
-    from torchrl_cdd.language import vocabulary
 
-    kwargs = {"split": split, **(env_kwargs or {})}
-    env = CDDEnv(**kwargs)
-    vocab = vocabulary(kwargs.get("vocabulary", 3)) if not hasattr(env, "vocabulary") else env.vocabulary
+    env = CDDEnv(**{"split": split, **(env_kwargs or {})})
     rng = np.random.default_rng(seed)
     table: dict[int, list[OracleEpisode]] = {}
     try:
         for verb in range(len(VERBS)):
-            goals = vocab.goals(split, verb=verb) if hasattr(vocab, "goals") else None
+            goals = env.vocabulary.goals(split, verb=verb)
             if not goals:
                 continue
-            results = []
-            for k in range(episodes):
-                goal = goals[int(rng.integers(len(goals)))]
-                results.append(run_oracle_episode(env, goal, seed=seed * 100003 + verb * 1009 + k))
-            table[verb] = results
+            table[verb] = [
+                run_oracle_episode(env, goals[int(rng.integers(len(goals)))], seed=seed * 100003 + verb * 1009 + k)
+                for k in range(episodes)
+            ]
     finally:
         env.close()
     return table
