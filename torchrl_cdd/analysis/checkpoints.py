@@ -12,7 +12,8 @@ A checkpoint of :class:`~torchrl_cdd.trainers.CDDTrainingRun` (``run_dir/checkpo
 
 Only what acting needs is restored (no critics, optimisers or replay buffer). Every mismatch raises
 :class:`~torchrl_cdd.trainers.CheckpointError` with a message that names the problem: a missing, truncated or
-foreign file, a fingerprint without the agent's settings, or weights whose names or shapes do not fit.
+foreign file, a checkpoint of another architecture (the SAC-GRU baseline has no world model), a
+fingerprint without the agent's settings, or weights whose names or shapes do not fit.
 """
 
 from __future__ import annotations
@@ -141,6 +142,12 @@ def load_agent(
     state = payload["state"]
     if not isinstance(state, Mapping):
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: its state is a {type(state).__name__}, not a dict")
+    architecture = fingerprint.get("architecture", "cdd")
+    if architecture != "cdd":
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r} is of a {architecture!r} agent; these analyses need the paper's agent ('cdd'), "
+            "whose world model has command latents and decoders"
+        )
     missing = [k for k in ("hidden_size", "agent_voice") if k not in fingerprint]
     if missing:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: the fingerprint lacks {missing}, needed to rebuild the agent")

@@ -418,7 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-steps", type=int, default=None, help="episode step limit (the run's, 30)")
     p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (torch's default)")
+    p.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads (1: the one-step model calls are fastest on one)"
+    )
     p.set_defaults(func=_with_threads(_cmd_collect_latents))
 
     p = sub.add_parser("plan", help="mental planning from a checkpoint (Fig. 6)")
@@ -431,7 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
     p.add_argument("--view-size", type=int, default=128, help="side of the shoulder views (128)")
     p.add_argument("--depth", action="store_true", help="add the depth rows")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (torch's default)")
+    p.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads (1: the one-step model calls are fastest on one)"
+    )
     formats(p)
     p.set_defaults(func=_with_threads(_cmd_plan))
     return parser
