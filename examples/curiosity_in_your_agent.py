@@ -18,6 +18,11 @@ position reached and how often the goal (position ≥ 0.45) was reached, over th
 Run::
 
     python examples/curiosity_in_your_agent.py --steps 5000 --seeds 0 1
+
+Measured with that command (2-core CPU): visited 34.7 % / 35.0 % (seed 0, without / with curiosity) and
+21.3 % / 22.2 % (seed 1) of the 20 x 20 grid; max position +0.057 / +0.053 and -0.126 / -0.128; goal never
+reached. At this budget the curiosity makes no measurable difference on MountainCar (docs: "Curiosity in your own
+TorchRL agent", section 6, has the variants tried and why).
 """
 
 from __future__ import annotations
@@ -166,7 +171,9 @@ def run(
     init_random_frames: int = 500,
     batch_size: int = 256,
     grid: int = 20,
-    alpha_init: float = 0.1,
+    alpha_init: float = 1.0,
+    gamma: float = 0.99,
+    world_model_lr: float = 1e-3,
 ) -> dict[str, float]:
     """Train SAC (+ curiosity if ``eta > 0``) for ``steps`` env steps; return the exploration figures."""
     torch.manual_seed(seed)
@@ -176,7 +183,7 @@ def run(
 
     # TorchRL's stock SAC loss; the only change for curiosity is the reward key it reads.
     loss = SACLoss(actor, critic, loss_function="l2", alpha_init=alpha_init)
-    loss.make_value_estimator(gamma=0.99)
+    loss.make_value_estimator(gamma=gamma)
     loss.set_keys(reward="total_reward")
     target_updater = SoftUpdate(loss, tau=0.005)
 
@@ -185,7 +192,7 @@ def run(
     buffer.append_transform(curiosity)
 
     sac_optimiser = torch.optim.Adam(loss.parameters(), lr=3e-4)
-    world_model_optimiser = torch.optim.Adam(world_model.parameters(), lr=1e-3)
+    world_model_optimiser = torch.optim.Adam(world_model.parameters(), lr=world_model_lr)
     collector = Collector(
         env,
         actor,
@@ -231,7 +238,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, list[dict[str, float]]]
     parser.add_argument("--init-random-frames", type=int, default=500, help="uniform-random warm-up steps")
     parser.add_argument("--frames-per-batch", type=int, default=50, help="env steps per collector batch")
     parser.add_argument("--batch-size", type=int, default=256, help="replay sample size per update")
-    parser.add_argument("--alpha-init", type=float, default=0.1, help="SAC's initial entropy temperature (learned)")
+    parser.add_argument("--alpha-init", type=float, default=1.0, help="SAC's initial entropy temperature (learned)")
+    parser.add_argument("--gamma", type=float, default=0.99, help="discount of the SAC value target")
+    parser.add_argument("--world-model-lr", type=float, default=1e-3, help="Adam learning rate of the world model")
     parser.add_argument("--grid", type=int, default=20, help="cells per axis of the position x velocity grid")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     args = parser.parse_args(argv)
@@ -252,6 +261,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, list[dict[str, float]]]
                 batch_size=args.batch_size,
                 grid=args.grid,
                 alpha_init=args.alpha_init,
+                gamma=args.gamma,
+                world_model_lr=args.world_model_lr,
             )
             figures["seconds"] = time.perf_counter() - start
             results[name].append(figures)
