@@ -9,6 +9,10 @@ os.environ.setdefault("RL_WARNINGS", "0")
 import pytest  # noqa: E402
 import torch  # noqa: E402
 
+# The test models are tiny: one intra-op thread avoids thread spin-waits that make small ops 10x slower on a busy
+# 2-core machine (benchmarks set their own thread count).
+torch.set_num_threads(1)
+
 
 @pytest.fixture(autouse=True)
 def _seed_everything() -> None:
