@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("RL_WARNINGS", "0")
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # inherited by the subprocess tests
 
 import pytest  # noqa: E402
 import torch  # noqa: E402

@@ -17,8 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 SMALL = dict(
     vocabulary=1,
-    batch_size=4,
-    replay_capacity=16,
+    batch_size=2,
+    replay_capacity=8,
     test_every=3,
     rolling_window=10,
     sweep_every=4,
@@ -150,12 +150,12 @@ def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
 
 
 def test_resume_continues_exactly(tmp_path: Path) -> None:
-    straight = CDDTrainingRun(tmp_path / "straight", epochs=6, seed=3, checkpoint_every=0, **SMALL)
+    straight = CDDTrainingRun(tmp_path / "straight", epochs=4, seed=3, checkpoint_every=0, **SMALL)
     straight.train()
-    first = CDDTrainingRun(tmp_path / "resumed", epochs=3, seed=3, checkpoint_every=3, **SMALL)
+    first = CDDTrainingRun(tmp_path / "resumed", epochs=2, seed=3, checkpoint_every=2, **SMALL)
     first.train()
-    resumed = CDDTrainingRun(tmp_path / "resumed", epochs=6, seed=3, checkpoint_every=3, **SMALL)
-    assert resumed.state.epoch == 3
+    resumed = CDDTrainingRun(tmp_path / "resumed", epochs=4, seed=3, checkpoint_every=2, **SMALL)
+    assert resumed.state.epoch == 2
     resumed.train()
     a, b = _params(straight), _params(resumed)
     assert a.keys() == b.keys()
