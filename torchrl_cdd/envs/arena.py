@@ -318,6 +318,11 @@ class Arena:
             self._park(body, shape, copy)
         self._bodies = []
         self._objects = []
+        # PyBullet keeps contact manifolds (with their warm-start impulses) across teleports, so a reused arena
+        # would not replay a fresh one's physics. Lift the robot clear of everything and run collision detection
+        # once: the now-empty overlapping pairs drop their manifolds, and every episode starts from the same state.
+        p.resetBasePositionAndOrientation(self._robot, [0.0, 0.0, 500.0], [0, 0, 0, 1], physicsClientId=cid)
+        p.performCollisionDetection(physicsClientId=cid)
         self.set_robot_pose(0.0, 0.0, 0.0, arm_yaw=0.0, arm_pitch=sum(urdf.PITCH_LIMITS) / 2)
         used = [0] * len(SHAPES)
         for (colour, shape), (x, y) in zip(wanted, positions, strict=True):
