@@ -6,7 +6,7 @@ sensors.
 
 How each verb is done (thresholds from fact sheet §1.10):
 
-* **watch**: turn to face the goal object and keep it between 7 and 11.5 away (watch needs (6, 12]; inside 6 it
+* **watch**: turn to face the goal object and keep it between about 7 and 11 away (watch needs (6, 12]; inside 6 it
   would count as *be near*), backing away if it started too close. Arm in its mid pose, clear of everything.
 * **be near**: face it and stop about 4.3 away (near needs <= 6 and no touching).
 * **touch the top**: back off so that the object is out of the hand's reach, set the arm to pitch -0.45 (hand-centre
@@ -15,8 +15,10 @@ How each verb is done (thresholds from fact sheet §1.10):
 * **push forward**: face it and drive into it with the body at 0.7 units per step (>= 0.1 per step needed),
   steering at its centre; the hand stays above the object tops.
 * **push left / push right**: park so that the lowered paddle, yawed fully to the right (left), stands just beside
-  the object, lower it, stop the wheels (<= 5 needed) and sweep the yaw joint across at 1.5 rad/s: the paddle
-  pushes the object along an arc, 0.5-0.8 units per step sideways (>= 0.2 needed).
+  the object, lower it, stop the wheels (<= 5 needed) and sweep the yaw joint across, commanding 3 rad/s: the
+  paddle pushes the object along an arc, typically 0.35 units per step sideways (>= 0.2 needed). (With one solver
+  iteration, fact sheet §1.1, the 110-mass object holds the light arm back to about a quarter of its commanded
+  speed.)
 
 The controllers are proportional: they command end speeds that would close about 60 % of the remaining distance
 or angle error within one step. The arena ramps every speed linearly from the measured one to the commanded one
@@ -55,7 +57,7 @@ WATCH, BE_NEAR, TOUCH_THE_TOP, PUSH_FORWARD, PUSH_LEFT, PUSH_RIGHT = range(6)
 _MID_PITCH = sum(urdf.PITCH_LIMITS) / 2
 _TOP_PITCH = -0.45
 _SWEEP_PITCH = -0.02  # lowered, the paddle's bottom ~0.3 above the floor and above the 0.25-thick base discs
-_SWEEP_SPEED = 1.5  # rad/s
+_SWEEP_SPEED = 3.0  # rad/s commanded; the pushed object holds the paddle back to about 0.7 rad/s
 _SWEEP_GAP = 0.35  # clearance between the lowered paddle's side face and the object before the sweep
 _HAND_RADIUS = 4.7  # radial distance of the paddle's centre from the yaw axis (fact sheet §1.3)
 
