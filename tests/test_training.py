@@ -127,6 +127,11 @@ def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
     assert phases.count("train") == 6
     assert phases.count("test") == 3  # epochs 0, 3 and 6
     assert {"sweep_deterministic", "sweep_stochastic"} <= set(phases)
+    # sweeps run exactly the goals asked for (here the first goal of each split), not sampled ones
+    vocab = run.vocabulary
+    expected = {(g.verb, g.colour, g.shape) for split in ("train", "test") for g in vocab.goals(split)[:1]}
+    swept = {(int(r["verb"]), int(r["colour"]), int(r["shape"])) for r in episodes if r["phase"].startswith("sweep")}
+    assert swept == expected
     assert all(r["split"] == "train" for r in episodes if r["phase"] == "train")
     assert all(r["split"] == "test" for r in episodes if r["phase"] == "test")
     tags = {r["tag"] for r in _read(tmp_path / "scalars.csv")}

@@ -71,8 +71,10 @@ class CDDEnv(EnvBase):
         win_reward_value: reward of a win on the first step (10); ``step_discount`` (0.99) discounts it per step.
         min_object_distance, max_object_distance: the objects' distance from the robot at reset, U(4, 8).
 
-    ``reset`` accepts a tensordict with ``goal`` = the *commanded* goal's (verb, colour, shape) indices, int64
-    (3,), to run that goal (e.g. an evaluation sweep); otherwise a goal is sampled from ``split``. Note that the
+    ``reset(goal=...)`` runs a given *commanded* goal (a :class:`~torchrl_cdd.language.Goal`, its text, or its
+    (verb, colour, shape) indices), e.g. for an evaluation sweep; otherwise a goal is sampled from ``split``. The
+    keyword passes through :class:`~torchrl.envs.TransformedEnv` (which drops unknown tensordict entries on reset);
+    on a bare ``CDDEnv`` a reset tensordict with ``goal`` = the indices, int64 (3,), works too. Note that the
     ``goal`` *observation* is the real goal, which differs for an exception.
 
     Examples:
@@ -206,8 +208,8 @@ class CDDEnv(EnvBase):
         return TensorDict(data, batch_size=torch.Size([]), device=self.device)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
-        goal = None
-        if tensordict is not None and keys.GOAL in tensordict:
+        goal = kwargs.pop("goal", None)
+        if goal is None and tensordict is not None and keys.GOAL in tensordict:
             goal = tensordict.get(keys.GOAL)
         self._rng_state_at_reset = copy.deepcopy(self._rng.bit_generator.state)
         obs = self._core.reset(self._rng, goal=goal)

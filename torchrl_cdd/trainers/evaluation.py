@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -65,10 +65,7 @@ def run_episode(
     max_steps: int = 30,
 ) -> EpisodeOutcome:
     """Play one episode; ``env`` must already carry the policy's primers (see :class:`Evaluator`)."""
-    reset_td = None
-    if goal is not None:
-        reset_td = TensorDict({keys.GOAL: torch.tensor([goal.verb, goal.colour, goal.shape])}, [])
-    td = env.reset(reset_td)
+    td = env.reset() if goal is None else env.reset(goal=goal)
     commanded = _commanded_goal(td)
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(mode):

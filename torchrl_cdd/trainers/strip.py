@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import torch
 from PIL import Image, ImageDraw
-from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
@@ -45,8 +44,7 @@ def behaviour_strip(
     the feedback heard at that step.
     """
     base = env.base_env if hasattr(env, "base_env") else env
-    reset_td = None if goal is None else TensorDict({keys.GOAL: torch.tensor([goal.verb, goal.colour, goal.shape])}, [])
-    td = env.reset(reset_td)
+    td = env.reset() if goal is None else env.reset(goal=goal)
     command = tokens_to_text(td.get(keys.COMMAND).tolist())
     frames = []
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
