@@ -185,13 +185,6 @@ def test_seeded_rollouts_are_bit_identical():
         e.close()
 
 
-@pytest.mark.xfail(
-    reason="Arena.reset is not history-independent: PyBullet's persistent contact manifolds (robot-floor, "
-    "object-floor) survive the teleports, so an episode on a reused Arena drifts (1e-5 at step 0) from the same "
-    "episode on a fresh one. Lifting the bodies away and calling performCollisionDetection before placing them "
-    "fixes it; remove this marker when arena.py does that",
-    strict=True,
-)
 def test_reseeding_the_same_env_reproduces_its_rollout():
     from torchrl_cdd.envs import CDDEnv
 
