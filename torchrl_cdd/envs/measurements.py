@@ -44,7 +44,7 @@ class RobotMeasurement:
     Attributes:
         hand_height: world z of the centre of the hand's rear touch slab (the hand-centre height).
         left_wheel_speed, right_wheel_speed: wheel speeds recovered from the base velocity at the end of the step,
-            in the action's units (|speed| <= 10).
+            in the action's units (abs(speed) <= 10).
         yaw_speed: the arm's yaw (joint 1) angular speed at the end of the step, rad/s.
     """
 

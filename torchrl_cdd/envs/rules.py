@@ -75,7 +75,7 @@ class RuleThresholds:
     """Thresholds of the six verbs (fact sheet §1.10; reference ``utils.py`` defaults).
 
     Angles are in radians and compared as ``|angle| <= max``; distances and heights in world units; movements in
-    world units per agent step; wheel speeds in the action's units (|speed| <= 10); the yaw speed in rad/s. All
+    world units per agent step; wheel speeds in the action's units (abs(speed) <= 10); the yaw speed in rad/s. All
     comparisons are inclusive, as in the reference.
 
     ``watch_max_distance`` is 12, the reference value that produced the paper's figures. The paper's text says the
@@ -83,22 +83,22 @@ class RuleThresholds:
     (:func:`prioritise`), the upper bound 10 is not what the code used.
 
     Attributes:
-        watch_max_angle: |angle| <= pi/12 (15 deg, "facing the object", paper "Definitions of actions").
+        watch_max_angle: abs(angle) <= pi/12 (15 deg, "facing the object", paper "Definitions of actions").
         watch_max_distance: distance <= 12 (reference; the paper's text says 10).
         watch_duration: 6 consecutive steps.
-        be_near_max_angle: |angle| <= pi/6 (30 deg).
+        be_near_max_angle: abs(angle) <= pi/6 (30 deg).
         be_near_max_distance: distance <= 6.
         be_near_duration: 5 consecutive steps.
         top_min_hand_height: hand-centre height >= 3.75 (the object tops are at about 3.745).
-        top_max_angle: |angle| <= pi/3 (60 deg).
+        top_max_angle: abs(angle) <= pi/3 (60 deg).
         top_duration: 3 consecutive steps.
         push_forward_min_movement: forward displacement >= 0.1 per step.
-        push_forward_max_angle: |angle| <= pi/12 (the watch angle).
+        push_forward_max_angle: abs(angle) <= pi/12 (the watch angle).
         push_forward_duration: 3 consecutive steps.
         push_sideways_min_movement: leftward displacement >= 0.2 (push left) or <= -0.2 (push right).
-        push_sideways_max_angle: |angle| <= pi/3.
-        push_sideways_max_wheel_speed: max(|left wheel|, |right wheel|) <= 5 (the arm must do the pushing).
-        push_sideways_min_yaw_speed: |arm yaw speed| >= 0.01 rad/s.
+        push_sideways_max_angle: abs(angle) <= pi/3.
+        push_sideways_max_wheel_speed: max(abs(left wheel), abs(right wheel)) <= 5 (the arm must do the pushing).
+        push_sideways_min_yaw_speed: abs(arm yaw speed) >= 0.01 rad/s.
         push_sideways_duration: 3 consecutive steps (push left and push right).
     """
 
@@ -214,7 +214,7 @@ def prioritise(flags: Sequence[bool], obj: ObjectMeasurement) -> VerbFlags:
     """Apply the constraint rules, in the reference's order (fact sheet §1.10 "Prioritisation"):
 
     1. If more than one of push forward / push left / push right holds, keep only the one with the largest
-       movement (forward displacement for push forward, |leftward displacement| for left and right). On an exact
+       movement (forward displacement for push forward, abs(leftward displacement) for left and right). On an exact
        tie the earlier verb (push forward) is kept.
     2. Be near cancels watch (so a watch needs a distance in (6, 12]).
     3. Touch the top cancels the three pushes.
