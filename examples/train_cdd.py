@@ -7,11 +7,16 @@ epoch). Presets select the paper's experiments::
     python examples/train_cdd.py preset=exp1_no_curiosity seed=3
     python examples/train_cdd.py preset=exp2_set1         # Experiment 2, smallest vocabulary
     python examples/train_cdd.py preset=exp3_exceptions   # Experiment 3 (and preset=exp3_control)
+    python examples/train_cdd.py preset=baseline_sac_gru  # the SAC-GRU baseline (and preset=baseline_sac_gru_three)
     python examples/train_cdd.py preset=smoke             # a one-minute end-to-end run
-    python examples/train_cdd.py -m preset=exp1_all_curiosity seed=0,1,2   # several seeds (Hydra multirun)
 
-Runs land in ``outputs/<experiment>/seed<seed>/`` (TensorBoard events in ``tb/``, ``episodes.csv``,
-``scalars.csv``, ``checkpoints/``). Running the same command again resumes from ``checkpoints/last.pt``.
+Several seeds of one condition (Hydra multirun), in parallel processes, one per core (hydra-joblib-launcher)::
+
+    python examples/train_cdd.py -m preset=exp1_all_curiosity seed=0,1,2,3,4,5,6,7,8,9 hydra/launcher=parallel threads=1
+
+Runs land in ``outputs/<experiment>/seed<seed>/`` (multiruns: ``multirun/<experiment>/seed<seed>/``) with TensorBoard
+events in ``tb/``, ``episodes.csv``, ``scalars.csv`` and ``checkpoints/``. Running the same command again resumes
+every run from its ``checkpoints/last.pt``. See ``docs/reproducing.rst`` for every experiment of the paper.
 """
 
 from __future__ import annotations
@@ -23,9 +28,9 @@ from typing import Any
 
 import hydra
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from torchrl_cdd.language import LanguageError
+from torchrl_cdd.language import VERBS, LanguageError
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.checkpoint import CheckpointError
 
@@ -58,12 +63,33 @@ def _boolean(v: Any) -> bool:
     return isinstance(v, bool)
 
 
+def _verb(v: Any) -> int | None:
+    """The index of a verb given by name ("push forward", "push_forward", any case) or index, else None."""
+    if _is_int(v):
+        return v if 0 <= v < len(VERBS) else None
+    if isinstance(v, str):
+        name = " ".join(v.strip().lower().replace("_", " ").split())
+        return VERBS.index(name) if name in VERBS else None
+    return None
+
+
+def _verbs(v: Any) -> bool:
+    if v is None:
+        return True
+    if not isinstance(v, (list, ListConfig)) or len(v) == 0:
+        return False
+    indices = [_verb(x) for x in v]
+    return None not in indices and len(set(indices)) == len(indices)
+
+
 #: Every validated key: (predicate, what a valid value is).
 RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "epochs": (_pos_int, "a positive integer"),
     "seed": (_nonneg_int, "a non-negative integer"),
     "device": (lambda v: isinstance(v, str) and (v == "cpu" or v.startswith("cuda")), "'cpu' or 'cuda[:N]'"),
+    "threads": (lambda v: v is None or _pos_int(v), "null (torch's default) or a positive integer"),
     "env.vocabulary": (lambda v: v in (1, 2, 3, "set1", "set2", "set3"), "1, 2 or 3"),
+    "env.verbs": (_verbs, "null or a non-empty list of distinct verbs (" + ", ".join(VERBS) + ")"),
     "env.exceptions": (
         lambda v: v in ("none", "exceptions", "pseudo_exceptions"),
         "none, exceptions or pseudo_exceptions",
@@ -72,7 +98,8 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "env.num_envs": (_pos_int, "a positive integer"),
     "env.clip_actions": (_boolean, "true or false"),
     "env.reference_control_feedback": (_boolean, "true or false"),
-    "agent.hidden_size": (_pos_int, "a positive integer"),
+    "agent.architecture": (lambda v: v in ("cdd", "sac_gru"), "cdd or sac_gru"),
+    "agent.hidden_size": (lambda v: v is None or _pos_int(v), "null (the architecture's) or a positive integer"),
     "agent.agent_voice": (_boolean, "true or false"),
     "loss.curiosity": (lambda v: v in ("none", "sensory_motor", "all"), "none, sensory_motor or all"),
     "loss.dkl_max": (_pos_float, "a positive number"),
@@ -110,6 +137,16 @@ def validate(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key, throw_on_missing=True)
         if not ok(value):
             raise ConfigError(f"config value {key}={value!r} is invalid: expected {expected}")
+    if cfg.agent.architecture == "sac_gru":
+        if cfg.loss.curiosity != "none":
+            raise ConfigError(
+                f"config value loss.curiosity={cfg.loss.curiosity!r} is invalid: agent.architecture=sac_gru has no "
+                "world model and no curiosity; use loss.curiosity=none (preset=baseline_sac_gru sets it)"
+            )
+        if cfg.agent.agent_voice:
+            raise ConfigError(
+                "config value agent.agent_voice=True is invalid: agent.architecture=sac_gru has no agent voice"
+            )
     if cfg.device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"config value device={cfg.device!r} is invalid: CUDA is not available on this machine")
 
@@ -121,7 +158,9 @@ def make_run(cfg: DictConfig, run_dir: str | Path) -> CDDTrainingRun:
         epochs=cfg.epochs,
         seed=cfg.seed,
         device=cfg.device,
+        architecture=cfg.agent.architecture,
         vocabulary=cfg.env.vocabulary,
+        verbs=None if cfg.env.verbs is None else [VERBS[_verb(v)] for v in cfg.env.verbs],
         exceptions=cfg.env.exceptions,
         max_steps=cfg.env.max_steps,
         num_envs=cfg.env.num_envs,
@@ -170,6 +209,8 @@ def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
 @hydra.main(version_base="1.3", config_path="config", config_name="config")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
+    if _pos_int(cfg.get("threads")):
+        torch.set_num_threads(cfg.threads)
     try:
         run = make_run(cfg, run_dir)
     except (ConfigError, CheckpointError, LanguageError) as err:

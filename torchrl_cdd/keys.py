@@ -43,6 +43,8 @@ __all__ = [
     "HIDDEN",
     "MASK",
     "INTRINSIC_REWARD",
+    "CRITIC_HIDDEN",
+    "RECURRENT_INPUT",
     "posterior",
     "prior",
     "latent",
@@ -79,6 +81,12 @@ IS_INIT = "is_init"
 HIDDEN = "hidden"
 MASK: NestedKey = ("collector", "mask")
 INTRINSIC_REWARD = "intrinsic_reward"
+
+# SAC-GRU baseline (torchrl_cdd.baselines): its actor's GRU writes ``hidden`` (h_t) and carries ``belief``; its
+# critics have their own recurrent encoder, whose h^Q_t is ``critic_hidden`` (``("next", "critic_hidden")`` = h^Q_{t+1}).
+CRITIC_HIDDEN = "critic_hidden"
+#: The SAC-GRU baseline's GRU input at step t: [enc(o_t) for every modality, enc(a_{t-1})].
+RECURRENT_INPUT = "recurrent_input"
 
 
 def posterior(modality: str, param: str) -> NestedKey:

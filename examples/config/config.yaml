@@ -10,17 +10,22 @@ defaults:
   - logger: default
   - eval: default
   - checkpoint: default
-  - preset: paper
   - _self_
+  # last, so that a preset's values (epochs, preset_name, ...) override this file's
+  - preset: paper
 
 # One epoch = one training episode + one update (fact sheet §0).
 epochs: 60000
 seed: 0
 device: cpu
+threads: null          # torch intra-op threads (null: torch's default); 1 for runs in parallel (multirun)
 # Names the run folder: outputs/<experiment>/seed<seed>.
 experiment: ${preset_name}
 preset_name: paper
 
+# Multirun (-m): one folder per condition, one sub-folder per seed, e.g. multirun/exp1_all_curiosity/seed3/; every run
+# resumes from its own checkpoints/last.pt when the command is run again. hydra/launcher=parallel runs them in
+# parallel processes, one per core (hydra-joblib-launcher); hydra/launcher=submitit_slurm submits them to SLURM.
 hydra:
   run:
     dir: outputs/${experiment}/seed${seed}

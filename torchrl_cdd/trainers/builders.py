@@ -6,7 +6,7 @@ Each factory takes explicit keyword arguments whose defaults are the paper's (or
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -17,7 +17,7 @@ from torchrl.envs import EnvBase, ParallelEnv
 from torchrl.objectives import SoftUpdate
 
 from torchrl_cdd.envs.cdd_env import CDDEnv
-from torchrl_cdd.language import ExceptionMap, Split, Vocabulary
+from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary
 from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
@@ -25,6 +25,7 @@ from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 __all__ = [
     "CDDAgent",
     "CDDLosses",
+    "restrict_verbs",
     "make_env",
     "make_env_factory",
     "make_agent",
@@ -36,6 +37,58 @@ __all__ = [
 
 
 # ============================================================================================== environments
+def _verb_index(verb: int | str) -> int:
+    if isinstance(verb, bool):
+        raise LanguageError(f"unknown verb {verb!r}")
+    if isinstance(verb, int):
+        if not 0 <= verb < len(VERBS):
+            raise LanguageError(f"verb index {verb} is out of range; use 0..{len(VERBS) - 1} ({', '.join(VERBS)})")
+        return verb
+    if isinstance(verb, str):
+        name = " ".join(verb.strip().lower().replace("_", " ").split())
+        if name in VERBS:
+            return VERBS.index(name)
+    raise LanguageError(f"unknown verb {verb!r}; use one of {', '.join(VERBS)} (or their indices)")
+
+
+def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabulary:
+    """``vocabulary`` restricted to ``verbs``: the same colours and shapes, its training goals of those verbs only,
+    and every other combination of the kept verbs as test goals (so each kept verb keeps its train/test split).
+
+    This gives the reference's ``three_tasks`` condition of the SAC-GRU baseline: watch, be near and push forward
+    on Set 3 (30 training and 60 test goals; fact sheet §6, paper Supplementary "Experiment 1").
+
+    Args:
+        vocabulary: the vocabulary to restrict (e.g. ``vocabulary(3)``).
+        verbs: verb indices or names (``"push forward"`` or ``"push_forward"``, any case); order does not matter.
+
+    Raises:
+        LanguageError: no verb, an unknown or repeated verb, or a verb the vocabulary does not have.
+    """
+    if isinstance(verbs, (str, int)) or not isinstance(verbs, Sequence):
+        raise LanguageError(f"verbs must be a list of verb names or indices, got {verbs!r}")
+    if not verbs:
+        raise LanguageError("verbs is empty; name at least one verb")
+    indices = [_verb_index(v) for v in verbs]
+    if len(set(indices)) != len(indices):
+        raise LanguageError(f"verbs {list(verbs)!r} repeat a verb")
+    absent = [VERBS[i] for i in indices if i not in vocabulary.verbs]
+    if absent:
+        raise LanguageError(
+            f"vocabulary {vocabulary.name!r} has no verb {', '.join(absent)}; its verbs are "
+            f"{', '.join(VERBS[i] for i in vocabulary.verbs)}"
+        )
+    kept = tuple(sorted(indices))
+    name = f"{vocabulary.name}:" + "+".join(VERBS[i].replace(" ", "_") for i in kept)
+    return Vocabulary(
+        name,
+        kept,
+        vocabulary.colours,
+        vocabulary.shapes,
+        frozenset(g for g in vocabulary.train if g.verb in kept),
+    )
+
+
 def make_env(
     *,
     vocabulary: int | str | Vocabulary = 3,

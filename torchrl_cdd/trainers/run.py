@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +31,25 @@ import torch
 from torchrl.record.loggers import TensorboardLogger
 from torchrl.trainers import ReplayBufferTrainer, Trainer
 
+from torchrl_cdd.baselines import (
+    HIDDEN_SIZE as SAC_GRU_HIDDEN_SIZE,
+)
+from torchrl_cdd.baselines import (
+    SACGRUOptimizationStepper,
+    make_sac_gru_agent,
+    make_sac_gru_losses,
+    make_sac_gru_optimizers,
+)
 from torchrl_cdd.language import Vocabulary, exception_map
 from torchrl_cdd.language import vocabulary as make_vocabulary
-from torchrl_cdd.trainers.builders import make_agent, make_collector, make_env, make_losses, make_optimizers
+from torchrl_cdd.trainers.builders import (
+    make_agent,
+    make_collector,
+    make_env,
+    make_losses,
+    make_optimizers,
+    restrict_verbs,
+)
 from torchrl_cdd.trainers.checkpoint import CheckpointError, capture_rng_state, load_checkpoint, restore_rng_state
 from torchrl_cdd.trainers.evaluation import Evaluator
 from torchrl_cdd.trainers.hooks import (
@@ -49,7 +65,13 @@ from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 from torchrl_cdd.trainers.strip import behaviour_strip
 
-__all__ = ["CDDTrainingRun", "seed_everything"]
+__all__ = ["CDDTrainingRun", "seed_everything", "ARCHITECTURES"]
+
+#: The agents a run can train: the paper's model (``"cdd"``) and its SAC-GRU baseline (``"sac_gru"``, no world model
+#: and no curiosity; paper Supplementary "Experiment 1", :mod:`torchrl_cdd.baselines`).
+ARCHITECTURES: tuple[str, ...] = ("cdd", "sac_gru")
+#: The recurrent state size of each architecture when ``hidden_size`` is not given.
+DEFAULT_HIDDEN_SIZE: dict[str, int] = {"cdd": 256, "sac_gru": SAC_GRU_HIDDEN_SIZE}
 
 
 def seed_everything(seed: int) -> None:
@@ -74,11 +96,21 @@ class CDDTrainingRun:
     Keyword Args:
         epochs: training epochs (episodes + updates); the paper: 60,000.
         seed: seeds every random source (the same seed gives the same numbers on CPU).
+        architecture: ``"cdd"`` (the paper's model, default) or ``"sac_gru"`` (its SAC-GRU baseline:
+            :mod:`torchrl_cdd.baselines`, TorchRL's stock ``SACLoss`` with a recurrent actor and critics, no world
+            model, no curiosity; it needs ``curiosity="none"`` and ``agent_voice=False``, and has no use for
+            ``dkl_max``, ``action_prior_coef`` and ``reference_padding``, which it ignores).
         vocabulary, exceptions, max_steps, num_envs, clip_actions, reference_control_feedback: the environment
             (:func:`~torchrl_cdd.trainers.make_env`).
-        hidden_size, agent_voice: the agent (:func:`~torchrl_cdd.trainers.make_agent`).
+        verbs: keep only these verbs of the vocabulary (names or indices;
+            :func:`~torchrl_cdd.trainers.builders.restrict_verbs`),
+            e.g. ``["watch", "be near", "push forward"]`` for the baseline's three-verb run; ``None``: all of them.
+        hidden_size: the recurrent state size; ``None``: the architecture's (256 for ``"cdd"``, 384 for
+            ``"sac_gru"``).
+        agent_voice: the agent (:func:`~torchrl_cdd.trainers.make_agent`).
         curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, action_prior_coef, reference_padding:
-            the losses (:func:`~torchrl_cdd.trainers.make_losses`).
+            the losses (:func:`~torchrl_cdd.trainers.make_losses`; for ``"sac_gru"``
+            :func:`~torchrl_cdd.baselines.make_sac_gru_losses` takes gamma, tau and target_entropy_per_dim).
         updates_per_epoch: gradient updates per collected batch (the paper: 1).
         replay_capacity, batch_size: episode replay (256, 32).
         lr, weight_decay: Adam (3e-4, 1e-5) for every optimiser.
@@ -97,13 +129,15 @@ class CDDTrainingRun:
         *,
         epochs: int = 60_000,
         seed: int = 0,
+        architecture: str = "cdd",
         vocabulary: int | str | Vocabulary = 3,
+        verbs: Sequence[int | str] | None = None,
         exceptions: str | None = "none",
         max_steps: int = 30,
         num_envs: int = 1,
         clip_actions: bool = False,
         reference_control_feedback: bool = False,
-        hidden_size: int = 256,
+        hidden_size: int | None = None,
         agent_voice: bool = False,
         curiosity: str = "all",
         dkl_max: float = 1.0,
@@ -146,10 +180,26 @@ class CDDTrainingRun:
         _positive_int("updates_per_epoch", updates_per_epoch)
         if logger not in ("tensorboard", None, "none"):
             raise ValueError(f"logger must be 'tensorboard' or None, got {logger!r}")
+        if architecture not in ARCHITECTURES:
+            raise ValueError(f"architecture must be one of {', '.join(ARCHITECTURES)}, got {architecture!r}")
+        if hidden_size is None:
+            hidden_size = DEFAULT_HIDDEN_SIZE[architecture]
+        _positive_int("hidden_size", hidden_size)
+        if architecture == "sac_gru":
+            if curiosity != "none":
+                raise ValueError(
+                    f"architecture 'sac_gru' has no world model and no curiosity: pass curiosity='none' "
+                    f"(got {curiosity!r})"
+                )
+            if agent_voice:
+                raise ValueError("architecture 'sac_gru' has no agent voice: pass agent_voice=False")
+        self.architecture = architecture
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.device = torch.device(device)
         self.vocabulary = vocabulary if isinstance(vocabulary, Vocabulary) else make_vocabulary(vocabulary)
+        if verbs is not None:
+            self.vocabulary = restrict_verbs(self.vocabulary, list(verbs))
         self.exceptions = exception_map(exceptions)
         self.max_steps = max_steps
         self.seed = seed
@@ -164,6 +214,7 @@ class CDDTrainingRun:
             "curiosity": curiosity,
             "replay_capacity": replay_capacity,
             "batch_size": batch_size,
+            "architecture": architecture,
         }
         checkpoint = self._find_checkpoint(resume)
 
@@ -175,19 +226,27 @@ class CDDTrainingRun:
             clip_actions=clip_actions,
             reference_control_feedback=reference_control_feedback,
         )
-        self.agent = make_agent(hidden_size=hidden_size, agent_voice=agent_voice, device=self.device)
-        self.losses = make_losses(
-            self.agent,
-            curiosity=curiosity,
-            dkl_max=dkl_max,
-            gamma=gamma,
-            tau=tau,
-            target_entropy_per_dim=target_entropy_per_dim,
-            action_prior_coef=action_prior_coef,
-            reference_padding=reference_padding,
-        )
-        self.optimizers = make_optimizers(self.losses, lr=lr, weight_decay=weight_decay)
-        self.stepper = CDDOptimizationStepper(self.losses, self.optimizers, actor_delay=actor_delay)
+        if architecture == "cdd":
+            self.agent = make_agent(hidden_size=hidden_size, agent_voice=agent_voice, device=self.device)
+            self.losses = make_losses(
+                self.agent,
+                curiosity=curiosity,
+                dkl_max=dkl_max,
+                gamma=gamma,
+                tau=tau,
+                target_entropy_per_dim=target_entropy_per_dim,
+                action_prior_coef=action_prior_coef,
+                reference_padding=reference_padding,
+            )
+            self.optimizers = make_optimizers(self.losses, lr=lr, weight_decay=weight_decay)
+            self.stepper = CDDOptimizationStepper(self.losses, self.optimizers, actor_delay=actor_delay)
+        else:
+            self.agent = make_sac_gru_agent(hidden_size=hidden_size, device=self.device)
+            self.losses = make_sac_gru_losses(
+                self.agent, gamma=gamma, tau=tau, target_entropy_per_dim=target_entropy_per_dim
+            )
+            self.optimizers = make_sac_gru_optimizers(self.agent, self.losses, lr=lr, weight_decay=weight_decay)
+            self.stepper = SACGRUOptimizationStepper(self.agent, self.losses, self.optimizers, actor_delay=actor_delay)
         self.replay = make_replay_buffer(
             capacity=replay_capacity, max_steps=max_steps, batch_size=batch_size, seed=seed + 1
         )
@@ -286,12 +345,39 @@ class CDDTrainingRun:
         path = self.run_dir / "checkpoints" / "last.pt" if resume == "auto" else Path(resume)
         if resume == "auto" and not path.exists():
             return None
-        return load_checkpoint(path, fingerprint=self.fingerprint)
+        # checkpoints written before the baseline existed carry no "architecture": they are the paper's model
+        others = {k: v for k, v in self.fingerprint.items() if k != "architecture"}
+        payload = load_checkpoint(path, fingerprint=others)
+        saved = payload["fingerprint"].get("architecture", "cdd")
+        if saved != self.architecture:
+            raise CheckpointError(
+                f"checkpoint {str(path)!r} was written by a run with other settings: architecture: checkpoint has "
+                f"{saved!r}, this run has {self.architecture!r}"
+            )
+        return payload
+
+    def _model_state(self) -> dict[str, Any]:
+        if self.architecture == "cdd":
+            return {"world_model": self.agent.world_model.state_dict()}
+        return {
+            "actor_encoder": self.agent.actor_encoder.state_dict(),
+            "critic_encoder": self.agent.critic_encoder.state_dict(),
+        }
+
+    def _load_model_state(self, state: Mapping[str, Any]) -> None:
+        if self.architecture == "cdd":
+            self.agent.world_model.load_state_dict(state["world_model"])
+            self.agent.world_model.eval()
+        else:
+            for name in ("actor_encoder", "critic_encoder"):
+                encoder = getattr(self.agent, name)
+                encoder.load_state_dict(state[name])
+                encoder.eval()
 
     def gather_state(self) -> dict[str, Any]:
         """Everything needed to continue the run exactly: models, optimisers, replay, every RNG, counters."""
         state = {
-            "world_model": self.agent.world_model.state_dict(),
+            **self._model_state(),
             "sac": self.losses.sac.state_dict(),
             "stepper": self.stepper.state_dict(),
             "replay": self.replay.state_dict(),
@@ -309,7 +395,7 @@ class CDDTrainingRun:
     def _restore(self, checkpoint: Mapping[str, Any]) -> None:
         s = checkpoint["state"]
         try:
-            self.agent.world_model.load_state_dict(s["world_model"])
+            self._load_model_state(s)
             self.losses.sac.load_state_dict(s["sac"])
             self.stepper.load_state_dict(s["stepper"])
             self.replay.load_state_dict(s["replay"])
@@ -321,7 +407,6 @@ class CDDTrainingRun:
         self.trainer.collected_frames = s["trainer"]["collected_frames"]
         self.trainer._optim_count = s["trainer"]["optim_count"]
         self.state.epoch = int(s["epoch"])
-        self.agent.world_model.eval()
         self.results.truncate(self.state.epoch)
         restore_rng_state(s["rng"])
 

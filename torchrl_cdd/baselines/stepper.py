@@ -1,0 +1,103 @@
+"""One update of the SAC-GRU baseline as a TorchRL :class:`~torchrl.trainers.OptimizationStepper`.
+
+On a batch of sampled whole episodes (the same ``[B, T]`` replay as the proposed model's, fact sheet §4.1):
+
+1. the actor's and the critics' recurrent encoders run over every episode from a zero state (training mode, so
+   BatchNorm uses the batch statistics of the valid frames) and write ``hidden`` / ``critic_hidden`` and their
+   detached ``"next"`` counterparts;
+2. TorchRL's stock :class:`~torchrl.objectives.SACLoss` computes ``loss_qvalue``, ``loss_actor`` and ``loss_alpha``;
+3. the critic loss is back-propagated into the critic encoder and the Q heads only, and (every ``actor_delay``-th
+   update, 2 as in the reference, fact sheet §4.5) the actor and α losses into the actor encoder, the actor head
+   and α only (``Tensor.backward(inputs=...)``): in the actor loss the Q heads see the critic encoder's output, and
+   without this the actor loss would also train the critic encoder;
+4. each optimiser steps (Adam, lr 3e-4, weight decay 1e-5, fact sheet §4.7) and the target Q heads follow with
+   τ = 0.1 after every critic step (fact sheet §4.4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.trainers import OptimizationStepper
+
+from torchrl_cdd.baselines.sac_gru import SACGRUAgent, SACGRULosses, parameter_groups
+
+__all__ = ["SACGRUOptimizationStepper"]
+
+
+class SACGRUOptimizationStepper(OptimizationStepper):
+    """Critic, actor and α updates of the SAC-GRU baseline with their own Adam optimisers.
+
+    Args:
+        agent: the networks (:func:`~torchrl_cdd.baselines.make_sac_gru_agent`).
+        losses: the SAC loss and target updater (:func:`~torchrl_cdd.baselines.make_sac_gru_losses`).
+        optimizers: ``{"critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.baselines.make_sac_gru_optimizers`).
+        actor_delay: the actor and α step on every ``actor_delay``-th update (the reference: 2).
+    """
+
+    def __init__(
+        self,
+        agent: SACGRUAgent,
+        losses: SACGRULosses,
+        optimizers: Mapping[str, torch.optim.Optimizer],
+        *,
+        actor_delay: int = 2,
+    ) -> None:
+        missing = {"critic", "actor", "alpha"} - set(optimizers)
+        if missing:
+            raise ValueError(f"optimizers lack {sorted(missing)}")
+        if isinstance(actor_delay, bool) or not isinstance(actor_delay, int) or actor_delay < 1:
+            raise ValueError(f"actor_delay must be a positive int, got {actor_delay!r}")
+        self.agent = agent
+        self.losses = losses
+        self.optimizers = dict(optimizers)
+        self.actor_delay = actor_delay
+        self.updates = 0
+        self._groups = parameter_groups(agent, losses)
+
+    def update(self, batch: TensorDictBase) -> TensorDictBase:
+        """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
+        encoders = self.agent.encoders
+        for encoder in encoders:
+            encoder.train()
+        try:
+            for encoder in encoders:
+                encoder(batch)
+        finally:
+            for encoder in encoders:
+                encoder.eval()
+
+        self.updates += 1
+        actor_step = self.updates % self.actor_delay == 0
+        out = self.losses.sac(batch)
+        opt, groups = self.optimizers, self._groups
+        names = ("critic",) + (("actor", "alpha") if actor_step else ())
+        for name in names:
+            opt[name].zero_grad(set_to_none=True)
+        out["loss_qvalue"].backward(inputs=groups["critic"], retain_graph=actor_step)
+        if actor_step:
+            (out["loss_actor"] + out["loss_alpha"]).backward(inputs=groups["actor"] + groups["alpha"])
+        for name in names:
+            opt[name].step()
+        self.losses.target_updater.step()
+
+        metrics = TensorDict({}, [])
+        for k, v in out.items():
+            if isinstance(v, torch.Tensor) and v.numel() == 1:
+                metrics.set(k, v.detach().reshape(()))
+        metrics.set("actor_updated", torch.tensor(float(actor_step)))
+        return metrics
+
+    def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
+        return self.update(sub_batch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"updates": self.updates, "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> None:
+        self.updates = int(state_dict["updates"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state_dict["optimizers"][k])
