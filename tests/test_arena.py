@@ -11,7 +11,7 @@ from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.arena import Arena
 from torchrl_cdd.language import COLOURS, SHAPES
 
-RED, GREEN, BLUE = 0, 1, 2
+RED, GREEN, BLUE, CYAN = 0, 1, 2, 3
 PILLAR, POLE, DUMBBELL, CONE, HOURGLASS = range(5)
 BODY = slice(0, 6)
 ARM = slice(6, 10)
@@ -292,6 +292,28 @@ def test_two_identical_runs_are_bit_identical(arena):
             assert m1 == m2
     finally:
         other.close()
+
+
+def test_reset_forgets_the_previous_episode():
+    # PyBullet keeps contact manifolds (and their warm-start impulses) across teleports: without the flush in
+    # reset(), this episode on a reused arena drifts from the same episode on a fresh one (~1e-3 in vision)
+    used, fresh = Arena(), Arena()
+
+    def episode(a: Arena, objects, positions, seed: int, steps: int):
+        a.reset(objects, positions)
+        rng = np.random.default_rng(seed)
+        return [(a.step(rng.uniform(-1, 1, 4).astype(np.float32)), a.vision(), a.touch()) for _ in range(steps)]
+
+    try:
+        episode(used, [(RED, CONE), (BLUE, HOURGLASS)], [(4.5, 0.5), (-5.0, -0.5)], seed=0, steps=30)
+        scene = ([(GREEN, PILLAR), (CYAN, POLE)], [(5.0, 1.0), (-5.0, -1.0)])
+        for (m1, v1, t1), (m2, v2, t2) in zip(
+            episode(used, *scene, 99, 15), episode(fresh, *scene, 99, 15), strict=True
+        ):
+            assert m1 == m2 and np.array_equal(v1, v2) and np.array_equal(t1, t2)
+    finally:
+        used.close()
+        fresh.close()
 
 
 def test_several_arenas_in_one_process_are_independent():

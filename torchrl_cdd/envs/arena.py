@@ -763,5 +763,7 @@ class Arena:
                 p.disconnect(physicsClientId=self._client)
 
     def __del__(self) -> None:
-        with contextlib.suppress(Exception):
+        try:  # noqa: SIM105 (contextlib may already be gone at interpreter shutdown)
             self.close()
+        except Exception:
+            pass
