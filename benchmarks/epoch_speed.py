@@ -68,7 +68,7 @@ def main() -> None:
         steps += int(episode["collector", "mask"].sum())
     collector.shutdown()
 
-    total = [a + b + c for a, b, c in zip(collect, sample, update)]
+    total = [a + b + c for a, b, c in zip(collect, sample, update, strict=True)]
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
     med = statistics.median
     print(f"epochs timed: {args.epochs} (batch {tuple(batch.batch_size)}, torch threads {args.threads})")

@@ -77,9 +77,16 @@ def main() -> None:
         rows = list(csv.DictReader(f))
     train = [r for r in rows if r["phase"] == "train"]
     test = [r for r in rows if r["phase"] == "test"]
-    print(f"trained {run.state.epoch} epochs in {train_time / 60:.1f} min ({train_time / max(run.state.epoch, 1):.3f} s/epoch)")
-    print(f"random policy on the learned goals ({args.random_episodes} episodes): " + ", ".join(f"{k} {v:.3f}" for k, v in sorted(random_rates.items())))
-    print(f"{'epoch':>6} {'learned (rolling ' + str(args.window) + ')':>22} {'watch':>7} {'be near':>8} {'unlearned (last 20 tests)':>26}")
+    print(
+        f"trained {run.state.epoch} epochs in {train_time / 60:.1f} min ({train_time / max(run.state.epoch, 1):.3f} s/epoch)"
+    )
+    print(
+        f"random policy on the learned goals ({args.random_episodes} episodes): "
+        + ", ".join(f"{k} {v:.3f}" for k, v in sorted(random_rates.items()))
+    )
+    print(
+        f"{'epoch':>6} {'learned (rolling ' + str(args.window) + ')':>22} {'watch':>7} {'be near':>8} {'unlearned (last 20 tests)':>26}"
+    )
     for end in range(args.every, len(train) + 1, args.every):
         window = train[max(0, end - args.window) : end]
         by_verb = {v: [int(r["success"]) for r in window if int(r["verb"]) == v] for v in (0, 1)}
