@@ -278,7 +278,9 @@ class EvaluationHook(TrainerHookBase):
     def run(self, epoch: int) -> None:
         if self.test_every and epoch % self.test_every == 0:
             self.statistics.add([self.evaluator.generalisation_test(epoch)])
-        if self.sweep_every and epoch > 0 and (epoch % self.sweep_every == 0 or epoch == self.state.epochs):
+        # strictly periodic (no extra sweep at the last epoch): a run that stops and resumes stays on the straight
+        # run's random stream
+        if self.sweep_every and epoch > 0 and epoch % self.sweep_every == 0:
             self.statistics.add(self.evaluator.sweep(epoch, max_goals=self.sweep_max_goals))
         if self.strip_writer is not None and self.strip_every and epoch > 0 and epoch % self.strip_every == 0:
             self.strip_writer(epoch)

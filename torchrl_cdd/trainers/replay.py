@@ -19,7 +19,14 @@ from torchrl.data.replay_buffers.storages import Storage
 
 from torchrl_cdd import keys
 
-__all__ = ["EpisodeSampler", "EpisodeReplayBuffer", "make_replay_buffer", "pad_episodes"]
+__all__ = [
+    "EpisodeSampler",
+    "EpisodeReplayBuffer",
+    "make_replay_buffer",
+    "pad_episodes",
+    "drop_acting_extras",
+    "ACTING_EXTRAS",
+]
 
 
 class EpisodeSampler(Sampler):
@@ -54,6 +61,29 @@ class EpisodeSampler(Sampler):
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         return None
+
+
+#: What the acting policy writes per step that training recomputes from the observations (the world model reruns
+#: every episode from h = 0): kept out of the replay, it would be ~2.7k floats per step.
+ACTING_EXTRAS: tuple = (
+    "embedding",
+    "posterior",
+    "prior",
+    "latent",
+    "kl",
+    keys.HIDDEN,
+    keys.BELIEF,
+    "loc",
+    "scale",
+    "action_log_prob",
+    ("next", keys.BELIEF),
+    ("next", keys.PREV_ACTION),
+)
+
+
+def drop_acting_extras(batch: TensorDictBase) -> TensorDictBase:
+    """The batch without :data:`ACTING_EXTRAS` (a Trainer ``batch_process`` op, before the replay stores it)."""
+    return batch.exclude(*ACTING_EXTRAS)
 
 
 def pad_episodes(episodes: TensorDictBase, max_steps: int) -> TensorDictBase:

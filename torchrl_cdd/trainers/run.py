@@ -60,7 +60,7 @@ from torchrl_cdd.trainers.hooks import (
     ProgressHook,
     RunState,
 )
-from torchrl_cdd.trainers.replay import make_replay_buffer
+from torchrl_cdd.trainers.replay import drop_acting_extras, make_replay_buffer
 from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 from torchrl_cdd.trainers.strip import behaviour_strip
@@ -295,6 +295,8 @@ class CDDTrainingRun:
             log_interval=math.inf,
         )
         rb_hook = ReplayBufferTrainer(self.replay, batch_size=batch_size, flatten_tensordicts=False)
+        if architecture == "cdd":
+            self.trainer.register_op("batch_process", drop_acting_extras)
         self.trainer.register_op("batch_process", rb_hook.extend)
         self.trainer.register_op("process_optim_batch", rb_hook.sample)
         self.statistics = EpisodeStatistics(
