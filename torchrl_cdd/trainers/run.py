@@ -28,9 +28,11 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict import TensorDictBase
 from torchrl.record.loggers import TensorboardLogger
 from torchrl.trainers import ReplayBufferTrainer, Trainer
 
+from torchrl_cdd import keys
 from torchrl_cdd.baselines import (
     HIDDEN_SIZE as SAC_GRU_HIDDEN_SIZE,
 )
@@ -85,6 +87,11 @@ def _positive_int(name: str, value: Any, *, allow_zero: bool = False) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < (0 if allow_zero else 1):
         raise ValueError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} int, got {value!r}")
     return value
+
+
+def _drop_sac_gru_acting_extras(batch: TensorDictBase) -> TensorDictBase:
+    """The SAC-GRU baseline's acting extras (its GRU input and state, recomputed by every update) out of the replay."""
+    return drop_acting_extras(batch).exclude(keys.RECURRENT_INPUT)
 
 
 class CDDTrainingRun:
@@ -295,8 +302,9 @@ class CDDTrainingRun:
             log_interval=math.inf,
         )
         rb_hook = ReplayBufferTrainer(self.replay, batch_size=batch_size, flatten_tensordicts=False)
-        if architecture == "cdd":
-            self.trainer.register_op("batch_process", drop_acting_extras)
+        self.trainer.register_op(
+            "batch_process", drop_acting_extras if architecture == "cdd" else _drop_sac_gru_acting_extras
+        )
         self.trainer.register_op("batch_process", rb_hook.extend)
         self.trainer.register_op("process_optim_batch", rb_hook.sample)
         self.statistics = EpisodeStatistics(
