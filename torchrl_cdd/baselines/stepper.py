@@ -12,6 +12,9 @@ On a batch of sampled whole episodes (the same ``[B, T]`` replay as the proposed
    without this the actor loss would also train the critic encoder;
 4. each optimiser steps (Adam, lr 3e-4, weight decay 1e-5, fact sheet §4.7) and the target Q heads follow with
    τ = 0.1 after every critic step (fact sheet §4.4).
+
+The metrics are the stock loss's scalars (``loss_qvalue``, ``loss_actor``, ``loss_alpha``, ``alpha``, ``entropy``;
+its ``entropy`` is the plain mean of −log π over the ``[B, T]`` batch, padded steps included) and ``actor_updated``.
 """
 
 from __future__ import annotations
