@@ -151,7 +151,7 @@ def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
     assert {"loss/qvalue", "curiosity/touch", "train/success"} <= set(events.Tags()["scalars"])
     assert (tmp_path / "checkpoints" / "last.pt").exists()
     stored = run.replay[:]
-    assert "embedding" not in stored.keys() and "hidden" not in stored.keys()  # the acting extras stay out
+    assert "embedding" not in stored and "hidden" not in stored  # the acting extras stay out
     assert ("next", "vision") in stored.keys(True)
     after = run.agent.world_model.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before if after[k].is_floating_point())
