@@ -68,15 +68,11 @@ from torchrl_cdd import keys
 from torchrl_cdd.modules import (
     ActionEncoder,
     CDDActingPolicy,
-    ProprioceptionEncoder,
-    TouchEncoder,
-    VisionEncoder,
-    VoiceEncoder,
     make_actor,
     make_critic,
 )
 from torchrl_cdd.modules._utils import DirectTensorDictModule, check_features
-from torchrl_cdd.modules.encoders import DROPOUT
+from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
 
 __all__ = [
@@ -147,25 +143,17 @@ class RecurrentEncoder(TensorDictModuleBase):
         self.observation_shapes[keys.TOUCH] = ((touch_size,), "float")
         self.observation_shapes[keys.PROPRIOCEPTION] = ((proprioception_size,), "float")
 
-        def voice(name: str) -> VoiceEncoder:
-            return VoiceEncoder(
-                embedding_dim=token_embedding,
-                hidden_size=voice_hidden,
-                out_features=voice_embedding,
-                dropout=dropout,
-                name=name,
-            )
-
-        self.encoders = nn.ModuleDict(
-            {
-                keys.VISION: VisionEncoder(image_shape=vision_shape, out_features=vision_embedding, dropout=dropout),
-                keys.TOUCH: TouchEncoder(in_features=touch_size, out_features=touch_embedding),
-                keys.PROPRIOCEPTION: ProprioceptionEncoder(
-                    in_features=proprioception_size, out_features=proprioception_embedding
-                ),
-                keys.COMMAND: voice(keys.COMMAND),
-                keys.FEEDBACK: voice(keys.FEEDBACK),
-            }
+        self.encoders = make_observation_encoders(
+            vision_shape=vision_shape,
+            touch_size=touch_size,
+            proprioception_size=proprioception_size,
+            vision_embedding=vision_embedding,
+            touch_embedding=touch_embedding,
+            proprioception_embedding=proprioception_embedding,
+            voice_embedding=voice_embedding,
+            voice_hidden=voice_hidden,
+            token_embedding=token_embedding,
+            dropout=dropout,
         )
         self.action_encoder = ActionEncoder(
             in_features=action_size, out_features=action_embedding, name=keys.PREV_ACTION

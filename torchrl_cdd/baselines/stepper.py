@@ -20,18 +20,17 @@ its ``entropy`` is the plain mean of −log π over the ``[B, T]`` batch, padded
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.trainers import OptimizationStepper
+from tensordict import TensorDictBase
 
 from torchrl_cdd.baselines.sac_gru import SACGRUAgent, SACGRULosses, parameter_groups
+from torchrl_cdd.optimization import DelayedActorStepper
 
 __all__ = ["SACGRUOptimizationStepper"]
 
 
-class SACGRUOptimizationStepper(OptimizationStepper):
+class SACGRUOptimizationStepper(DelayedActorStepper):
     """Critic, actor and α updates of the SAC-GRU baseline with their own Adam optimisers.
 
     Args:
@@ -49,16 +48,9 @@ class SACGRUOptimizationStepper(OptimizationStepper):
         *,
         actor_delay: int = 2,
     ) -> None:
-        missing = {"critic", "actor", "alpha"} - set(optimizers)
-        if missing:
-            raise ValueError(f"optimizers lack {sorted(missing)}")
-        if isinstance(actor_delay, bool) or not isinstance(actor_delay, int) or actor_delay < 1:
-            raise ValueError(f"actor_delay must be a positive int, got {actor_delay!r}")
+        super().__init__(optimizers, actor_delay=actor_delay)
         self.agent = agent
         self.losses = losses
-        self.optimizers = dict(optimizers)
-        self.actor_delay = actor_delay
-        self.updates = 0
         self._groups = parameter_groups(agent, losses)
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
@@ -73,8 +65,7 @@ class SACGRUOptimizationStepper(OptimizationStepper):
             for encoder in encoders:
                 encoder.eval()
 
-        self.updates += 1
-        actor_step = self.updates % self.actor_delay == 0
+        actor_step = self.next_update_steps_actor()
         out = self.losses.sac(batch)
         opt, groups = self.optimizers, self._groups
         names = ("critic",) + (("actor", "alpha") if actor_step else ())
@@ -87,20 +78,6 @@ class SACGRUOptimizationStepper(OptimizationStepper):
             opt[name].step()
         self.losses.target_updater.step()
 
-        metrics = TensorDict({}, [])
-        for k, v in out.items():
-            if isinstance(v, torch.Tensor) and v.numel() == 1:
-                metrics.set(k, v.detach().reshape(()))
+        metrics = self.scalar_metrics(out)
         metrics.set("actor_updated", torch.tensor(float(actor_step)))
         return metrics
-
-    def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
-        return self.update(sub_batch)
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"updates": self.updates, "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
-
-    def load_state_dict(self, state_dict: Mapping[str, Any]) -> None:
-        self.updates = int(state_dict["updates"])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state_dict["optimizers"][k])

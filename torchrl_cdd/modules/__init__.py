@@ -18,6 +18,7 @@ See ``docs/agent.rst`` ("The agent") for the data flow of one step and the key n
 from torchrl_cdd.modules.actor_critic import ActorNetwork, QNetwork, make_actor, make_critic
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import (
+    make_observation_encoders,
     ActionEncoder,
     ProprioceptionEncoder,
     TouchEncoder,

@@ -29,6 +29,7 @@ from torchrl_cdd.modules._utils import (
 )
 
 __all__ = [
+    "make_observation_encoders",
     "VisionEncoder",
     "TouchEncoder",
     "ProprioceptionEncoder",
@@ -192,3 +193,40 @@ class ActionEncoder(nn.Module):
     def forward(self, action: torch.Tensor) -> torch.Tensor:
         check_features(self.name, action, (self.in_features,), kind="float")
         return self.net(action)
+
+
+def make_observation_encoders(
+    *,
+    vision_shape: tuple[int, int, int] = (4, 16, 16),
+    touch_size: int = 16,
+    proprioception_size: int = 4,
+    vision_embedding: int = 128,
+    touch_embedding: int = 20,
+    proprioception_embedding: int = 4,
+    voice_embedding: int = 256,
+    voice_hidden: int = 64,
+    token_embedding: int = 8,
+    dropout: float = DROPOUT,
+) -> nn.ModuleDict:
+    """One encoder per observed modality, keyed by :data:`torchrl_cdd.keys.MODALITIES` (paper Tables S2-S6)."""
+
+    def voice(name: str) -> VoiceEncoder:
+        return VoiceEncoder(
+            embedding_dim=token_embedding,
+            hidden_size=voice_hidden,
+            out_features=voice_embedding,
+            dropout=dropout,
+            name=name,
+        )
+
+    return nn.ModuleDict(
+        {
+            keys.VISION: VisionEncoder(image_shape=vision_shape, out_features=vision_embedding, dropout=dropout),
+            keys.TOUCH: TouchEncoder(in_features=touch_size, out_features=touch_embedding),
+            keys.PROPRIOCEPTION: ProprioceptionEncoder(
+                in_features=proprioception_size, out_features=proprioception_embedding
+            ),
+            keys.COMMAND: voice(keys.COMMAND),
+            keys.FEEDBACK: voice(keys.FEEDBACK),
+        }
+    )

@@ -33,13 +33,7 @@ from torch import nn
 from torchrl_cdd import keys
 from torchrl_cdd.modules._utils import check_features
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
-from torchrl_cdd.modules.encoders import (
-    DROPOUT,
-    ProprioceptionEncoder,
-    TouchEncoder,
-    VisionEncoder,
-    VoiceEncoder,
-)
+from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES"]
@@ -127,25 +121,17 @@ class CDDWorldModel(TensorDictModuleBase):
         self.action_size = action_size
         self.hidden_size = hidden_size
 
-        def voice_encoder(name: str) -> VoiceEncoder:
-            return VoiceEncoder(
-                embedding_dim=token_embedding,
-                hidden_size=voice_hidden,
-                out_features=voice_embedding,
-                dropout=dropout,
-                name=name,
-            )
-
-        self.encoders = nn.ModuleDict(
-            {
-                keys.VISION: VisionEncoder(image_shape=vision_shape, out_features=vision_embedding, dropout=dropout),
-                keys.TOUCH: TouchEncoder(in_features=touch_size, out_features=touch_embedding),
-                keys.PROPRIOCEPTION: ProprioceptionEncoder(
-                    in_features=proprioception_size, out_features=proprioception_embedding
-                ),
-                keys.COMMAND: voice_encoder(keys.COMMAND),
-                keys.FEEDBACK: voice_encoder(keys.FEEDBACK),
-            }
+        self.encoders = make_observation_encoders(
+            vision_shape=vision_shape,
+            touch_size=touch_size,
+            proprioception_size=proprioception_size,
+            vision_embedding=vision_embedding,
+            touch_embedding=touch_embedding,
+            proprioception_embedding=proprioception_embedding,
+            voice_embedding=voice_embedding,
+            voice_hidden=voice_hidden,
+            token_embedding=token_embedding,
+            dropout=dropout,
         )
         self.vrnn = VRNN(
             vision_embedding=vision_embedding,

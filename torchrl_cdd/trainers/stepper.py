@@ -18,22 +18,21 @@ own gradient.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.trainers import OptimizationStepper
 
+from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.trainers.builders import CDDLosses
 
-__all__ = ["CDDOptimizationStepper"]
+__all__ = ["CDDOptimizationStepper", "DelayedActorStepper"]
 
 
 def _sum_losses(td: TensorDictBase) -> torch.Tensor:
     return sum(v for k, v in td.items() if k.startswith("loss_"))
 
 
-class CDDOptimizationStepper(OptimizationStepper):
+class CDDOptimizationStepper(DelayedActorStepper):
     """World model, critics, actor and α updates with their own Adam optimisers (fact sheet §4.7).
 
     Args:
@@ -42,18 +41,13 @@ class CDDOptimizationStepper(OptimizationStepper):
         actor_delay: the actor and α step on every ``actor_delay``-th update (the reference: 2).
     """
 
+    required = ("world_model", "critic", "actor", "alpha")
+
     def __init__(
         self, losses: CDDLosses, optimizers: Mapping[str, torch.optim.Optimizer], *, actor_delay: int = 2
     ) -> None:
-        missing = {"world_model", "critic", "actor", "alpha"} - set(optimizers)
-        if missing:
-            raise ValueError(f"optimizers lack {sorted(missing)}")
-        if isinstance(actor_delay, bool) or not isinstance(actor_delay, int) or actor_delay < 1:
-            raise ValueError(f"actor_delay must be a positive int, got {actor_delay!r}")
+        super().__init__(optimizers, actor_delay=actor_delay)
         self.losses = losses
-        self.optimizers = dict(optimizers)
-        self.actor_delay = actor_delay
-        self.updates = 0
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
@@ -69,8 +63,7 @@ class CDDOptimizationStepper(OptimizationStepper):
             world_model.eval()
 
         losses.curiosity(batch)
-        self.updates += 1
-        actor_step = self.updates % self.actor_delay == 0
+        actor_step = self.next_update_steps_actor()
         sac = losses.sac(batch)
         selected = [sac["loss_qvalue"]] + ([sac["loss_actor"], sac["loss_alpha"]] if actor_step else [])
         for name in ("critic",) + (("actor", "alpha") if actor_step else ()):
@@ -82,27 +75,12 @@ class CDDOptimizationStepper(OptimizationStepper):
             opt["alpha"].step()
         losses.target_updater.step()
 
-        metrics = TensorDict({}, [])
-        for td in (fe, sac):
-            for k, v in td.items():
-                if isinstance(v, torch.Tensor) and v.numel() == 1:
-                    metrics.set(k, v.detach().reshape(()))
+        metrics = self.scalar_metrics(fe, sac)
         for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
             metrics.set(f"curiosity_{m}", _masked_mean(v, batch))
         metrics.set("intrinsic_reward", _masked_mean(batch.get(("next", "intrinsic_reward")), batch))
         metrics.set("actor_updated", torch.tensor(float(actor_step)))
         return metrics
-
-    def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
-        return self.update(sub_batch)
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"updates": self.updates, "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
-
-    def load_state_dict(self, state_dict: Mapping[str, Any]) -> None:
-        self.updates = int(state_dict["updates"])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state_dict["optimizers"][k])
 
 
 def _masked_mean(value: torch.Tensor, batch: TensorDictBase) -> torch.Tensor:

@@ -1,0 +1,69 @@
+"""Optimisation steps with several optimisers and a delayed actor, as a TorchRL ``OptimizationStepper`` base.
+
+Both the paper's agent (:class:`~torchrl_cdd.trainers.CDDOptimizationStepper`) and its SAC-GRU baseline
+(:class:`~torchrl_cdd.baselines.SACGRUOptimizationStepper`) build on :class:`DelayedActorStepper`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.trainers import OptimizationStepper
+
+__all__ = ["DelayedActorStepper"]
+
+
+class DelayedActorStepper(OptimizationStepper):
+    """What the model's and the baseline's steppers share: named Adam optimisers, the update counter that drives
+    the actor's delay (fact sheet §4.5: the actor and α step every 2nd update), TorchRL's stepper entry point and
+    the checkpoint state. Subclasses implement :meth:`update`.
+
+    Args:
+        optimizers: the optimisers by name; ``required`` names those a subclass needs.
+        actor_delay: the actor and α step on every ``actor_delay``-th update.
+    """
+
+    required: tuple[str, ...] = ("critic", "actor", "alpha")
+
+    def __init__(self, optimizers: Mapping[str, torch.optim.Optimizer], *, actor_delay: int = 2) -> None:
+        missing = set(self.required) - set(optimizers)
+        if missing:
+            raise ValueError(f"optimizers lack {sorted(missing)}")
+        if isinstance(actor_delay, bool) or not isinstance(actor_delay, int) or actor_delay < 1:
+            raise ValueError(f"actor_delay must be a positive int, got {actor_delay!r}")
+        self.optimizers = dict(optimizers)
+        self.actor_delay = actor_delay
+        self.updates = 0
+
+    def update(self, batch: TensorDictBase) -> TensorDictBase:
+        """One full update on ``batch``; returns detached scalar metrics."""
+        raise NotImplementedError(f"{type(self).__name__} must implement update()")
+
+    def next_update_steps_actor(self) -> bool:
+        """Count an update and tell whether the actor and α step on it."""
+        self.updates += 1
+        return self.updates % self.actor_delay == 0
+
+    @staticmethod
+    def scalar_metrics(*outputs: TensorDictBase) -> TensorDict:
+        """The detached one-element entries of loss outputs, for logging."""
+        metrics = TensorDict({}, [])
+        for td in outputs:
+            for k, v in td.items():
+                if isinstance(v, torch.Tensor) and v.numel() == 1:
+                    metrics.set(k, v.detach().reshape(()))
+        return metrics
+
+    def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
+        return self.update(sub_batch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"updates": self.updates, "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_state_dict(self, state_dict: Mapping[str, Any]) -> None:
+        self.updates = int(state_dict["updates"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state_dict["optimizers"][k])
