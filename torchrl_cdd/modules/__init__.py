@@ -18,12 +18,12 @@ See ``docs/agent.rst`` ("The agent") for the data flow of one step and the key n
 from torchrl_cdd.modules.actor_critic import ActorNetwork, QNetwork, make_actor, make_critic
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import (
-    make_observation_encoders,
     ActionEncoder,
     ProprioceptionEncoder,
     TouchEncoder,
     VisionEncoder,
     VoiceEncoder,
+    make_observation_encoders,
 )
 from torchrl_cdd.modules.params import agent_parameter_counts, count_parameters
 from torchrl_cdd.modules.policy import CDDActingPolicy, VRNNCell, make_acting_policy
@@ -31,6 +31,7 @@ from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN, gaussian_kl, st
 from torchrl_cdd.modules.world_model import CDDWorldModel
 
 __all__ = [
+    "make_observation_encoders",
     "VisionEncoder",
     "TouchEncoder",
     "ProprioceptionEncoder",
