@@ -71,7 +71,7 @@ from torchrl_cdd.modules import (
     make_actor,
     make_critic,
 )
-from torchrl_cdd.modules._utils import DirectTensorDictModule, check_features
+from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
 
@@ -183,24 +183,9 @@ class RecurrentEncoder(TensorDictModuleBase):
 
     # --------------------------------------------------------------------------------------------------- episodes
     def _check_inputs(self, td: TensorDictBase) -> tuple[int, int]:
-        if td.batch_dims != 2:
-            raise ValueError(
-                f"{type(self).__name__} expects a [B, T] batch of episodes (the collector's padded layout), got "
-                f"batch size {tuple(td.batch_size)}"
-            )
-        b, t = td.batch_size
-        for prefix in ((), ("next",)):
-            for m in keys.MODALITIES:
-                key = prefix + (m,)
-                if key not in td:
-                    raise KeyError(f"{type(self).__name__}: the input lacks {key!r}")
-                shape, kind = self.observation_shapes[m]
-                check_features(str(key), td.get(key), shape, kind=kind, batch_shape=(b, t))
-        for key in (keys.PREV_ACTION, keys.ACTION):
-            if key not in td:
-                raise KeyError(f"{type(self).__name__}: the input lacks {key!r}")
-            check_features(key, td.get(key), (self.action_size,), kind="float", batch_shape=(b, t))
-        return b, t
+        return check_episode_batch(
+            td, owner=type(self).__name__, observation_shapes=self.observation_shapes, action_size=self.action_size
+        )
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Run over the ``[B, T]`` episodes and write ``hidden_key`` and ``("next", hidden_key)`` into them."""

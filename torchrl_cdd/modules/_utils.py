@@ -11,13 +11,15 @@ message instead of a stack trace from deep inside a BatchNorm or an Embedding.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
+
+from torchrl_cdd import keys
 
 __all__ = [
     "xavier_init_",
@@ -230,3 +232,28 @@ class DirectTensorDictModule(TensorDictModuleBase):
         for key, value in zip(self.out_keys, out, strict=True):
             target.set(key, value)
         return target
+
+
+def check_episode_batch(
+    td: TensorDictBase, *, owner: str, observation_shapes: Mapping[str, tuple[tuple[int, ...], str]], action_size: int
+) -> tuple[int, int]:
+    """Validate a ``[B, T]`` batch of episodes (the collector's padded layout): every modality at the root and under
+    ``"next"``, ``prev_action`` and ``action``, each with its shape and dtype. Returns ``(B, T)``."""
+    if td.batch_dims != 2:
+        raise ValueError(
+            f"{owner} expects a [B, T] batch of episodes (the collector's padded layout), got batch size "
+            f"{tuple(td.batch_size)}"
+        )
+    b, t = td.batch_size
+    for prefix in ((), ("next",)):
+        for m in keys.MODALITIES:
+            key = prefix + (m,)
+            if key not in td:
+                raise KeyError(f"{owner}: the input lacks {key!r}")
+            shape, kind = observation_shapes[m]
+            check_features(str(key), td.get(key), shape, kind=kind, batch_shape=(b, t))
+    for key in (keys.PREV_ACTION, keys.ACTION):
+        if key not in td:
+            raise KeyError(f"{owner}: the input lacks {key!r}")
+        check_features(key, td.get(key), (action_size,), kind="float", batch_shape=(b, t))
+    return b, t

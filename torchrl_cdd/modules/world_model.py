@@ -31,7 +31,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
-from torchrl_cdd.modules._utils import check_features
+from torchrl_cdd.modules._utils import check_episode_batch
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
@@ -182,24 +182,9 @@ class CDDWorldModel(TensorDictModuleBase):
 
     # ----------------------------------------------------------------------------------------------------------
     def _check_inputs(self, td: TensorDictBase) -> tuple[int, int]:
-        if td.batch_dims != 2:
-            raise ValueError(
-                f"CDDWorldModel expects a [B, T] batch of episodes (the collector's padded layout), got batch size "
-                f"{tuple(td.batch_size)}"
-            )
-        b, t = td.batch_size
-        for prefix in ((), ("next",)):
-            for m in keys.MODALITIES:
-                key = prefix + (m,)
-                if key not in td:
-                    raise KeyError(f"CDDWorldModel: the input lacks {key!r}")
-                shape, kind = self.observation_shapes[m]
-                check_features(str(key), td.get(key), shape, kind=kind, batch_shape=(b, t))
-        for key in (keys.PREV_ACTION, keys.ACTION):
-            if key not in td:
-                raise KeyError(f"CDDWorldModel: the input lacks {key!r}")
-            check_features(key, td.get(key), (self.action_size,), kind="float", batch_shape=(b, t))
-        return b, t
+        return check_episode_batch(
+            td, owner="CDDWorldModel", observation_shapes=self.observation_shapes, action_size=self.action_size
+        )
 
     @staticmethod
     def _scatter(values: torch.Tensor, index: torch.Tensor | None, shape: tuple[int, int]) -> torch.Tensor:
