@@ -215,3 +215,12 @@ def test_train_cli_smoke_preset(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (tmp_path / "config.yaml").exists()
     assert len([r for r in _read(tmp_path / "episodes.csv") if r["phase"] == "train"]) == 4
+
+
+def test_alpha_starts_where_the_reference_entropy_weight_starts() -> None:
+    from torchrl_cdd.trainers import make_agent, make_losses
+
+    losses = make_losses(make_agent())
+    # the reference: alpha = 1 on a log-prob averaged over the 4 action dims == alpha = 1/4 on the summed log-prob
+    assert torch.isclose(losses.sac.log_alpha.exp(), torch.tensor(0.25))
+    assert losses.sac.target_entropy.item() == pytest.approx(-6.0)

@@ -164,11 +164,16 @@ def make_losses(
     target_entropy_per_dim: float = -1.5,
     action_prior_coef: float = 0.05,
     reference_padding: bool = False,
+    alpha_init: float | None = None,
 ) -> CDDLosses:
     """Free energy (paper Eq. 1), KL curiosity (Eq. 3, Table S9) and SAC with the Q target of Eq. 4.
 
     ``target_entropy_per_dim`` is the reference's per-dimension target (its log-prob is a mean over the four action
     dimensions, quirk #2); the summed log-prob used here targets ``4 * target_entropy_per_dim``.
+
+    ``alpha_init=None`` starts α at 1 / action_size (0.25): the reference starts at 1 on a *mean* log-prob, so
+    α·Σ_d log π here equals its α·mean_d log π at the start, and since Adam's steps on log α do not depend on the
+    gradient's scale, at every later step too: the reference's entropy dynamics with a correct (summed) density.
     """
     if not 0.0 < tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {tau}")
@@ -183,6 +188,7 @@ def make_losses(
         action_prior_coef=action_prior_coef,
         target_entropy=action_size * target_entropy_per_dim,
         reference_padding_dilution=reference_padding,
+        alpha_init=1.0 / action_size if alpha_init is None else alpha_init,
     )
     sac.make_value_estimator(gamma=gamma)
     return CDDLosses(free_energy, kl_curiosity, sac, SoftUpdate(sac, tau=tau))
