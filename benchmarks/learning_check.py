@@ -1,18 +1,24 @@
 """Does the agent learn? A reduced but honest setting that fits in about an hour on a 2-core CPU.
 
-Setting: the two primitive verbs (watch, be near) on a small vocabulary (red/green x pillar/pole): 8 goals, 4 of them
-learned, two objects per scene (the distractor is the other learned object), the full agent with all curiosity
-and every other hyperparameter at the paper's value. The script trains, then prints the rolling success rate on the
-learned goals over epochs next to a uniformly random policy's success on the same goals (measured here, on the same
-environment), and the periodic generalisation test on the 4 unlearned goals.
+Setting: a small vocabulary (red/green x pillar/pole with the verbs watch and be near; 8 goals, 4 of them learned),
+two objects per scene (the distractor is another object of the vocabulary), the full agent with all curiosity and
+every other hyperparameter at the paper's value. ``--verbs`` keeps a subset of the verbs (``--verbs "be near"``: 2
+learned goals, 2 unlearned), ``--alpha-init`` sets the initial entropy temperature (default: the paper's, 1/4 for
+the summed log-prob) and ``--updates-per-epoch`` the gradient updates per episode (the paper: 1).
 
-    python benchmarks/learning_check.py --epochs 6000 --out /tmp/learning_check
+The script trains (resuming from ``--out`` if a run with the same settings is there), then measures a uniformly
+random policy on the same learned goals and environment and prints, per block of epochs, the success rate on the
+learned goals, its 95% interval, and the one-sided binomial p-value of that block against the random rate; then the
+periodic generalisation test on the unlearned goals, and the entropy temperature α and the policy entropy.
+
+    python benchmarks/learning_check.py --epochs 5000 --verbs "be near" --out outputs/learning_check
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 import time
 from pathlib import Path
 
@@ -21,6 +27,7 @@ import torch
 
 from torchrl_cdd.language import VERBS, Goal, Vocabulary
 from torchrl_cdd.trainers import CDDTrainingRun, make_env
+from torchrl_cdd.trainers.builders import restrict_verbs
 
 VOCABULARY = Vocabulary.custom(
     ["watch red pillar", "watch green pole", "be near green pillar", "be near red pole"],
@@ -31,9 +38,14 @@ VOCABULARY = Vocabulary.custom(
 )
 
 
-def random_policy_success(episodes: int, seed: int) -> dict[str, float]:
-    """Success of uniformly random actions on the learned goals, per verb."""
-    env = make_env(vocabulary=VOCABULARY, split="train", seed=seed)
+def learning_check_vocabulary(verbs: list[str] | None = None) -> Vocabulary:
+    """The check's vocabulary, restricted to ``verbs`` (names or indices) when given."""
+    return VOCABULARY if not verbs else restrict_verbs(VOCABULARY, verbs)
+
+
+def random_policy_success(episodes: int, seed: int, vocabulary: Vocabulary = VOCABULARY) -> dict[str, float]:
+    """Success of uniformly random actions on the learned goals of ``vocabulary``, per verb."""
+    env = make_env(vocabulary=vocabulary, split="train", seed=seed)
     wins: dict[str, list[int]] = {}
     for _ in range(episodes):
         td = env.reset()
@@ -44,57 +56,114 @@ def random_policy_success(episodes: int, seed: int) -> dict[str, float]:
     return {k: float(np.mean(v)) for k, v in wins.items()}
 
 
+def binomial_tail(successes: int, trials: int, p: float) -> float:
+    """P(X >= successes) for X ~ Binomial(trials, p): how likely a random policy does at least this well."""
+    if successes <= 0:
+        return 1.0
+    return float(sum(math.comb(trials, k) * p**k * (1 - p) ** (trials - k) for k in range(successes, trials + 1)))
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95% Wilson score interval of a success rate."""
+    if trials == 0:
+        return float("nan"), float("nan")
+    p = successes / trials
+    denom = 1 + z**2 / trials
+    centre = (p + z**2 / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z**2 / (4 * trials**2)) / denom
+    return centre - half, centre + half
+
+
+def _positive(value: str) -> int:
+    n = int(value)
+    if n <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value!r}")
+    return n
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=int, default=6000)
+    parser.add_argument("--epochs", type=_positive, default=5000)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--window", type=int, default=300, help="rolling window over training episodes")
-    parser.add_argument("--every", type=int, default=500, help="print a row every this many epochs")
-    parser.add_argument("--random-episodes", type=int, default=400)
+    parser.add_argument("--verbs", nargs="+", default=None, help='keep these verbs, e.g. --verbs "be near"')
+    parser.add_argument("--alpha-init", type=float, default=None, help="initial α (default: the paper's, 0.25)")
+    parser.add_argument("--updates-per-epoch", type=_positive, default=1)
+    parser.add_argument("--block", type=_positive, default=500, help="epochs per row of the table")
+    parser.add_argument("--random-episodes", type=_positive, default=600)
     parser.add_argument("--out", type=Path, default=Path("outputs/learning_check"))
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
     args = parser.parse_args()
+    if args.alpha_init is not None and not args.alpha_init > 0:
+        parser.error(f"--alpha-init must be positive, got {args.alpha_init}")
     if args.threads:
         torch.set_num_threads(args.threads)
+    vocabulary = learning_check_vocabulary(args.verbs)
 
     t0 = time.time()
     run = CDDTrainingRun(
         args.out,
         epochs=args.epochs,
         seed=args.seed,
-        vocabulary=VOCABULARY,
+        vocabulary=vocabulary,
+        alpha_init=args.alpha_init,
+        updates_per_epoch=args.updates_per_epoch,
         sweep_every=0,
         strip_every=0,
         checkpoint_every=500,
         keep_every=0,
         progress_bar=False,
     )
+    start_epoch = run.state.epoch
     run.train()
     train_time = time.time() - t0
-    random_rates = random_policy_success(args.random_episodes, seed=args.seed + 7)
+    random_rates = random_policy_success(args.random_episodes, seed=args.seed + 7, vocabulary=vocabulary)
+    verbs = sorted(random_rates)
+    p_random = float(np.mean([random_rates[v] for v in verbs]))  # learned goals are sampled uniformly
 
     with (args.out / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
+    with (args.out / "scalars.csv").open() as f:
+        scalars: dict[str, list[tuple[int, float]]] = {}
+        for r in csv.DictReader(f):
+            scalars.setdefault(r["tag"], []).append((int(r["epoch"]), float(r["value"])))
     train = [r for r in rows if r["phase"] == "train"]
     test = [r for r in rows if r["phase"] == "test"]
+    done = run.state.epoch - start_epoch
     print(
-        f"trained {run.state.epoch} epochs in {train_time / 60:.1f} min ({train_time / max(run.state.epoch, 1):.3f} s/epoch)"
+        f"vocabulary {vocabulary.name}: learned goals "
+        + ", ".join(g.text for g in vocabulary.goals("train"))
+        + f"; alpha_init {args.alpha_init if args.alpha_init is not None else 'paper (0.25)'}, "
+        f"updates/epoch {args.updates_per_epoch}, seed {args.seed}"
+    )
+    print(
+        f"trained epochs {start_epoch}..{run.state.epoch} in {train_time / 60:.1f} min ({train_time / max(done, 1):.3f} s/epoch)"
     )
     print(
         f"random policy on the learned goals ({args.random_episodes} episodes): "
-        + ", ".join(f"{k} {v:.3f}" for k, v in sorted(random_rates.items()))
+        + ", ".join(f"{k} {v:.3f}" for k, v in random_rates.items())
+        + f"; overall {p_random:.3f}"
     )
-    print(
-        f"{'epoch':>6} {'learned (rolling ' + str(args.window) + ')':>22} {'watch':>7} {'be near':>8} {'unlearned (last 20 tests)':>26}"
-    )
-    for end in range(args.every, len(train) + 1, args.every):
-        window = train[max(0, end - args.window) : end]
-        by_verb = {v: [int(r["success"]) for r in window if int(r["verb"]) == v] for v in (0, 1)}
-        tests = [int(r["success"]) for r in test if int(r["epoch"]) <= end][-20:]
-        print(
-            f"{end:>6} {np.mean([int(r['success']) for r in window]):>22.3f} {np.mean(by_verb[0]) if by_verb[0] else float('nan'):>7.3f}"
-            f" {np.mean(by_verb[1]) if by_verb[1] else float('nan'):>8.3f} {np.mean(tests) if tests else float('nan'):>26.3f}"
-        )
+
+    def at(tag: str, epoch: int) -> float:
+        values = [v for e, v in scalars.get(tag, []) if e <= epoch]
+        return values[-1] if values else float("nan")
+
+    header = f"{'epochs':>11} {'learned':>8} {'95% CI':>13} {'p vs random':>12}"
+    header += "".join(f" {v:>8}" for v in verbs) + f" {'unlearned':>10} {'alpha':>7} {'entropy':>8}"
+    print(header)
+    for start in range(0, len(train), args.block):
+        block = train[start : start + args.block]
+        end = start + len(block)
+        wins = sum(int(r["success"]) for r in block)
+        lo, hi = wilson_interval(wins, len(block))
+        by_verb = [[int(r["success"]) for r in block if VERBS[int(r["verb"])] == v] for v in verbs]
+        tests = [int(r["success"]) for r in test if start < int(r["epoch"]) <= end]
+        line = f"{start + 1:>5}-{end:<5} {wins / len(block):>8.3f} {f'[{lo:.3f},{hi:.3f}]':>13}"
+        line += f" {binomial_tail(wins, len(block), p_random):>12.2g}"
+        line += "".join(f" {np.mean(b) if b else float('nan'):>8.3f}" for b in by_verb)
+        line += f" {np.mean(tests) if tests else float('nan'):>10.3f}"
+        line += f" {at('train/alpha', end):>7.3f} {at('train/entropy', end):>8.2f}"
+        print(line)
 
 
 if __name__ == "__main__":

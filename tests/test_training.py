@@ -143,9 +143,15 @@ def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
         "loss/accuracy_touch",
         "curiosity/vision",
         "train/success",
+        "train/alpha",
+        "train/entropy",
+        "train/q_value",
         "time/epoch_s",
+        "time/steps_per_s",
     ):
         assert tag in tags, tag
+    speeds = [float(r["value"]) for r in _read(tmp_path / "scalars.csv") if r["tag"] == "time/steps_per_s"]
+    assert all(0 < v < 1e5 for v in speeds)
     events = EventAccumulator(str(next((tmp_path / "tb").rglob("events.out.tfevents*")).parent))
     events.Reload()
     assert {"loss/qvalue", "curiosity/touch", "train/success"} <= set(events.Tags()["scalars"])
@@ -201,6 +207,7 @@ def _train_cli(*overrides: str, cwd: Path) -> subprocess.CompletedProcess:
         ("loss.curiosity=lots", "loss.curiosity"),
         ("replay.batch_size=0", "replay.batch_size"),
         ("env.vocabulary=7", "env.vocabulary"),
+        ("loss.alpha_init=0", "loss.alpha_init"),
     ],
 )
 def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, message: str) -> None:

@@ -110,8 +110,11 @@ class CuriositySACLoss(SACLoss):
         ...              "intrinsic_reward": torch.rand(B, T, 1),
         ...              "done": torch.zeros(B, T, 1, dtype=torch.bool),
         ...              "terminated": torch.zeros(B, T, 1, dtype=torch.bool)}}, [B, T])
-        >>> sorted(k for k in loss(batch).keys() if k.startswith("loss_"))
+        >>> out = loss(batch)
+        >>> sorted(k for k in out.keys() if k.startswith("loss_"))
         ['loss_actor', 'loss_alpha', 'loss_qvalue']
+        >>> sorted(k for k in out.keys() if not k.startswith("loss_"))
+        ['alpha', 'entropy', 'intrinsic_reward', 'q_value']
     """
 
     @dataclass
@@ -213,7 +216,12 @@ class CuriositySACLoss(SACLoss):
 
     # --------------------------------------------------------------------------------------------------- forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Sum reward and curiosity into ``("next", reward)``, then compute TorchRL's SAC losses."""
+        """Sum reward and curiosity into ``("next", reward)``, then compute TorchRL's SAC losses.
+
+        Besides the ``loss_*`` terms, the output holds detached diagnostics, each a mean over the valid steps:
+        ``alpha``, ``entropy`` (−log π of fresh actions), ``intrinsic_reward`` and ``q_value``
+        (min_i Q_i(h_t, a) for a ~ π(· | h_t), the quantity the actor maximises).
+        """
         if self.curiosity is not None:
             self.curiosity(tensordict)
         extrinsic = _require(tensordict, _next(self.tensor_keys.extrinsic_reward))
@@ -232,6 +240,7 @@ class CuriositySACLoss(SACLoss):
             # SACLoss logs the entropy as a plain mean, padding included; log the mean over valid steps instead.
             out.set("entropy", self._valid_entropy)
             out.set("alpha", self.log_alpha.detach().exp())  # α itself, without log_prob_scale
+            out.set("q_value", self._policy_q)
         return out
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -253,6 +262,7 @@ class CuriositySACLoss(SACLoss):
         per_step = self._alpha * log_prob - min_q - self.action_prior_coef * _standard_normal_log_prob(action)
         loss = self._reduce_loss(per_step, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
         self._valid_entropy = -self._reduce_loss(log_prob.detach(), tensordict=tensordict, reduction="mean")
+        self._policy_q = self._reduce_loss(min_q.detach(), tensordict=tensordict, reduction="mean")
         return loss, {"log_prob": log_prob.detach()}
 
     @property

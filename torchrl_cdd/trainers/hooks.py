@@ -56,6 +56,8 @@ class RunState:
     stop_requested: bool = False
     started: float = field(default_factory=time.monotonic)
     epoch_times: list[float] = field(default_factory=list)
+    #: environment steps of each epoch's training episodes (the last 1,000 epochs)
+    epoch_steps: list[int] = field(default_factory=list)
 
 
 def episode_records(
@@ -160,9 +162,12 @@ class EpisodeStatistics(TrainerHookBase):
 
     def __call__(self, batch: TensorDictBase) -> None:
         # pre_steps_log: the batch of training episodes just collected; it belongs to the coming epoch
-        self.add(
-            episode_records(batch, epoch=self.state.epoch + 1, vocabulary=self.vocabulary, exceptions=self.exceptions)
+        records = episode_records(
+            batch, epoch=self.state.epoch + 1, vocabulary=self.vocabulary, exceptions=self.exceptions
         )
+        self.add(records)
+        self.state.epoch_steps.append(sum(r.steps for r in records))
+        del self.state.epoch_steps[:-1000]
 
     def summary(self) -> dict[str, float]:
         out = {k: v for k, v in self.rates.values().items() if not math.isnan(v)}
@@ -227,6 +232,8 @@ class LossLogger(TrainerHookBase):
         times = self.state.epoch_times[-self.every :]
         if times:
             values["time/epoch_s"] = float(np.mean(times))
+            steps = self.state.epoch_steps[-len(times) :]
+            values["time/steps_per_s"] = float(sum(steps) / sum(times))
         for k, v in timeit.todict(percall=True, prefix="time").items():
             values[k.replace("time/hook/", "time/")] = float(v)
         self.results.scalars(epoch, values)

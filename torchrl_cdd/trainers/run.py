@@ -115,7 +115,7 @@ class CDDTrainingRun:
         hidden_size: the recurrent state size; ``None``: the architecture's (256 for ``"cdd"``, 384 for
             ``"sac_gru"``).
         agent_voice: the agent (:func:`~torchrl_cdd.trainers.make_agent`).
-        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, action_prior_coef, reference_padding:
+        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, alpha_init, action_prior_coef, reference_padding:
             the losses (:func:`~torchrl_cdd.trainers.make_losses`; for ``"sac_gru"``
             :func:`~torchrl_cdd.baselines.make_sac_gru_losses` takes gamma, tau and target_entropy_per_dim).
         updates_per_epoch: gradient updates per collected batch (the paper: 1).
@@ -152,6 +152,7 @@ class CDDTrainingRun:
         tau: float = 0.1,
         actor_delay: int = 2,
         target_entropy_per_dim: float = -1.5,
+        alpha_init: float | None = None,
         action_prior_coef: float = 0.05,
         reference_padding: bool = False,
         updates_per_epoch: int = 1,
@@ -242,6 +243,7 @@ class CDDTrainingRun:
                 gamma=gamma,
                 tau=tau,
                 target_entropy_per_dim=target_entropy_per_dim,
+                alpha_init=alpha_init,
                 action_prior_coef=action_prior_coef,
                 reference_padding=reference_padding,
             )
