@@ -231,3 +231,29 @@ def test_alpha_starts_where_the_reference_entropy_weight_starts() -> None:
     # the reference: alpha = 1 on a log-prob averaged over the 4 action dims == alpha = 1/4 on the summed log-prob
     assert torch.isclose(losses.sac.log_alpha.exp(), torch.tensor(0.25))
     assert losses.sac.target_entropy.item() == pytest.approx(-6.0)
+
+
+def test_make_adam_is_the_papers_adam_and_checks_its_arguments() -> None:
+    from torchrl_cdd.optimization import make_adam
+
+    torch.manual_seed(0)
+    fused = [torch.randn(5, 3, requires_grad=True), torch.randn(7, requires_grad=True)]
+    plain = [p.detach().clone().requires_grad_() for p in fused]
+    opt_fused = make_adam(fused)
+    opt_plain = torch.optim.Adam(plain, lr=3e-4, weight_decay=1e-5, foreach=False)
+    assert opt_fused.defaults["lr"] == 3e-4 and opt_fused.defaults["weight_decay"] == 1e-5
+    for _ in range(20):
+        grads = [torch.randn_like(p) for p in fused]
+        for ps, opt in ((fused, opt_fused), (plain, opt_plain)):
+            for p, g in zip(ps, grads, strict=True):
+                p.grad = g.clone()
+            opt.step()
+    for a, b in zip(fused, plain, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)
+        assert not torch.equal(a, torch.zeros_like(a))
+    with pytest.raises(ValueError, match="lr must be positive"):
+        make_adam(fused, lr=0)
+    with pytest.raises(ValueError, match="weight_decay"):
+        make_adam(fused, weight_decay=-1)
+    with pytest.raises(ValueError, match="no parameters"):
+        make_adam([])

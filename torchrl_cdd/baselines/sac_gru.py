@@ -74,6 +74,7 @@ from torchrl_cdd.modules import (
 from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
+from torchrl_cdd.optimization import make_adam
 
 __all__ = [
     "HIDDEN_SIZE",
@@ -366,17 +367,9 @@ def make_sac_gru_optimizers(
     agent: SACGRUAgent, losses: SACGRULosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
 ) -> dict[str, torch.optim.Optimizer]:
     """Adam (lr 3e-4, weight decay 1e-5; fact sheet §4.7) for the critics (their recurrent encoder and the twin Q
-    heads), the actor (its recurrent encoder and head) and α."""
-    if not lr > 0:
-        raise ValueError(f"lr must be positive, got {lr}")
-    if not weight_decay >= 0:
-        raise ValueError(f"weight_decay must be non-negative, got {weight_decay}")
+    heads), the actor (its recurrent encoder and head) and α (:func:`~torchrl_cdd.optimization.make_adam`)."""
     groups = parameter_groups(agent, losses)
-
-    def adam(params: list[torch.Tensor]) -> torch.optim.Adam:
-        return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
-
-    return {name: adam(params) for name, params in groups.items()}
+    return {name: make_adam(params, lr=lr, weight_decay=weight_decay) for name, params in groups.items()}
 
 
 def parameter_groups(agent: SACGRUAgent, losses: SACGRULosses) -> dict[str, list[torch.Tensor]]:

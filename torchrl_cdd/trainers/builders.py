@@ -20,6 +20,7 @@ from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary
 from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
+from torchrl_cdd.optimization import make_adam
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 
 __all__ = [
@@ -198,15 +199,12 @@ def make_losses(
 def make_optimizers(
     losses: CDDLosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
 ) -> dict[str, torch.optim.Optimizer]:
-    """Adam with lr 3e-4 and weight decay 1e-5 for each of world model, critics, actor and α (fact sheet §4.7)."""
-    if not lr > 0:
-        raise ValueError(f"lr must be positive, got {lr}")
-    if not weight_decay >= 0:
-        raise ValueError(f"weight_decay must be non-negative, got {weight_decay}")
+    """Adam with lr 3e-4 and weight decay 1e-5 for each of world model, critics, actor and α (fact sheet §4.7;
+    :func:`~torchrl_cdd.optimization.make_adam`)."""
     sac = losses.sac
 
     def adam(params) -> torch.optim.Adam:
-        return torch.optim.Adam(list(params), lr=lr, weight_decay=weight_decay)
+        return make_adam(params, lr=lr, weight_decay=weight_decay)
 
     return {
         "world_model": adam(losses.free_energy.world_model.parameters()),
