@@ -13,6 +13,7 @@ import math
 import time
 
 import numpy as np
+from _cli import positive_int
 
 
 def _episode(rng: np.random.Generator) -> tuple[list[tuple[int, int]], list[tuple[float, float]]]:
@@ -99,8 +100,8 @@ def collector_speed(frames: int, workers: int = 2, frames_per_batch: int = 300) 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=1500)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--steps", type=positive_int, default=1500)
+    parser.add_argument("--repeats", type=positive_int, default=3)
     parser.add_argument("--no-collector", action="store_true", help="skip the 2-worker collector")
     args = parser.parse_args()
 

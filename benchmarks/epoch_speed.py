@@ -17,6 +17,7 @@ import statistics
 import time
 
 import torch
+from _cli import nonnegative_int, positive_int
 
 from torchrl_cdd.trainers import (
     CDDOptimizationStepper,
@@ -34,10 +35,10 @@ REFERENCE_PEAK_GB = 1.1
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=int, default=40, help="timed epochs")
-    parser.add_argument("--warmup", type=int, default=32, help="untimed epochs that fill the replay first")
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--epochs", type=positive_int, default=40, help="timed epochs")
+    parser.add_argument("--warmup", type=positive_int, default=32, help="untimed epochs that fill the replay first")
+    parser.add_argument("--threads", type=positive_int, default=2)
+    parser.add_argument("--seed", type=nonnegative_int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _cli import nonnegative_int, positive_int
 
 from torchrl_cdd.language import VERBS, Goal, Vocabulary
 from torchrl_cdd.trainers import CDDTrainingRun, make_env
@@ -74,24 +75,17 @@ def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float
     return centre - half, centre + half
 
 
-def _positive(value: str) -> int:
-    n = int(value)
-    if n <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value!r}")
-    return n
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--epochs", type=_positive, default=5000)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--epochs", type=positive_int, default=5000)
+    parser.add_argument("--seed", type=nonnegative_int, default=0)
     parser.add_argument("--verbs", nargs="+", default=None, help='keep these verbs, e.g. --verbs "be near"')
     parser.add_argument("--alpha-init", type=float, default=None, help="initial α (default: the paper's, 0.25)")
-    parser.add_argument("--updates-per-epoch", type=_positive, default=1)
-    parser.add_argument("--block", type=_positive, default=500, help="epochs per row of the table")
-    parser.add_argument("--random-episodes", type=_positive, default=600)
+    parser.add_argument("--updates-per-epoch", type=positive_int, default=1)
+    parser.add_argument("--block", type=positive_int, default=500, help="epochs per row of the table")
+    parser.add_argument("--random-episodes", type=positive_int, default=600)
     parser.add_argument("--out", type=Path, default=Path("outputs/learning_check"))
-    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: leave the default)")
+    parser.add_argument("--threads", type=nonnegative_int, default=0, help="torch threads (0: leave the default)")
     args = parser.parse_args()
     if args.alpha_init is not None and not args.alpha_init > 0:
         parser.error(f"--alpha-init must be positive, got {args.alpha_init}")

@@ -31,6 +31,7 @@ import statistics
 import time
 
 import torch
+from _cli import positive_int
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -126,9 +127,9 @@ def time_acting(policy, device: str, repeats: int) -> list[float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--acting-repeats", type=int, default=500)
+    parser.add_argument("--threads", type=positive_int, default=2)
+    parser.add_argument("--repeats", type=positive_int, default=20)
+    parser.add_argument("--acting-repeats", type=positive_int, default=500)
     parser.add_argument("--agent-voice", action="store_true", help="the reference's layer shapes (agent_voice=True)")
     parser.add_argument("--bf16", action="store_true", help="world model under bf16 autocast (not the default)")
     parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd acting step")

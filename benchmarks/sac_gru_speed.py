@@ -20,6 +20,7 @@ import tempfile
 import time
 
 import torch
+from _cli import positive_int
 
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.evaluation import run_episode
@@ -74,10 +75,12 @@ def _measure(architecture: str, *, epochs: int, fill: int, eval_episodes: int, d
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--epochs", type=int, default=30, help="timed epochs per architecture (30)")
-    parser.add_argument("--fill", type=int, default=40, help="episodes stored before timing (40 >= the batch of 32)")
-    parser.add_argument("--eval-episodes", type=int, default=10, help="timed evaluation episodes (10)")
-    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
+    parser.add_argument("--epochs", type=positive_int, default=30, help="timed epochs per architecture (30)")
+    parser.add_argument(
+        "--fill", type=positive_int, default=40, help="episodes stored before timing (40 >= the batch of 32)"
+    )
+    parser.add_argument("--eval-episodes", type=positive_int, default=10, help="timed evaluation episodes (10)")
+    parser.add_argument("--threads", type=positive_int, default=1, help="torch intra-op threads (1)")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
