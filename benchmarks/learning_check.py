@@ -8,10 +8,18 @@ the summed log-prob) and ``--updates-per-epoch`` the gradient updates per episod
 
 The script trains (resuming from ``--out`` if a run with the same settings is there), then measures a uniformly
 random policy on the same learned goals and environment and prints, per block of epochs, the success rate on the
-learned goals, its 95% interval, and the one-sided binomial p-value of that block against the random rate; then the
-periodic generalisation test on the unlearned goals, and the entropy temperature α and the policy entropy.
+learned goals, its 95% interval, and the one-sided binomial p-value of that block against the random rate (the upper
+end of its 95% interval, so the random estimate's own noise does not help the agent); then the
+periodic generalisation test on the unlearned goals, the entropy temperature α, the policy entropy and the mean Q of
+the policy's actions. ``--report-only`` prints that table for a run in ``--out`` (finished or not) without training.
 
-    python benchmarks/learning_check.py --epochs 5000 --verbs "be near" --out outputs/learning_check
+    python benchmarks/learning_check.py --threads 1 --epochs 5000 --verbs "be near" --out outputs/lc_paper
+    python benchmarks/learning_check.py --threads 1 --epochs 5000 --verbs "be near" --alpha-init 0.02 --out outputs/lc_alpha
+
+Measured on the 2-core CPU (the two runs side by side, about 45 minutes): with the paper's α the success on the
+learned goals goes from the random policy's 0.07-0.09 to 0.23 by epochs 4,501-5,000; with ``--alpha-init 0.02`` to
+0.92 by epochs 3,001-3,500 and 0.996 by 4,501-5,000. docs/training.rst explains the difference (the entropy
+temperature's schedule) with ``benchmarks/learning_probe.py``.
 """
 
 from __future__ import annotations
@@ -86,6 +94,7 @@ def main() -> None:
     parser.add_argument("--random-episodes", type=positive_int, default=600)
     parser.add_argument("--out", type=Path, default=Path("outputs/learning_check"))
     parser.add_argument("--threads", type=nonnegative_int, default=0, help="torch threads (0: leave the default)")
+    parser.add_argument("--report-only", action="store_true", help="do not train: report the run in --out as it is")
     args = parser.parse_args()
     if args.alpha_init is not None and not args.alpha_init > 0:
         parser.error(f"--alpha-init must be positive, got {args.alpha_init}")
@@ -94,6 +103,11 @@ def main() -> None:
     vocabulary = learning_check_vocabulary(args.verbs)
 
     t0 = time.time()
+    if args.report_only:
+        if not (args.out / "episodes.csv").exists():
+            parser.error(f"--report-only: no run in {str(args.out)!r} (no episodes.csv)")
+        report(args, vocabulary, training=None)
+        return
     run = CDDTrainingRun(
         args.out,
         epochs=args.epochs,
@@ -109,10 +123,16 @@ def main() -> None:
     )
     start_epoch = run.state.epoch
     run.train()
-    train_time = time.time() - t0
+    report(args, vocabulary, training=(start_epoch, run.state.epoch, time.time() - t0))
+
+
+def report(args: argparse.Namespace, vocabulary: Vocabulary, training: tuple[int, int, float] | None) -> None:
+    """Print the run's learning curve in blocks next to a freshly measured random policy."""
     random_rates = random_policy_success(args.random_episodes, seed=args.seed + 7, vocabulary=vocabulary)
     verbs = sorted(random_rates)
     p_random = float(np.mean([random_rates[v] for v in verbs]))  # learned goals are sampled uniformly
+    # compare against the upper end of the random rate's 95% interval: its own sampling error favours no one
+    p_random_high = wilson_interval(round(p_random * args.random_episodes), args.random_episodes)[1]
 
     with (args.out / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
@@ -122,20 +142,19 @@ def main() -> None:
             scalars.setdefault(r["tag"], []).append((int(r["epoch"]), float(r["value"])))
     train = [r for r in rows if r["phase"] == "train"]
     test = [r for r in rows if r["phase"] == "test"]
-    done = run.state.epoch - start_epoch
     print(
         f"vocabulary {vocabulary.name}: learned goals "
         + ", ".join(g.text for g in vocabulary.goals("train"))
         + f"; alpha_init {args.alpha_init if args.alpha_init is not None else 'paper (0.25)'}, "
         f"updates/epoch {args.updates_per_epoch}, seed {args.seed}"
     )
-    print(
-        f"trained epochs {start_epoch}..{run.state.epoch} in {train_time / 60:.1f} min ({train_time / max(done, 1):.3f} s/epoch)"
-    )
+    if training is not None:
+        start, end, seconds = training
+        print(f"trained epochs {start}..{end} in {seconds / 60:.1f} min ({seconds / max(end - start, 1):.3f} s/epoch)")
     print(
         f"random policy on the learned goals ({args.random_episodes} episodes): "
         + ", ".join(f"{k} {v:.3f}" for k, v in random_rates.items())
-        + f"; overall {p_random:.3f}"
+        + f"; overall {p_random:.3f} (95% upper bound {p_random_high:.3f}, used for the p-values)"
     )
 
     def at(tag: str, epoch: int) -> float:
@@ -143,7 +162,7 @@ def main() -> None:
         return values[-1] if values else float("nan")
 
     header = f"{'epochs':>11} {'learned':>8} {'95% CI':>13} {'p vs random':>12}"
-    header += "".join(f" {v:>8}" for v in verbs) + f" {'unlearned':>10} {'alpha':>7} {'entropy':>8}"
+    header += "".join(f" {v:>8}" for v in verbs) + f" {'unlearned':>10} {'alpha':>7} {'entropy':>8} {'Q':>6}"
     print(header)
     for start in range(0, len(train), args.block):
         block = train[start : start + args.block]
@@ -153,10 +172,10 @@ def main() -> None:
         by_verb = [[int(r["success"]) for r in block if VERBS[int(r["verb"])] == v] for v in verbs]
         tests = [int(r["success"]) for r in test if start < int(r["epoch"]) <= end]
         line = f"{start + 1:>5}-{end:<5} {wins / len(block):>8.3f} {f'[{lo:.3f},{hi:.3f}]':>13}"
-        line += f" {binomial_tail(wins, len(block), p_random):>12.2g}"
+        line += f" {binomial_tail(wins, len(block), p_random_high):>12.2g}"
         line += "".join(f" {np.mean(b) if b else float('nan'):>8.3f}" for b in by_verb)
         line += f" {np.mean(tests) if tests else float('nan'):>10.3f}"
-        line += f" {at('train/alpha', end):>7.3f} {at('train/entropy', end):>8.2f}"
+        line += f" {at('train/alpha', end):>7.3f} {at('train/entropy', end):>8.2f} {at('train/q_value', end):>6.2f}"
         print(line)
 
 
