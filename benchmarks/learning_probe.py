@@ -106,7 +106,7 @@ def main() -> None:
         nq, nh = _norm(grad_q), _norm(grad_h)
         print(
             f"actor-parameter gradients: |grad Q| {nq:.3f}, |grad alpha*log pi| {nh:.3f} (ratio {nq / nh:.2f}), "
-            f"cosine {dot / (nq * nh):.2f}; policy entropy {float(-log_prob.mean()):.2f}"
+            f"cosine {dot / (nq * nh):.2f}; policy entropy {float(-log_prob.detach().mean()):.2f}"
         )
 
 
