@@ -6,7 +6,10 @@ On one replay batch of 32 episodes sampled from the checkpoint's replay buffer, 
 * how much Q varies over 64 uniformly random actions in the same state (the signal the actor can follow);
 * the norms of the gradients of Q and of α·log π on the actor's parameters, for reparameterised actions
   a ~ π(· | h_t) (the two terms of the actor loss, fact sheet §4.5), and the cosine between them (positive: they
-  pull against each other in the loss α·log π − Q).
+  pull against each other in the loss α·log π − Q);
+* what the robot did in the replay's episodes (the last 256 training episodes): the fraction of steps on which a
+  touch sensor fired, and of steps whose feedback voice names each verb in progress (fact sheet §1.11) or is
+  silent, and the fraction of episodes on which the *goal* object was touched.
 
 The run directory is copied first, so the probe never writes to it. Pass the settings the run was trained with:
 
@@ -28,6 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from torchrl_cdd import keys
+from torchrl_cdd.language import SILENCE, VERB_TOKEN_OFFSET, VERBS
 from torchrl_cdd.trainers import CDDTrainingRun
 
 
@@ -92,6 +96,21 @@ def main() -> None:
             q_actions = min_q(grid)
         spread = (q_actions.max(0)[0] - q_actions.min(0)[0]).mean()
         print(f"Q over 64 random actions per state ({states.shape[0]} states): mean max-min {spread:.3f}")
+
+        stored = run.replay[:]
+        valid = stored[keys.MASK]
+        touching = (stored["next", keys.TOUCH].amax(-1) > 0.01) & valid
+        heard = stored["next", keys.FEEDBACK][..., 0][valid]
+        profile = {"silence": float((heard == SILENCE).float().mean())}
+        for i, verb in enumerate(VERBS):
+            share = float((heard == VERB_TOKEN_OFFSET + i).float().mean())
+            if share > 0:
+                profile[verb] = share
+        print(
+            f"replay ({stored.shape[0]} episodes, {int(valid.sum())} steps): touching on "
+            f"{float(touching.sum() / valid.sum()):.3f} of the steps, in {float(touching.any(-1).float().mean()):.3f} "
+            "of the episodes; feedback heard: " + ", ".join(f"{k} {v:.3f}" for k, v in profile.items())
+        )
 
         actor = loss.actor_network
         td = states.clone()
