@@ -4,7 +4,8 @@ Setting: a small vocabulary (red/green x pillar/pole with the verbs watch and be
 two objects per scene (the distractor is another object of the vocabulary), the full agent with all curiosity and
 every other hyperparameter at the paper's value. ``--verbs`` keeps a subset of the verbs (``--verbs "be near"``: 2
 learned goals, 2 unlearned), ``--alpha-init`` sets the initial entropy temperature (default: the paper's, 1/4 for
-the summed log-prob) and ``--updates-per-epoch`` the gradient updates per episode (the paper: 1).
+the summed log-prob), ``--curiosity`` the curiosity level (default all) and ``--updates-per-epoch`` the gradient
+updates per episode (the paper: 1).
 
 The script trains (resuming from ``--out`` if a run with the same settings is there), then measures a uniformly
 random policy on the same learned goals and environment and prints, per block of epochs, the success rate on the
@@ -90,6 +91,7 @@ def main() -> None:
     parser.add_argument("--verbs", nargs="+", default=None, help='keep these verbs, e.g. --verbs "be near"')
     parser.add_argument("--alpha-init", type=float, default=None, help="initial α (default: the paper's, 0.25)")
     parser.add_argument("--updates-per-epoch", type=positive_int, default=1)
+    parser.add_argument("--curiosity", choices=("all", "sensory_motor", "none"), default="all")
     parser.add_argument("--block", type=positive_int, default=500, help="epochs per row of the table")
     parser.add_argument("--random-episodes", type=positive_int, default=600)
     parser.add_argument("--out", type=Path, default=Path("outputs/learning_check"))
@@ -115,6 +117,7 @@ def main() -> None:
         vocabulary=vocabulary,
         alpha_init=args.alpha_init,
         updates_per_epoch=args.updates_per_epoch,
+        curiosity=args.curiosity,
         sweep_every=0,
         strip_every=0,
         checkpoint_every=500,
@@ -145,7 +148,7 @@ def report(args: argparse.Namespace, vocabulary: Vocabulary, training: tuple[int
     print(
         f"vocabulary {vocabulary.name}: learned goals "
         + ", ".join(g.text for g in vocabulary.goals("train"))
-        + f"; alpha_init {args.alpha_init if args.alpha_init is not None else 'paper (0.25)'}, "
+        + f"; curiosity {args.curiosity}, alpha_init {args.alpha_init if args.alpha_init is not None else 'paper (0.25)'}, "
         f"updates/epoch {args.updates_per_epoch}, seed {args.seed}"
     )
     if training is not None:

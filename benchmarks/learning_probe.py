@@ -45,6 +45,7 @@ def main() -> None:
     parser.add_argument("--verbs", nargs="+", default=None)
     parser.add_argument("--alpha-init", type=float, default=None)
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="the run's seed")
+    parser.add_argument("--curiosity", choices=("all", "sensory_motor", "none"), default="all")
     parser.add_argument("--states", type=nonnegative_int, default=200, help="states probed for the action spread")
     args = parser.parse_args()
     checkpoint = args.run / "checkpoints" / "last.pt"
@@ -60,6 +61,7 @@ def main() -> None:
             seed=args.seed,
             vocabulary=learning_check_vocabulary(args.verbs),
             alpha_init=args.alpha_init,
+            curiosity=args.curiosity,
             sweep_every=0,
             strip_every=0,
             progress_bar=False,
