@@ -1,0 +1,45 @@
+"""The learning check's statistics: the figures it reports against the random policy."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import learning_check  # noqa: E402
+
+
+def test_binomial_tail_is_the_upper_tail() -> None:
+    # P(X >= 8) for X ~ Binomial(10, 1/2) = (45 + 10 + 1) / 1024
+    assert learning_check.binomial_tail(8, 10, 0.5) == pytest.approx(56 / 1024)
+    assert learning_check.binomial_tail(0, 10, 0.3) == 1.0
+    assert learning_check.binomial_tail(10, 10, 0.3) == pytest.approx(0.3**10)
+    # more successes are less likely under the same p
+    assert learning_check.binomial_tail(60, 500, 0.08) < learning_check.binomial_tail(45, 500, 0.08)
+
+
+def test_wilson_interval_brackets_the_rate() -> None:
+    lo, hi = learning_check.wilson_interval(40, 500)
+    assert lo < 40 / 500 < hi
+    assert (lo, hi) == pytest.approx((0.0594, 0.1068), abs=5e-4)
+    lo, hi = learning_check.wilson_interval(0, 100)
+    assert lo == pytest.approx(0.0, abs=1e-12) and 0 < hi < 0.05
+    assert all(math.isnan(v) for v in learning_check.wilson_interval(0, 0))
+
+
+def test_learning_check_rejects_bad_arguments(tmp_path: Path) -> None:
+    script = str(ROOT / "benchmarks" / "learning_check.py")
+    for args, message in (
+        (["--epochs", "0"], "--epochs"),
+        (["--alpha-init", "-1"], "--alpha-init"),
+        (["--report-only", "--out", str(tmp_path / "none")], "no run in"),
+    ):
+        proc = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        assert message in proc.stderr
