@@ -19,8 +19,9 @@ the policy's actions. ``--report-only`` prints that table for a run in ``--out``
 
 Measured on the 2-core CPU (the two runs side by side, about 45 minutes): with the paper's α the success on the
 learned goals goes from the random policy's 0.07-0.09 to 0.23 by epochs 4,501-5,000; with ``--alpha-init 0.02`` to
-0.92 by epochs 3,001-3,500 and 0.996 by 4,501-5,000. docs/training.rst explains the difference (the entropy
-temperature's schedule) with ``benchmarks/learning_probe.py``.
+0.92 by epochs 3,001-3,500 and 0.996 by 4,501-5,000 (seed 0; with ``--seed 1`` that setting stayed below the random
+policy for 1,968 epochs, and learned with ``--curiosity none``). docs/training.rst explains the differences (the
+entropy temperature's schedule, the curiosity) with ``benchmarks/learning_probe.py``.
 """
 
 from __future__ import annotations
