@@ -312,3 +312,10 @@ def test_restrict_verbs_keeps_each_verbs_split() -> None:
             restrict_verbs(full, bad)
     with pytest.raises(LanguageError, match="has no verb be near"):
         restrict_verbs(vocabulary(1), ["be near"])
+
+
+def test_run_passes_alpha_init_to_the_baseline(tmp_path: Path) -> None:
+    default = CDDTrainingRun(tmp_path / "default", epochs=1, **SMALL)
+    assert float(default.losses.sac.log_alpha.exp()) == pytest.approx(1.0)  # the baseline's own start
+    chosen = CDDTrainingRun(tmp_path / "chosen", epochs=1, alpha_init=0.05, **SMALL)
+    assert float(chosen.losses.sac.log_alpha.exp()) == pytest.approx(0.05)

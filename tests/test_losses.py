@@ -700,3 +700,14 @@ def test_log_prob_scale_reproduces_the_reference_mean_log_prob() -> None:
     out_sum = summed(data.clone())
     torch.testing.assert_close(out_ref["loss_alpha"], 0.25 * out_sum["loss_alpha"])
     assert out_ref["loss_alpha"].abs() > 0
+
+
+@pytest.mark.parametrize("alpha_init", [0.0, -1.0])
+def test_a_non_positive_alpha_init_is_rejected_by_name(alpha_init: float) -> None:
+    from torchrl_cdd.baselines import make_sac_gru_agent, make_sac_gru_losses
+    from torchrl_cdd.trainers import make_agent, make_losses
+
+    with pytest.raises(ValueError, match="alpha_init must be positive"):
+        make_losses(make_agent(), alpha_init=alpha_init)
+    with pytest.raises(ValueError, match="alpha_init must be positive"):
+        make_sac_gru_losses(make_sac_gru_agent(), alpha_init=alpha_init)

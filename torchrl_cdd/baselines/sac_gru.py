@@ -350,6 +350,8 @@ def make_sac_gru_losses(
         raise ValueError(f"tau must be in (0, 1], got {tau}")
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    if isinstance(alpha_init, bool) or not alpha_init > 0:
+        raise ValueError(f"alpha_init must be positive, got {alpha_init!r}")
     action_size = agent.actor_encoder.action_size
     sac = SACLoss(
         agent.actor,

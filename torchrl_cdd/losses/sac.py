@@ -158,6 +158,8 @@ class CuriositySACLoss(SACLoss):
                 raise ValueError(f"{name} must be non-negative, got {value}.")
         if not log_prob_scale > 0:
             raise ValueError(f"log_prob_scale must be positive, got {log_prob_scale}.")
+        if isinstance(alpha_init, bool) or not alpha_init > 0:
+            raise ValueError(f"alpha_init must be positive, got {alpha_init!r}.")
         super().__init__(
             actor_network,
             qvalue_network,

@@ -47,6 +47,10 @@ def verb_tag(verb: int) -> str:
     return VERBS[verb].replace(" ", "_")
 
 
+#: how many recent epochs' timings and step counts :class:`RunState` keeps
+TIMING_HISTORY = 1000
+
+
 @dataclass
 class RunState:
     """Shared by the hooks: the completed epochs, the target, and a stop request (Ctrl-C)."""
@@ -56,7 +60,7 @@ class RunState:
     stop_requested: bool = False
     started: float = field(default_factory=time.monotonic)
     epoch_times: list[float] = field(default_factory=list)
-    #: environment steps of each epoch's training episodes (the last 1,000 epochs)
+    #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
     epoch_steps: list[int] = field(default_factory=list)
 
 
@@ -167,7 +171,7 @@ class EpisodeStatistics(TrainerHookBase):
         )
         self.add(records)
         self.state.epoch_steps.append(sum(r.steps for r in records))
-        del self.state.epoch_steps[:-1000]
+        del self.state.epoch_steps[:-TIMING_HISTORY]
 
     def summary(self) -> dict[str, float]:
         out = {k: v for k, v in self.rates.values().items() if not math.isnan(v)}
@@ -405,7 +409,7 @@ class ProgressHook(TrainerHookBase):
     def __call__(self) -> None:
         now = time.monotonic()
         self.state.epoch_times.append(now - self._last)
-        del self.state.epoch_times[:-1000]
+        del self.state.epoch_times[:-TIMING_HISTORY]
         self._last = now
         self.state.epoch += 1
         for op in self.after_epoch:

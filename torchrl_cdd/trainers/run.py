@@ -115,9 +115,10 @@ class CDDTrainingRun:
         hidden_size: the recurrent state size; ``None``: the architecture's (256 for ``"cdd"``, 384 for
             ``"sac_gru"``).
         agent_voice: the agent (:func:`~torchrl_cdd.trainers.make_agent`).
-        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, alpha_init, action_prior_coef, reference_padding:
-            the losses (:func:`~torchrl_cdd.trainers.make_losses`; for ``"sac_gru"``
-            :func:`~torchrl_cdd.baselines.make_sac_gru_losses` takes gamma, tau and target_entropy_per_dim).
+        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, alpha_init, action_prior_coef,
+        reference_padding: the losses (:func:`~torchrl_cdd.trainers.make_losses`; for ``"sac_gru"``
+            :func:`~torchrl_cdd.baselines.make_sac_gru_losses` takes gamma, tau, target_entropy_per_dim and
+            alpha_init, whose ``None`` there means the baseline's 1).
         updates_per_epoch: gradient updates per collected batch (the paper: 1).
         replay_capacity, batch_size: episode replay (256, 32).
         lr, weight_decay: Adam (3e-4, 1e-5) for every optimiser.
@@ -252,7 +253,11 @@ class CDDTrainingRun:
         else:
             self.agent = make_sac_gru_agent(hidden_size=hidden_size, device=self.device)
             self.losses = make_sac_gru_losses(
-                self.agent, gamma=gamma, tau=tau, target_entropy_per_dim=target_entropy_per_dim
+                self.agent,
+                gamma=gamma,
+                tau=tau,
+                target_entropy_per_dim=target_entropy_per_dim,
+                **({} if alpha_init is None else {"alpha_init": alpha_init}),
             )
             self.optimizers = make_sac_gru_optimizers(self.agent, self.losses, lr=lr, weight_decay=weight_decay)
             self.stepper = SACGRUOptimizationStepper(self.agent, self.losses, self.optimizers, actor_delay=actor_delay)
