@@ -30,6 +30,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from torchrl_cdd.fidelity import FIDELITY_MODES
 from torchrl_cdd.language import VERBS, LanguageError
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.checkpoint import CheckpointError
@@ -87,6 +88,7 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "epochs": (_pos_int, "a positive integer"),
     "seed": (_nonneg_int, "a non-negative integer"),
     "device": (lambda v: isinstance(v, str) and (v == "cpu" or v.startswith("cuda")), "'cpu' or 'cuda[:N]'"),
+    "fidelity": (lambda v: v in FIDELITY_MODES, " or ".join(FIDELITY_MODES)),
     "threads": (lambda v: v is None or _pos_int(v), "null (torch's default) or a positive integer"),
     "env.vocabulary": (lambda v: v in (1, 2, 3, "set1", "set2", "set3"), "1, 2 or 3"),
     "env.verbs": (_verbs, "null or a non-empty list of distinct verbs (" + ", ".join(VERBS) + ")"),
@@ -109,7 +111,6 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "loss.target_entropy_per_dim": (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool), "a number"),
     "loss.alpha_init": (lambda v: v is None or _pos_float(v), "null or a positive number"),
     "loss.action_prior_coef": (_nonneg_float, "a non-negative number"),
-    "loss.reference_padding": (_boolean, "true or false"),
     "collector.updates_per_epoch": (_pos_int, "a positive integer"),
     "replay.capacity": (_pos_int, "a positive integer"),
     "replay.batch_size": (_pos_int, "a positive integer"),
@@ -177,7 +178,7 @@ def make_run(cfg: DictConfig, run_dir: str | Path) -> CDDTrainingRun:
         target_entropy_per_dim=cfg.loss.target_entropy_per_dim,
         alpha_init=cfg.loss.alpha_init,
         action_prior_coef=cfg.loss.action_prior_coef,
-        reference_padding=cfg.loss.reference_padding,
+        fidelity=cfg.fidelity,
         updates_per_epoch=cfg.collector.updates_per_epoch,
         replay_capacity=cfg.replay.capacity,
         batch_size=cfg.replay.batch_size,

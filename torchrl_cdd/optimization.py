@@ -37,12 +37,12 @@ def make_adam(params: Iterable[torch.Tensor], *, lr: float = 3e-4, weight_decay:
 
 class DelayedActorStepper(OptimizationStepper):
     """What the model's and the baseline's steppers share: named Adam optimisers, the update counter that drives
-    the actor's delay (fact sheet §4.5: the actor and α step every 2nd update), TorchRL's stepper entry point and
+    the actor's delay (fact sheet §4.5: the actor steps every 2nd update; α steps on every update, §4.6), TorchRL's stepper entry point and
     the checkpoint state. Subclasses implement :meth:`update`.
 
     Args:
         optimizers: the optimisers by name; ``required`` names those a subclass needs.
-        actor_delay: the actor and α step on every ``actor_delay``-th update.
+        actor_delay: the actor steps on every ``actor_delay``-th update (α on every update).
     """
 
     required: tuple[str, ...] = ("critic", "actor", "alpha")
@@ -62,7 +62,7 @@ class DelayedActorStepper(OptimizationStepper):
         raise NotImplementedError(f"{type(self).__name__} must implement update()")
 
     def next_update_steps_actor(self) -> bool:
-        """Count an update and tell whether the actor and α step on it."""
+        """Count an update and tell whether the actor steps on it."""
         self.updates += 1
         return self.updates % self.actor_delay == 0
 

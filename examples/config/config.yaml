@@ -17,6 +17,9 @@ defaults:
 # One epoch = one training episode + one update (fact sheet §0).
 epochs: 60000
 seed: 0
+# reference: follow the authors' code in everything that changes what the agent sees, does or learns (every
+# preset of the paper's experiments); improved: this package's corrections (docs/differences.rst).
+fidelity: reference
 device: cpu
 threads: null          # torch intra-op threads (null: torch's default); 1 for runs in parallel (multirun)
 # Names the run folder: outputs/<experiment>/seed<seed>.

@@ -65,13 +65,14 @@ from torchrl.modules import GRUModule, ProbabilisticActor, ValueOperator, set_re
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_cdd import keys
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.modules import (
     ActionEncoder,
     CDDActingPolicy,
     make_actor,
     make_critic,
 )
-from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch
+from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch, reinitialised_copy
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
 from torchrl_cdd.optimization import make_adam
@@ -338,6 +339,7 @@ def make_sac_gru_losses(
     tau: float = 0.1,
     target_entropy_per_dim: float = -1.5,
     alpha_init: float = 1.0,
+    fidelity: Fidelity = "reference",
 ) -> SACGRULosses:
     """Stock :class:`~torchrl.objectives.SACLoss` (twin critics, learned α, MSE critic loss, TD(0)) and SoftUpdate.
 
@@ -345,7 +347,11 @@ def make_sac_gru_losses(
     starts at 1 and is learned towards a target entropy of ``action_dim * target_entropy_per_dim`` = −6 for the
     summed log-prob (the reference's −1.5 for a per-dimension mean, fact sheet §4.6, quirk #2); γ = 0.9 and τ = 0.1
     (fact sheet §4.4).
+
+    ``fidelity="reference"`` multiplies the critic target by (1 − done), stopping at the 30-step limit too, as the
+    reference does (fact sheet §4.4); ``"improved"`` bootstraps through the time limit (``truncated``).
     """
+    fidelity = check_fidelity(fidelity)
     if not 0.0 < tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {tau}")
     if not 0.0 <= gamma <= 1.0:
@@ -355,12 +361,14 @@ def make_sac_gru_losses(
     action_size = agent.actor_encoder.action_size
     sac = SACLoss(
         agent.actor,
-        agent.critic,
+        [agent.critic, reinitialised_copy(agent.critic)],
         num_qvalue_nets=2,
         loss_function="l2",
         alpha_init=alpha_init,
         target_entropy=action_size * target_entropy_per_dim,
     )
+    if fidelity == "reference":
+        sac.set_keys(terminated=keys.DONE)
     sac.make_value_estimator(gamma=gamma)
     return SACGRULosses(sac, SoftUpdate(sac, tau=tau))
 

@@ -6,9 +6,9 @@ On a batch of sampled whole episodes (the same ``[B, T]`` replay as the proposed
    BatchNorm uses the batch statistics of the valid frames) and write ``hidden`` / ``critic_hidden`` and their
    detached ``"next"`` counterparts;
 2. TorchRL's stock :class:`~torchrl.objectives.SACLoss` computes ``loss_qvalue``, ``loss_actor`` and ``loss_alpha``;
-3. the critic loss is back-propagated into the critic encoder and the Q heads only, and (every ``actor_delay``-th
-   update, 2 as in the reference, fact sheet §4.5) the actor and α losses into the actor encoder, the actor head
-   and α only (``Tensor.backward(inputs=...)``): in the actor loss the Q heads see the critic encoder's output, and
+3. the critic loss is back-propagated into the critic encoder and the Q heads only, the α loss (every update, as
+   in the reference, fact sheet §4.6) into α only, and (every ``actor_delay``-th update, 2 as in the reference,
+   fact sheet §4.5) the actor loss into the actor encoder and the actor head only (``Tensor.backward(inputs=...)``): in the actor loss the Q heads see the critic encoder's output, and
    without this the actor loss would also train the critic encoder;
 4. each optimiser steps (Adam, lr 3e-4, weight decay 1e-5, fact sheet §4.7) and the target Q heads follow with
    τ = 0.1 after every critic step (fact sheet §4.4).
@@ -37,7 +37,7 @@ class SACGRUOptimizationStepper(DelayedActorStepper):
         agent: the networks (:func:`~torchrl_cdd.baselines.make_sac_gru_agent`).
         losses: the SAC loss and target updater (:func:`~torchrl_cdd.baselines.make_sac_gru_losses`).
         optimizers: ``{"critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.baselines.make_sac_gru_optimizers`).
-        actor_delay: the actor and α step on every ``actor_delay``-th update (the reference: 2).
+        actor_delay: the actor steps on every ``actor_delay``-th update (the reference: 2); α on every update.
     """
 
     def __init__(
@@ -68,12 +68,14 @@ class SACGRUOptimizationStepper(DelayedActorStepper):
         actor_step = self.next_update_steps_actor()
         out = self.losses.sac(batch)
         opt, groups = self.optimizers, self._groups
-        names = ("critic",) + (("actor", "alpha") if actor_step else ())
+        names = ("critic", "alpha") + (("actor",) if actor_step else ())
         for name in names:
             opt[name].zero_grad(set_to_none=True)
-        out["loss_qvalue"].backward(inputs=groups["critic"], retain_graph=actor_step)
+        out["loss_qvalue"].backward(inputs=groups["critic"], retain_graph=True)
         if actor_step:
             (out["loss_actor"] + out["loss_alpha"]).backward(inputs=groups["actor"] + groups["alpha"])
+        else:
+            out["loss_alpha"].backward(inputs=groups["alpha"])
         for name in names:
             opt[name].step()
         self.losses.target_updater.step()

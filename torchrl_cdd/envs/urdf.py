@@ -385,7 +385,7 @@ def _outline(box: _Solid, width: float = 0.03) -> list[_Solid]:
 
 
 _BODY_BOX = (2 * _BODY_HALF,) * 3
-_ARM_BOX = (_ARM_LENGTH * 2, _ARM_WIDTH * 2, _ARM_WIDTH * 2)
+_ARM_BOX = (_ARM_LENGTH, _ARM_WIDTH, _ARM_WIDTH)  # 3.5 × 0.4 × 0.4: x = 0.2 … 3.7 ahead of the pitch axis
 _ARM_CENTRE = (_ARM_X, 0.0, 0.0)  # in the pitch (joint_2) frame
 _HAND_CENTRE = HAND_CENTRE_OFFSET
 

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -30,7 +30,14 @@ from torchrl.objectives.utils import ValueEstimators
 from torchrl_cdd import keys
 from torchrl_cdd.losses.curiosity import KLCuriosity
 
-__all__ = ["CuriositySACLoss", "GAMMA", "TARGET_ENTROPY", "ACTION_PRIOR_COEF", "QVALUE_LOSS_COEF"]
+__all__ = [
+    "CuriositySACLoss",
+    "SequentialSACLosses",
+    "GAMMA",
+    "TARGET_ENTROPY",
+    "ACTION_PRIOR_COEF",
+    "QVALUE_LOSS_COEF",
+]
 
 #: Discount (fact sheet §4.4, ``GAMMA = 0.9``).
 GAMMA: float = 0.9
@@ -224,6 +231,17 @@ class CuriositySACLoss(SACLoss):
         ``alpha``, ``entropy`` (−log π of fresh actions), ``intrinsic_reward`` and ``q_value``
         (min_i Q_i(h_t, a) for a ~ π(· | h_t), the quantity the actor maximises).
         """
+        intrinsic = self.write_total_reward(tensordict)
+        out = super().forward(tensordict)
+        if self.reduction != "none":
+            self._add_diagnostics(out, tensordict, intrinsic)
+        return out
+
+    def write_total_reward(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """Run the curiosity module (if any) and write ``("next", reward)`` = extrinsic + intrinsic reward.
+
+        This is the r_t + r^int_t of the Q target (paper Eq. 4); returns the (detached) intrinsic reward.
+        """
         if self.curiosity is not None:
             self.curiosity(tensordict)
         extrinsic = _require(tensordict, _next(self.tensor_keys.extrinsic_reward))
@@ -235,15 +253,41 @@ class CuriositySACLoss(SACLoss):
                 f"{tuple(extrinsic.shape)}."
             )
         tensordict.set(_next(self.tensor_keys.reward), extrinsic + intrinsic)
-        out = super().forward(tensordict)
-        if self.reduction != "none":
-            mean_intrinsic = self._reduce_loss(intrinsic.squeeze(-1), tensordict=tensordict, reduction="mean")
-            out.set("intrinsic_reward", mean_intrinsic.detach())
-            # SACLoss logs the entropy as a plain mean, padding included; log the mean over valid steps instead.
-            out.set("entropy", self._valid_entropy)
-            out.set("alpha", self.log_alpha.detach().exp())  # α itself, without log_prob_scale
-            out.set("q_value", self._policy_q)
-        return out
+        return intrinsic
+
+    def _add_diagnostics(self, out: TensorDictBase, tensordict: TensorDictBase, intrinsic: torch.Tensor) -> None:
+        mean_intrinsic = self._reduce_loss(intrinsic.squeeze(-1), tensordict=tensordict, reduction="mean")
+        out.set("intrinsic_reward", mean_intrinsic.detach())
+        # SACLoss logs the entropy as a plain mean, padding included; log the mean over valid steps instead.
+        out.set("entropy", self._valid_entropy)
+        out.set("alpha", self.log_alpha.detach().exp())  # α itself, without log_prob_scale
+        out.set("q_value", self._policy_q)
+
+    def sequential_losses(self, tensordict: TensorDictBase) -> SequentialSACLosses:
+        """The three SAC terms one at a time, for the reference's update order (fact sheet §4.9, steps 2-4).
+
+        The reference steps the critics (and their targets) first, then computes the actor loss on the *updated*
+        critics, then the α loss on a *fresh* action drawn from the *updated* actor. A single forward pass cannot
+        do that; this returns three callables that the training loop calls in that order, each after the previous
+        term's optimiser step (:class:`~torchrl_cdd.trainers.CDDOptimizationStepper` with ``fidelity="reference"``).
+        """
+        intrinsic = self.write_total_reward(tensordict)
+        return SequentialSACLosses(self, tensordict, intrinsic)
+
+    def fresh_log_prob(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """log π(a | h_t) of a new, detached sample a ~ π(· | h_t) drawn with the actor's current weights."""
+        with (
+            torch.no_grad(),
+            set_exploration_type(ExplorationType.RANDOM),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            _, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(tensordict))
+        return log_prob
+
+    def alpha_loss(self, log_prob: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
+        """−log α·(log π + target entropy), averaged over the valid steps (fact sheet §4.6)."""
+        loss = self._alpha_loss(log_prob.detach())
+        return self._reduce_loss(loss, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """``α·log π(a | h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I)``, with ``a ~ π(· | h)`` reparameterised.
@@ -289,6 +333,46 @@ class CuriositySACLoss(SACLoss):
             if mask is not None:
                 return mask.float().mean().to(like.dtype)
         return torch.ones((), dtype=like.dtype, device=like.device)
+
+
+class SequentialSACLosses:
+    """The SAC terms of one batch, computed one at a time (:meth:`CuriositySACLoss.sequential_losses`).
+
+    Call :meth:`qvalue`, step the critics and their targets, call :meth:`actor`, step the actor, then call
+    :meth:`alpha`; :meth:`metrics` gives the same diagnostics as :meth:`CuriositySACLoss.forward`.
+    """
+
+    def __init__(self, loss: CuriositySACLoss, tensordict: TensorDictBase, intrinsic: torch.Tensor) -> None:
+        self.loss = loss
+        self.tensordict = tensordict
+        self.intrinsic = intrinsic
+        self.values: dict[str, torch.Tensor] = {}
+
+    def qvalue(self) -> torch.Tensor:
+        """The critic loss on the current critics (target from the target critics and the current actor)."""
+        self.values["loss_qvalue"], _ = self.loss.qvalue_v2_loss(self.tensordict)
+        return self.values["loss_qvalue"]
+
+    def actor(self) -> torch.Tensor:
+        """The actor loss on the current (already stepped) critics."""
+        self.values["loss_actor"], _ = self.loss.actor_loss(self.tensordict)
+        return self.values["loss_actor"]
+
+    def alpha(self) -> torch.Tensor:
+        """The α loss on a fresh sample of the current (already stepped) actor; α is read before its own step."""
+        self.values["alpha"] = self.loss.log_alpha.detach().exp()
+        log_prob = self.loss.fresh_log_prob(self.tensordict)
+        self.values["alpha_log_prob"] = self.loss._reduce_loss(log_prob, tensordict=self.tensordict, reduction="mean")
+        self.values["loss_alpha"] = self.loss.alpha_loss(log_prob, self.tensordict)
+        return self.values["loss_alpha"]
+
+    def metrics(self) -> TensorDictBase:
+        """The computed terms and the diagnostics (``alpha``, ``entropy``, ``intrinsic_reward``, ``q_value``)."""
+        out = TensorDict({k: v for k, v in self.values.items() if k != "alpha"}, [])
+        self.loss._add_diagnostics(out, self.tensordict, self.intrinsic)
+        if "alpha" in self.values:
+            out.set("alpha", self.values["alpha"])
+        return out
 
 
 def _standard_normal_log_prob(action: torch.Tensor) -> torch.Tensor:

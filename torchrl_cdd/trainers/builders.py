@@ -16,10 +16,13 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ParallelEnv
 from torchrl.objectives import SoftUpdate
 
+from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary
 from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
+from torchrl_cdd.modules._utils import reinitialised_copy
 from torchrl_cdd.optimization import make_adam
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 
@@ -164,8 +167,8 @@ def make_losses(
     tau: float = 0.1,
     target_entropy_per_dim: float = -1.5,
     action_prior_coef: float = 0.05,
-    reference_padding: bool = False,
     alpha_init: float | None = None,
+    fidelity: Fidelity = "reference",
 ) -> CDDLosses:
     """Free energy (paper Eq. 1), KL curiosity (Eq. 3, Table S9) and SAC with the Q target of Eq. 4.
 
@@ -175,22 +178,31 @@ def make_losses(
     ``alpha_init=None`` starts α at 1 / action_size (0.25): the reference starts at 1 on a *mean* log-prob, so
     α·Σ_d log π here equals its α·mean_d log π at the start, and since Adam's steps on log α do not depend on the
     gradient's scale, at every later step too: the reference's entropy dynamics with a correct (summed) density.
+
+    ``fidelity="reference"`` (default) reproduces the reference's losses (:doc:`/differences`): the accuracy,
+    complexity and critic losses averaged over padded steps too (fact sheet quirk #8), and the critic target
+    multiplied by (1 − done), so it stops at the 30-step limit as well as at a win (fact sheet §4.4).
+    ``"improved"`` averages over valid steps only and bootstraps through the time limit (``truncated``).
     """
+    fidelity = check_fidelity(fidelity)
+    reference = fidelity == "reference"
     if not 0.0 < tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {tau}")
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=reference_padding)
+    free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=reference)
     kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max)
     action_size = agent.world_model.action_size
     sac = CuriositySACLoss(
         agent.actor,
-        agent.critic,
+        [agent.critic, reinitialised_copy(agent.critic)],
         action_prior_coef=action_prior_coef,
         target_entropy=action_size * target_entropy_per_dim,
-        reference_padding_dilution=reference_padding,
+        reference_padding_dilution=reference,
         alpha_init=1.0 / action_size if alpha_init is None else alpha_init,
     )
+    if reference:
+        sac.set_keys(terminated=keys.DONE)
     sac.make_value_estimator(gamma=gamma)
     return CDDLosses(free_energy, kl_curiosity, sac, SoftUpdate(sac, tau=tau))
 

@@ -16,12 +16,14 @@ from tensordict import TensorDictBase, pad
 from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.data.replay_buffers.storages import Storage
+from torchrl.trainers import ReplayBufferTrainer
 
 from torchrl_cdd import keys
 
 __all__ = [
     "EpisodeSampler",
     "EpisodeReplayBuffer",
+    "EpisodeReplayTrainer",
     "make_replay_buffer",
     "pad_episodes",
     "drop_acting_extras",
@@ -156,3 +158,44 @@ def make_replay_buffer(
     return EpisodeReplayBuffer(
         capacity=capacity, max_steps=max_steps, batch_size=batch_size, generator=generator, device=device
     )
+
+
+class EpisodeReplayTrainer(ReplayBufferTrainer):
+    """TorchRL's replay hook for the episode replay, with the reference's or the improved update timing.
+
+    Its ``batch_process`` op (:meth:`extend`) stores the collected episodes and its ``process_optim_batch`` op
+    (:meth:`sample`) draws the update's batch.
+
+    * ``store_after_update=True`` (the reference, fact sheet §4.9): the episodes of epoch k are stored only after
+      epoch k's update, so update k samples from episodes 1..k−1, and epoch 1, with an empty store, makes no update
+      (:meth:`sample` returns ``None``, which TorchRL's Trainer takes as "no optimisation step"). The held episodes
+      are part of :meth:`state_dict`, so a resumed run is exact.
+    * ``store_after_update=False``: the episodes are stored at once, so update k also learns from episode k.
+    """
+
+    def __init__(self, replay: EpisodeReplayBuffer, *, store_after_update: bool, batch_size: int) -> None:
+        super().__init__(replay, batch_size=batch_size, flatten_tensordicts=False)
+        self.store_after_update = store_after_update
+        self.pending: TensorDictBase | None = None
+
+    def extend(self, batch: TensorDictBase) -> TensorDictBase:
+        batch = batch.cpu()
+        if not self.store_after_update:
+            self.replay_buffer.extend(batch)
+            return batch
+        if self.pending is not None:
+            self.replay_buffer.extend(self.pending)
+        self.pending = batch.clone()
+        return batch
+
+    def sample(self, batch: TensorDictBase) -> TensorDictBase | None:
+        if len(self.replay_buffer) == 0:
+            return None
+        return super().sample(batch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**super().state_dict(), "pending": self.pending}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        super().load_state_dict(state_dict)
+        self.pending = state_dict.get("pending")

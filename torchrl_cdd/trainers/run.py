@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.record.loggers import TensorboardLogger
-from torchrl.trainers import ReplayBufferTrainer, Trainer
+from torchrl.trainers import Trainer
 
 from torchrl_cdd import keys
 from torchrl_cdd.baselines import (
@@ -42,6 +42,7 @@ from torchrl_cdd.baselines import (
     make_sac_gru_losses,
     make_sac_gru_optimizers,
 )
+from torchrl_cdd.fidelity import check_fidelity
 from torchrl_cdd.language import Vocabulary, exception_map
 from torchrl_cdd.language import vocabulary as make_vocabulary
 from torchrl_cdd.trainers.builders import (
@@ -62,7 +63,7 @@ from torchrl_cdd.trainers.hooks import (
     ProgressHook,
     RunState,
 )
-from torchrl_cdd.trainers.replay import drop_acting_extras, make_replay_buffer
+from torchrl_cdd.trainers.replay import EpisodeReplayTrainer, drop_acting_extras, make_replay_buffer
 from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 from torchrl_cdd.trainers.strip import behaviour_strip
@@ -106,7 +107,7 @@ class CDDTrainingRun:
         architecture: ``"cdd"`` (the paper's model, default) or ``"sac_gru"`` (its SAC-GRU baseline:
             :mod:`torchrl_cdd.baselines`, TorchRL's stock ``SACLoss`` with a recurrent actor and critics, no world
             model, no curiosity; it needs ``curiosity="none"`` and ``agent_voice=False``, and has no use for
-            ``dkl_max``, ``action_prior_coef`` and ``reference_padding``, which it ignores).
+            ``dkl_max`` and ``action_prior_coef``, which it ignores).
         vocabulary, exceptions, max_steps, num_envs, clip_actions, reference_control_feedback: the environment
             (:func:`~torchrl_cdd.trainers.make_env`).
         verbs: keep only these verbs of the vocabulary (names or indices;
@@ -115,8 +116,11 @@ class CDDTrainingRun:
         hidden_size: the recurrent state size; ``None``: the architecture's (256 for ``"cdd"``, 384 for
             ``"sac_gru"``).
         agent_voice: the agent (:func:`~torchrl_cdd.trainers.make_agent`).
-        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, alpha_init, action_prior_coef,
-        reference_padding: the losses (:func:`~torchrl_cdd.trainers.make_losses`; for ``"sac_gru"``
+        fidelity: ``"reference"`` (default; every preset of the paper's experiments) follows the authors' code in
+            everything that changes what the agent learns; ``"improved"`` has this package's corrections
+            (:mod:`torchrl_cdd.fidelity`, :doc:`/differences`).
+        curiosity, dkl_max, gamma, tau, actor_delay, target_entropy_per_dim, alpha_init, action_prior_coef: the
+            losses (:func:`~torchrl_cdd.trainers.make_losses`; for ``"sac_gru"``
             :func:`~torchrl_cdd.baselines.make_sac_gru_losses` takes gamma, tau, target_entropy_per_dim and
             alpha_init, whose ``None`` there means the baseline's 1).
         updates_per_epoch: gradient updates per collected batch (the paper: 1).
@@ -155,7 +159,7 @@ class CDDTrainingRun:
         target_entropy_per_dim: float = -1.5,
         alpha_init: float | None = None,
         action_prior_coef: float = 0.05,
-        reference_padding: bool = False,
+        fidelity: str = "reference",
         updates_per_epoch: int = 1,
         replay_capacity: int = 256,
         batch_size: int = 32,
@@ -224,6 +228,7 @@ class CDDTrainingRun:
             "replay_capacity": replay_capacity,
             "batch_size": batch_size,
             "architecture": architecture,
+            "fidelity": check_fidelity(fidelity),
         }
         checkpoint = self._find_checkpoint(resume)
 
@@ -246,10 +251,12 @@ class CDDTrainingRun:
                 target_entropy_per_dim=target_entropy_per_dim,
                 alpha_init=alpha_init,
                 action_prior_coef=action_prior_coef,
-                reference_padding=reference_padding,
+                fidelity=fidelity,
             )
             self.optimizers = make_optimizers(self.losses, lr=lr, weight_decay=weight_decay)
-            self.stepper = CDDOptimizationStepper(self.losses, self.optimizers, actor_delay=actor_delay)
+            self.stepper = CDDOptimizationStepper(
+                self.losses, self.optimizers, actor_delay=actor_delay, fidelity=fidelity
+            )
         else:
             self.agent = make_sac_gru_agent(hidden_size=hidden_size, device=self.device)
             self.losses = make_sac_gru_losses(
@@ -257,6 +264,7 @@ class CDDTrainingRun:
                 gamma=gamma,
                 tau=tau,
                 target_entropy_per_dim=target_entropy_per_dim,
+                fidelity=fidelity,
                 **({} if alpha_init is None else {"alpha_init": alpha_init}),
             )
             self.optimizers = make_sac_gru_optimizers(self.agent, self.losses, lr=lr, weight_decay=weight_decay)
@@ -308,7 +316,10 @@ class CDDTrainingRun:
             save_trainer_interval=math.inf,
             log_interval=math.inf,
         )
-        rb_hook = ReplayBufferTrainer(self.replay, batch_size=batch_size, flatten_tensordicts=False)
+        self.replay_hook = EpisodeReplayTrainer(
+            self.replay, batch_size=batch_size, store_after_update=self.fingerprint["fidelity"] == "reference"
+        )
+        rb_hook = self.replay_hook
         self.trainer.register_op(
             "batch_process", drop_acting_extras if architecture == "cdd" else _drop_sac_gru_acting_extras
         )
@@ -398,6 +409,7 @@ class CDDTrainingRun:
             "sac": self.losses.sac.state_dict(),
             "stepper": self.stepper.state_dict(),
             "replay": self.replay.state_dict(),
+            "replay_pending": self.replay_hook.pending,
             "rng": capture_rng_state(),
             "statistics": self.statistics.state_dict(),
             "loss_logger": self.loss_logger.state_dict(),
@@ -416,6 +428,7 @@ class CDDTrainingRun:
             self.losses.sac.load_state_dict(s["sac"])
             self.stepper.load_state_dict(s["stepper"])
             self.replay.load_state_dict(s["replay"])
+            self.replay_hook.pending = s.get("replay_pending")
             self.statistics.load_state_dict(s["statistics"])
             self.loss_logger.load_state_dict(s["loss_logger"])
             self.evaluation.load_state_dict(s["evaluation"])

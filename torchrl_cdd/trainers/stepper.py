@@ -7,8 +7,10 @@ An update on a batch of sampled episodes (pseudocode Algorithm 1, Parts 2-3; fac
    detached per-modality KL and the latents ``hidden`` / ``("next", "hidden")`` in the batch, computed before the
    step, as the reference does.
 2. **Curiosity.** :class:`~torchrl_cdd.losses.KLCuriosity` writes ``("next", "intrinsic_reward")``.
-3. **SAC.** :class:`~torchrl_cdd.losses.CuriositySACLoss` on the detached latents; the critics step every update,
-   followed by the soft target update (τ = 0.1); the actor and α step every ``actor_delay``-th update.
+3. **SAC.** :class:`~torchrl_cdd.losses.CuriositySACLoss` on the detached latents; the critics and α step every
+   update, the critics followed by the soft target update (τ = 0.1); the actor steps every ``actor_delay``-th
+   update. With ``fidelity="reference"`` the three terms are computed and stepped one after the other in the
+   reference's order (:doc:`/differences`).
 
 TorchRL's SAC losses detach what each term must not train (the critics in the actor loss, the actor in the target,
 the log-prob in the α loss), so one backward pass over the selected terms gives every parameter group exactly its
@@ -22,6 +24,7 @@ from collections.abc import Mapping
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.trainers.builders import CDDLosses
 
@@ -38,16 +41,26 @@ class CDDOptimizationStepper(DelayedActorStepper):
     Args:
         losses: the loss modules and target updater (:func:`~torchrl_cdd.trainers.make_losses`).
         optimizers: ``{"world_model", "critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.trainers.make_optimizers`).
-        actor_delay: the actor and α step on every ``actor_delay``-th update (the reference: 2).
+        actor_delay: the actor steps on every ``actor_delay``-th update (the reference: 2); α steps on every update.
+        fidelity: ``"reference"`` (default) runs the reference's order of steps (fact sheet §4.9): critics and their
+            soft update, then the actor on the updated critics, then α on a fresh sample of the updated actor.
+            ``"improved"`` computes the three SAC terms in one forward pass on the same critics and steps them
+            together (one backward pass; TorchRL's SAC detaches what each term must not train).
     """
 
     required = ("world_model", "critic", "actor", "alpha")
 
     def __init__(
-        self, losses: CDDLosses, optimizers: Mapping[str, torch.optim.Optimizer], *, actor_delay: int = 2
+        self,
+        losses: CDDLosses,
+        optimizers: Mapping[str, torch.optim.Optimizer],
+        *,
+        actor_delay: int = 2,
+        fidelity: Fidelity = "reference",
     ) -> None:
         super().__init__(optimizers, actor_delay=actor_delay)
         self.losses = losses
+        self.fidelity = check_fidelity(fidelity)
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
@@ -64,16 +77,10 @@ class CDDOptimizationStepper(DelayedActorStepper):
 
         losses.curiosity(batch)
         actor_step = self.next_update_steps_actor()
-        sac = losses.sac(batch)
-        selected = [sac["loss_qvalue"]] + ([sac["loss_actor"], sac["loss_alpha"]] if actor_step else [])
-        for name in ("critic",) + (("actor", "alpha") if actor_step else ()):
-            opt[name].zero_grad(set_to_none=True)
-        sum(selected).backward()
-        opt["critic"].step()
-        if actor_step:
-            opt["actor"].step()
-            opt["alpha"].step()
-        losses.target_updater.step()
+        if self.fidelity == "reference":
+            sac = self._reference_sac_steps(batch, actor_step)
+        else:
+            sac = self._joint_sac_steps(batch, actor_step)
 
         metrics = self.scalar_metrics(fe, sac)
         for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
@@ -81,6 +88,39 @@ class CDDOptimizationStepper(DelayedActorStepper):
         metrics.set("intrinsic_reward", _masked_mean(batch.get(("next", "intrinsic_reward")), batch))
         metrics.set("actor_updated", torch.tensor(float(actor_step)))
         return metrics
+
+    def _joint_sac_steps(self, batch: TensorDictBase, actor_step: bool) -> TensorDictBase:
+        """``improved``: one SAC forward pass; one backward pass over the critic, α and (actor updates) actor terms."""
+        losses, opt = self.losses, self.optimizers
+        sac = losses.sac(batch)
+        names = ("critic", "alpha") + (("actor",) if actor_step else ())
+        selected = [sac["loss_qvalue"], sac["loss_alpha"]] + ([sac["loss_actor"]] if actor_step else [])
+        for name in names:
+            opt[name].zero_grad(set_to_none=True)
+        sum(selected).backward()
+        for name in names:
+            opt[name].step()
+        losses.target_updater.step()
+        return sac
+
+    def _reference_sac_steps(self, batch: TensorDictBase, actor_step: bool) -> TensorDictBase:
+        """``reference``: the reference's order (fact sheet §4.9): critics, their soft update, the actor on the
+        updated critics (actor updates only), then α on a fresh sample of the updated actor (every update)."""
+        losses, opt = self.losses, self.optimizers
+        terms = losses.sac.sequential_losses(batch)
+        for name, compute, steps in (
+            ("critic", terms.qvalue, True),
+            ("actor", terms.actor, actor_step),
+            ("alpha", terms.alpha, True),
+        ):
+            loss = compute()
+            if steps:
+                opt[name].zero_grad(set_to_none=True)
+                loss.backward()
+                opt[name].step()
+            if name == "critic":
+                losses.target_updater.step()
+        return terms.metrics()
 
 
 def _masked_mean(value: torch.Tensor, batch: TensorDictBase) -> torch.Tensor:

@@ -187,7 +187,7 @@
     <inertial>
       <origin xyz="2.216667 0 -0.35"/>
       <mass value="6"/>
-      <inertia ixx="3.018333" ixy="0" ixz="0" iyy="33.808333" iyz="0" izz="31.536667"/>
+      <inertia ixx="2.858333" ixy="0" ixz="0" iyy="27.603333" iyz="0" izz="25.331667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -196,7 +196,7 @@
     </visual>
     <visual>
       <origin xyz="1.95 0 0" rpy="0 0 0"/>
-      <geometry><box size="7 0.8 0.8"/></geometry>
+      <geometry><box size="3.5 0.4 0.4"/></geometry>
       <material name="dark"/>
     </visual>
     <visual>
@@ -205,63 +205,63 @@
       <material name="black"/>
     </visual>
     <visual>
-      <origin xyz="1.95 -0.4 -0.4" rpy="0 0 0"/>
-      <geometry><box size="7.03 0.03 0.03"/></geometry>
+      <origin xyz="1.95 -0.2 -0.2" rpy="0 0 0"/>
+      <geometry><box size="3.53 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="1.95 -0.4 0.4" rpy="0 0 0"/>
-      <geometry><box size="7.03 0.03 0.03"/></geometry>
+      <origin xyz="1.95 -0.2 0.2" rpy="0 0 0"/>
+      <geometry><box size="3.53 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="1.95 0.4 -0.4" rpy="0 0 0"/>
-      <geometry><box size="7.03 0.03 0.03"/></geometry>
+      <origin xyz="1.95 0.2 -0.2" rpy="0 0 0"/>
+      <geometry><box size="3.53 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="1.95 0.4 0.4" rpy="0 0 0"/>
-      <geometry><box size="7.03 0.03 0.03"/></geometry>
+      <origin xyz="1.95 0.2 0.2" rpy="0 0 0"/>
+      <geometry><box size="3.53 0.03 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="-1.55 0 -0.4" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.83 0.03"/></geometry>
+      <origin xyz="0.2 0 -0.2" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.43 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="-1.55 0 0.4" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.83 0.03"/></geometry>
+      <origin xyz="0.2 0 0.2" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.43 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="5.45 0 -0.4" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.83 0.03"/></geometry>
+      <origin xyz="3.7 0 -0.2" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.43 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="5.45 0 0.4" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.83 0.03"/></geometry>
+      <origin xyz="3.7 0 0.2" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.43 0.03"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="-1.55 -0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.03 0.83"/></geometry>
+      <origin xyz="0.2 -0.2 0" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.03 0.43"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="-1.55 0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.03 0.83"/></geometry>
+      <origin xyz="0.2 0.2 0" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.03 0.43"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="5.45 -0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.03 0.83"/></geometry>
+      <origin xyz="3.7 -0.2 0" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.03 0.43"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
-      <origin xyz="5.45 0.4 0" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.03 0.83"/></geometry>
+      <origin xyz="3.7 0.2 0" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.03 0.43"/></geometry>
       <material name="white"/>
     </visual>
     <visual>
@@ -330,27 +330,27 @@
     </collision>
     <collision>
       <origin xyz="1.95 0 0" rpy="0 0 0"/>
-      <geometry><box size="7 0.8 0.8"/></geometry>
+      <geometry><box size="3.5 0.4 0.4"/></geometry>
     </collision>
     <collision>
       <origin xyz="4.7 0 -1.05" rpy="0 0 0"/>
       <geometry><box size="2 1.2 2.5"/></geometry>
     </collision>
     <collision name="arm_sensor_0_top">
-      <origin xyz="1.95 0 0.4" rpy="0 0 0"/>
-      <geometry><box size="7 0.8 0.06"/></geometry>
+      <origin xyz="1.95 0 0.2" rpy="0 0 0"/>
+      <geometry><box size="3.5 0.4 0.06"/></geometry>
     </collision>
     <collision name="arm_sensor_0_bottom">
-      <origin xyz="1.95 0 -0.4" rpy="0 0 0"/>
-      <geometry><box size="7 0.8 0.06"/></geometry>
+      <origin xyz="1.95 0 -0.2" rpy="0 0 0"/>
+      <geometry><box size="3.5 0.4 0.06"/></geometry>
     </collision>
     <collision name="arm_sensor_0_left">
-      <origin xyz="1.95 0.4 0" rpy="0 0 0"/>
-      <geometry><box size="7 0.06 0.8"/></geometry>
+      <origin xyz="1.95 0.2 0" rpy="0 0 0"/>
+      <geometry><box size="3.5 0.06 0.4"/></geometry>
     </collision>
     <collision name="arm_sensor_0_right">
-      <origin xyz="1.95 -0.4 0" rpy="0 0 0"/>
-      <geometry><box size="7 0.06 0.8"/></geometry>
+      <origin xyz="1.95 -0.2 0" rpy="0 0 0"/>
+      <geometry><box size="3.5 0.06 0.4"/></geometry>
     </collision>
     <collision name="hand_sensor_0_start">
       <origin xyz="5.7 0 -1.05" rpy="0 0 0"/>
