@@ -99,7 +99,7 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "env.max_steps": (_pos_int, "a positive integer"),
     "env.num_envs": (_pos_int, "a positive integer"),
     "env.clip_actions": (_boolean, "true or false"),
-    "env.reference_control_feedback": (_boolean, "true or false"),
+    "env.reference_control_feedback": (lambda v: v is None or _boolean(v), "null, true or false"),
     "agent.architecture": (lambda v: v in ("cdd", "sac_gru"), "cdd or sac_gru"),
     "agent.hidden_size": (lambda v: v is None or _pos_int(v), "null (the architecture's) or a positive integer"),
     "agent.agent_voice": (_boolean, "true or false"),

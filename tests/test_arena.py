@@ -27,6 +27,13 @@ def arena():
     a.close()
 
 
+@pytest.fixture(scope="module")
+def improved_arena():
+    a = Arena(fidelity="improved")
+    yield a
+    a.close()
+
+
 def _step(a: Arena, action, n: int = 1):
     m = None
     for _ in range(n):
@@ -101,7 +108,8 @@ def test_reset_pose_and_proprioception(arena):
     np.testing.assert_allclose(arena.touch(), (np.tanh(-5.0) + 1) / 2, rtol=1e-5)
 
 
-def test_touch_body_front_when_driving_into_an_object(arena):
+def test_touch_body_front_when_driving_into_an_object(improved_arena):
+    arena = improved_arena
     arena.reset([(RED, PILLAR), (GREEN, POLE)], [(3.0, 0.0), *FAR])
     m = _step(arena, [0.5, 0.5, 0, 0], 3)
     frac = arena.touch_fractions()
@@ -181,12 +189,16 @@ def test_kinematic_base_moves_one_unit_per_step_at_full_speed(arena):
     assert math.hypot(x, y) < 0.05
 
 
-def test_joint_limits_hold(arena):
+@pytest.mark.parametrize("fidelity", ["improved", "reference"])
+def test_joint_limits_hold(arena, improved_arena, fidelity):
+    # improved caps each substep's target at the limit; the reference restores only once past it (~0.04 rad)
+    arena = improved_arena if fidelity == "improved" else arena
+    tol_yaw, tol_pitch = (0.02, 0.025) if fidelity == "improved" else (0.045, 0.045)
     arena.reset([(RED, PILLAR)], FAR)
     (ylo, yhi), (plo, phi) = urdf.YAW_LIMITS, urdf.PITCH_LIMITS
     for action, check in (
-        ([0, 0, 1, -1], lambda yw, pt: yw <= yhi + 0.02 and pt >= plo - 0.025),
-        ([0, 0, -1, 1], lambda yw, pt: yw >= ylo - 0.02 and pt <= phi + 0.025),
+        ([0, 0, 1, -1], lambda yw, pt: yw <= yhi + tol_yaw and pt >= plo - tol_pitch),
+        ([0, 0, -1, 1], lambda yw, pt: yw >= ylo - tol_yaw and pt <= phi + tol_pitch),
     ):
         for _ in range(8):
             arena.step(np.array(action, dtype=np.float32))
@@ -219,7 +231,83 @@ def test_measurement_geometry(arena):
 
 
 # ------------------------------------------------------------------------------------------------ camera
-def test_vision_sees_a_coloured_object_when_facing_it(arena):
+def test_reference_camera_disc_stands_proud_of_the_front_slab(arena):
+    # head on, the pillar meets the camera disc (0.02 proud of the front slab), which is no sensor: no touch
+    arena.reset([(RED, PILLAR), (GREEN, POLE)], [(3.0, 0.0), *FAR])
+    m = _step(arena, [0.5, 0.5, 0, 0], 3)
+    assert arena.touch_fractions().sum() == 0 and not m.objects[0].touching
+    assert m.objects[0].movement_forward > 0.1  # yet it is pushed
+    # off the disc's axis (|y| > 0.4, within the body's half width 1), the front slab is met and lights
+    arena.reset([(RED, PILLAR), (GREEN, POLE)], [(3.0, 0.7), *FAR])
+    m = _step(arena, [0.5, 0.5, 0, 0], 3)
+    assert arena.touch_fractions()[0, SLOT["body_sensor_0_start"]] > 0.5 and m.objects[0].touching_body
+
+
+def test_reference_and_improved_robot_models():
+    """The reference's robot adds colliding wheels (centre 0.6 below the body) and four camera discs."""
+    import xml.etree.ElementTree as ET
+
+    ref = ET.fromstring(urdf.robot_urdf("reference"))
+    imp = ET.fromstring(urdf.robot_urdf("improved"))
+    links = {link.get("name"): link for link in ref.iter("link")}
+    assert {f"camera_{i}" for i in range(1, 5)} <= set(links)
+    assert not {f"camera_{i}" for i in range(1, 5)} & {link.get("name") for link in imp.iter("link")}
+    for side in ("left", "right"):
+        assert links[f"{side}_wheel"].find("collision") is not None
+        assert next(lk for lk in imp.iter("link") if lk.get("name") == f"{side}_wheel").find("collision") is None
+        joint = next(j for j in ref.iter("joint") if j.get("name") == f"body_{side}_wheel")
+        assert float(joint.find("origin").get("xyz").split()[2]) == pytest.approx(-0.6)
+    radius = float(links["camera_1"].find("collision/geometry/cylinder").get("radius"))
+    joint = next(j for j in ref.iter("joint") if j.get("name") == "body_camera_1")
+    front = float(joint.find("origin").get("xyz").split()[0]) + 0.05
+    assert radius == pytest.approx(0.4) and front == pytest.approx(1.0 + urdf.SLAB_THICKNESS / 2 + 0.02)
+    with pytest.raises(ValueError, match="fidelity"):
+        urdf.robot_urdf("paper")
+
+
+def test_reference_camera_light_does_not_depend_on_earlier_renders(arena):
+    """The reference's camera has PyBullet's default light; a figure rendered before must not change it."""
+    fresh = Arena()
+    try:
+        for a in (arena, fresh):
+            a.reset([(RED, CONE), (BLUE, PILLAR)], [(4.0, 1.0), (-5.0, 0.0)])
+        arena.render("shoulder", size=32)  # sets a stronger light in the renderer
+        arena.set_robot_pose(0.0, 0.0, 0.0, arm_yaw=0.0, arm_pitch=-math.pi / 4)
+        assert np.array_equal(arena.vision(), fresh.vision())
+    finally:
+        fresh.close()
+
+
+def test_reference_resize_is_skimage_resize():
+    """32 → 16 as ``skimage.transform.resize`` (Gaussian anti-aliasing, bilinear), the reference's (§1.7)."""
+    skimage_transform = pytest.importorskip("skimage.transform")
+    from torchrl_cdd.envs.arena import gaussian_prefilter
+
+    image = np.random.default_rng(0).random((32, 32, 4))
+    ours = gaussian_prefilter(image, sigma=0.5).reshape(16, 2, 16, 2, 4).mean(axis=(1, 3))
+    np.testing.assert_allclose(ours, skimage_transform.resize(image, (16, 16, 4)), atol=1e-12)
+    # and an arena frame is that resize of its 32 × 32 render
+    a = Arena()
+    try:
+        a.reset([(RED, CONE), (BLUE, PILLAR)], [(4.0, 1.0), (-5.0, 0.0)])
+        view, _, _ = a._camera_matrices()
+        rgba, zbuf = a._render(32, 32, view, a._projection)
+        depth = (zbuf - zbuf.min()) / (zbuf.max() - zbuf.min())
+        full = np.concatenate([rgba[..., :3] / 255.0, depth[..., None]], axis=-1)
+        expected = skimage_transform.resize(full, (16, 16, 4)).transpose(2, 0, 1)
+        np.testing.assert_allclose(a.vision(), expected, atol=1e-5)
+    finally:
+        a.close()
+
+
+def test_reference_vision_sees_a_coloured_object_in_the_centre(arena):
+    arena.reset([(GREEN, PILLAR)], [(5.0, 0.0)])
+    centre = arena.vision()[:3, 6:10, 6:10].reshape(3, -1).mean(axis=1)
+    assert int(np.argmax(centre)) == GREEN and centre[GREEN] > 0.5  # no camera disc in the way
+
+
+def test_vision_sees_a_coloured_object_when_facing_it(improved_arena):
+    arena = improved_arena
     for colour in (RED, GREEN, BLUE):
         arena.reset([(colour, PILLAR)], [(5.0, 0.0)])
         v = arena.vision()
@@ -232,7 +320,8 @@ def test_vision_sees_a_coloured_object_when_facing_it(arena):
     assert not np.any((v[0] > 0.5) & (v[1] < 0.3) & (v[2] < 0.3))
 
 
-def test_no_self_occlusion_in_the_camera_centre(arena):
+def test_no_self_occlusion_in_the_camera_centre(improved_arena):
+    arena = improved_arena
     arena.reset([(RED, PILLAR)], FAR)
     v = arena.vision()
     assert np.all(v[3, 6:9, 6:10] > 0.9)  # sky or far floor (rows 6-8 are at and above the horizon)
@@ -245,7 +334,7 @@ def test_no_self_occlusion_in_the_camera_centre(arena):
 
 
 def test_reference_depth_is_min_max_normalised_per_image():
-    a = Arena(depth="reference")
+    a = Arena(fidelity="improved", depth="reference")
     try:
         a.reset([(RED, PILLAR)], [(5.0, 0.0)])
         d = a.vision()[3]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from tensordict import TensorDict
+from _episodes import padded_episodes
 from torchrl.collectors import Collector
 
 from torchrl_cdd import keys
@@ -33,45 +33,6 @@ def _setup(actor_delay: int = 2, seed: int = 0):
     losses = make_sac_gru_losses(agent)
     optimizers = make_sac_gru_optimizers(agent, losses)
     return agent, losses, SACGRUOptimizationStepper(agent, losses, optimizers, actor_delay=actor_delay)
-
-
-def _episodes(lengths: tuple[int, ...] = (5, 3, 4), steps: int = 5, seed: int = 1) -> TensorDict:
-    """A padded [B, T] batch of whole episodes as the replay holds them (zeros and mask False after the end)."""
-    g = torch.Generator().manual_seed(seed)
-    b = len(lengths)
-    mask = torch.arange(steps).expand(b, steps) < torch.tensor(lengths).unsqueeze(1)
-
-    def observations() -> dict[str, torch.Tensor]:
-        return {
-            keys.VISION: torch.rand(b, steps, 4, 16, 16, generator=g),
-            keys.TOUCH: torch.rand(b, steps, 16, generator=g),
-            keys.PROPRIOCEPTION: torch.rand(b, steps, 4, generator=g),
-            keys.COMMAND: torch.randint(0, 18, (b, steps, 3), generator=g),
-            keys.FEEDBACK: torch.randint(0, 18, (b, steps, 3), generator=g),
-        }
-
-    action = torch.rand(b, steps, 4, generator=g) * 2 - 1
-    last = mask & ~torch.cat([mask[:, 1:], torch.zeros(b, 1, dtype=torch.bool)], dim=1)
-    is_init = torch.zeros(b, steps, 1, dtype=torch.bool)
-    is_init[:, 0] = True
-    td = TensorDict(
-        {
-            **observations(),
-            keys.ACTION: action,
-            keys.PREV_ACTION: torch.cat([torch.zeros(b, 1, 4), action[:, :-1]], dim=1),
-            keys.IS_INIT: is_init,
-            keys.MASK: mask,
-            "next": {
-                **observations(),
-                keys.REWARD: torch.rand(b, steps, 1, generator=g),
-                keys.DONE: last.unsqueeze(-1),
-                keys.TERMINATED: last.unsqueeze(-1),
-                keys.TRUNCATED: torch.zeros(b, steps, 1, dtype=torch.bool),
-            },
-        },
-        [b, steps],
-    )
-    return torch.where(mask, td, torch.zeros_like(td)).set(keys.MASK, mask)  # padding is zero, as in the replay
 
 
 def _snapshot(module: torch.nn.Module | list[torch.Tensor]) -> list[torch.Tensor]:
@@ -100,7 +61,7 @@ def test_parameter_count_is_the_papers_within_ten_percent() -> None:
 def test_updates_change_each_network_on_the_paper_schedule() -> None:
     agent, losses, stepper = _setup(actor_delay=2)
     groups = parameter_groups(agent, losses)
-    batch = _episodes()
+    batch = padded_episodes()
     before = {name: _snapshot(params) for name, params in groups.items()}
     encoders_before = [_snapshot(agent.actor_encoder), _snapshot(agent.critic_encoder)]
     target_before = _snapshot(list(losses.sac.target_qvalue_network_params.values(True, True)))
@@ -111,8 +72,8 @@ def test_updates_change_each_network_on_the_paper_schedule() -> None:
     assert {"loss_qvalue", "loss_actor", "loss_alpha", "alpha", "entropy"} <= set(metrics.keys())
     after = {name: _snapshot(params) for name, params in groups.items()}
     assert _changed(before["critic"], after["critic"])
-    assert not _changed(before["actor"], after["actor"])  # the actor and α wait for every 2nd update
-    assert not _changed(before["alpha"], after["alpha"])
+    assert not _changed(before["actor"], after["actor"])  # the actor waits for every 2nd update
+    assert _changed(before["alpha"], after["alpha"])  # α steps on every update (fact sheet §4.6)
     assert _changed(target_before, _snapshot(list(losses.sac.target_qvalue_network_params.values(True, True))))
 
     metrics = stepper.update(batch.clone())
@@ -131,7 +92,7 @@ def test_updates_change_each_network_on_the_paper_schedule() -> None:
 def test_each_loss_trains_its_own_networks_only() -> None:
     """The critic encoder's gradient is the critic loss's alone (the actor loss sees its output too), and the actor
     encoder's is the actor loss's alone."""
-    batch = _episodes()
+    batch = padded_episodes()
     agent_a, _, stepper = _setup(actor_delay=1, seed=0)
     torch.manual_seed(5)
     stepper.update(batch.clone())
@@ -166,7 +127,7 @@ def test_each_loss_trains_its_own_networks_only() -> None:
 
 def test_recurrent_encoder_masks_padding_and_rejects_bad_input() -> None:
     agent, _, _ = _setup()
-    batch = _episodes(lengths=(5, 2))
+    batch = padded_episodes(lengths=(5, 2))
     td = agent.critic_encoder(batch.clone())
     h, h_next = td[keys.CRITIC_HIDDEN], td["next", keys.CRITIC_HIDDEN]
     assert h.shape == h_next.shape == (2, 5, 384)

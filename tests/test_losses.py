@@ -622,6 +622,15 @@ class FixedNoiseWorldModel(TensorDictModuleBase):
 
 
 @pytest.fixture(scope="module")
+def real_world_model_improved() -> TensorDictModuleBase:
+    """The world model whose BatchNorms see the valid frames only, so padding cannot change its outputs."""
+    from torchrl_cdd.modules import CDDWorldModel
+
+    torch.manual_seed(0)
+    return CDDWorldModel(fidelity="improved")
+
+
+@pytest.fixture(scope="module")
 def real_world_model() -> TensorDictModuleBase:
     from torchrl_cdd.modules import CDDWorldModel
 
@@ -645,8 +654,8 @@ def test_free_energy_on_the_real_world_model(real_world_model) -> None:
 
 
 @pytest.mark.parametrize("mode", ["train", "eval"])
-def test_free_energy_padding_on_the_real_world_model(real_world_model, mode: str) -> None:
-    wm = FixedNoiseWorldModel(real_world_model.train(mode == "train"))
+def test_free_energy_padding_on_the_real_world_model(real_world_model_improved, mode: str) -> None:
+    wm = FixedNoiseWorldModel(real_world_model_improved.train(mode == "train"))
     loss = FreeEnergyLoss(wm)
     data = real_episode_batch()
     torch.manual_seed(4)  # dropout draws

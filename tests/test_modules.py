@@ -150,10 +150,30 @@ def test_decoder_shapes_and_ranges():
     assert logits.min() < 0 < logits.max()  # raw logits, not probabilities
 
 
+@pytest.mark.parametrize(("fidelity", "silent_voice"), [("reference", 256), ("improved", 0)])
+def test_heads_reading_the_silent_voice_start_as_the_reference(fidelity: str, silent_voice: int):
+    """Without agent voice, "reference" draws the prior/posterior heads and the critics' first layer as if their
+    input still held the 256-wide silent voice encoding (fact sheet §3.2, §3.5); "improved" on their own fan-in."""
+    torch.manual_seed(0)
+    v = CDDWorldModel(fidelity=fidelity).vrnn
+    d = v.latent_sizes
+    off = d[keys.VISION] + d[keys.TOUCH] + d[keys.PROPRIOCEPTION]
+    block = v.prior.weight[off : off + d[keys.FEEDBACK]]
+    assert block.std().item() == pytest.approx(math.sqrt(2 / (264 + silent_voice + 256)), rel=0.02)
+    want = math.sqrt(2 / (264 + silent_voice + 128 + 128))
+    assert v.posterior_condition.weight[: d[keys.VISION]].std().item() == pytest.approx(want, rel=0.03)
+    first = make_critic(fidelity=fidelity).module.net[0]
+    assert first.weight.std().item() == pytest.approx(math.sqrt(2 / (264 + silent_voice + 64)), rel=0.03)
+    # with the agent voice the layers hold the voice input themselves: the same distribution in both modes
+    assert make_critic(agent_voice=True, fidelity=fidelity).module.net[0].weight.std().item() == pytest.approx(
+        math.sqrt(2 / (520 + 64)), rel=0.03
+    )
+
+
 def test_reference_initialisation():
     """Xavier-normal per original layer, zero biases; GRU/BatchNorm/PReLU defaults (fact sheet §3)."""
     torch.manual_seed(0)
-    wm = CDDWorldModel()
+    wm = CDDWorldModel(fidelity="improved")
     lin = wm.decoders[keys.VISION].linear
     assert torch.all(lin.bias == 0)
     assert lin.weight.std().item() == pytest.approx(math.sqrt(2 / (264 + 4096)), rel=0.02)
@@ -259,7 +279,7 @@ def test_free_energy_gradients_reach_every_parameter(agent_voice):
 def test_padded_steps_contribute_nothing():
     """Changing the inputs at padded steps changes no valid output (train mode: BatchNorm sees valid frames only)."""
     torch.manual_seed(0)
-    wm = CDDWorldModel().train()
+    wm = CDDWorldModel(fidelity="improved").train()
     lengths = [5, 3, 1]
     a = episode_batch(lengths=lengths, seed=3)
     b = a.clone()
@@ -298,15 +318,19 @@ def test_padded_steps_contribute_nothing():
     torch.testing.assert_close(grads[0], grads[1])
 
 
-def test_padding_is_not_seen_by_batchnorm():
-    """The running statistics after one train step equal those of the valid frames alone."""
+@pytest.mark.parametrize("fidelity", ["improved", "reference"])
+def test_batchnorm_statistics_and_padding(fidelity: str):
+    """After one train step the running statistics are those of the valid frames alone ("improved") or of every
+    frame, padding included ("reference": the reference's BatchNorms see its buffer's padded zeros)."""
     torch.manual_seed(0)
-    wm = CDDWorldModel().train()
+    wm = CDDWorldModel(fidelity=fidelity).train()
     td = episode_batch(lengths=[5, 2, 1])
     wm(td)
     bn = wm.encoders[keys.TOUCH].net[1]
     frames = torch.cat([td[keys.TOUCH][:, :1], td["next", keys.TOUCH]], 1)
     valid = torch.cat([td[keys.MASK][:, :1], td[keys.MASK]], 1)
+    if fidelity == "reference":
+        valid = torch.ones_like(valid)
     x = wm.encoders[keys.TOUCH].net[0](frames[valid])
     expected = 0.9 * torch.zeros(20) + 0.1 * x.mean(0)
     torch.testing.assert_close(bn.running_mean, expected.detach(), rtol=1e-4, atol=1e-6)

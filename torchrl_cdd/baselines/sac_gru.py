@@ -72,7 +72,7 @@ from torchrl_cdd.modules import (
     make_actor,
     make_critic,
 )
-from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch, reinitialised_copy
+from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
 from torchrl_cdd.optimization import make_adam
@@ -291,37 +291,52 @@ class SACGRUAgent:
     actor_encoder: RecurrentEncoder
     critic_encoder: RecurrentEncoder
     actor: ProbabilisticActor
-    critic: ValueOperator
+    critics: tuple[ValueOperator, ...]
     policy: CDDActingPolicy
+
+    @property
+    def critic(self) -> ValueOperator:
+        """The first Q head (the functional template of the twin heads in the SAC loss)."""
+        return self.critics[0]
 
     @property
     def encoders(self) -> tuple[RecurrentEncoder, RecurrentEncoder]:
         return self.actor_encoder, self.critic_encoder
 
     def to(self, device: torch.device | str) -> SACGRUAgent:
-        for m in (self.actor_encoder, self.critic_encoder, self.actor, self.critic, self.policy):
+        for m in (self.actor_encoder, self.critic_encoder, self.actor, *self.critics, self.policy):
             m.to(device)
         return self
 
 
 def make_sac_gru_agent(
-    *, hidden_size: int = HIDDEN_SIZE, width: int = 64, device: torch.device | str = "cpu"
+    *,
+    hidden_size: int = HIDDEN_SIZE,
+    width: int = 64,
+    fidelity: Fidelity = "reference",
+    device: torch.device | str = "cpu",
 ) -> SACGRUAgent:
     """The SAC-GRU baseline (paper Supplementary "Experiment 1"; fact sheet §3.6) at its default sizes.
 
     Args:
         hidden_size: the GRU width of both recurrent encoders (384, the reference's).
         width: the hidden layers of the actor and Q heads (64, as the proposed model's).
+        fidelity: the actor's tanh density (:func:`~torchrl_cdd.modules.make_actor`). The two Q heads are built
+            one by one, each with its own Xavier-normal draw on its own fan-in (their input holds no voice, which
+            in the reference's baseline enters the recurrent core instead).
         device: where the networks live.
     """
     actor_encoder = RecurrentEncoder(hidden_size=hidden_size, hidden_key=keys.HIDDEN)
     critic_encoder = RecurrentEncoder(hidden_size=hidden_size, hidden_key=keys.CRITIC_HIDDEN)
-    actor = make_actor(hidden_size=hidden_size, width=width, in_key=keys.HIDDEN)
-    critic = make_critic(hidden_size=hidden_size, width=width, in_key=keys.CRITIC_HIDDEN)
+    actor = make_actor(hidden_size=hidden_size, width=width, in_key=keys.HIDDEN, fidelity=fidelity)
+    critics = tuple(
+        make_critic(hidden_size=hidden_size, width=width, in_key=keys.CRITIC_HIDDEN, fidelity="improved")
+        for _ in range(2)
+    )
     for m in (actor_encoder, critic_encoder):
         m.eval()
     policy = make_sac_gru_acting_policy(actor_encoder, actor)
-    return SACGRUAgent(actor_encoder, critic_encoder, actor, critic, policy).to(device)
+    return SACGRUAgent(actor_encoder, critic_encoder, actor, critics, policy).to(device)
 
 
 @dataclass
@@ -361,8 +376,8 @@ def make_sac_gru_losses(
     action_size = agent.actor_encoder.action_size
     sac = SACLoss(
         agent.actor,
-        [agent.critic, reinitialised_copy(agent.critic)],
-        num_qvalue_nets=2,
+        list(agent.critics),
+        num_qvalue_nets=len(agent.critics),
         loss_function="l2",
         alpha_init=alpha_init,
         target_entropy=action_size * target_entropy_per_dim,

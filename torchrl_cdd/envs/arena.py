@@ -57,16 +57,17 @@ import contextlib
 import math
 import time
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pybullet as p
 
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
 
-__all__ = ["Arena", "DepthMode", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
+__all__ = ["Arena", "gaussian_prefilter", "DepthMode", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
 
 DepthMode = Literal["linear", "reference"]
 RenderView = Literal["shoulder", "agent", "above"]
@@ -77,6 +78,36 @@ _COPIES_PER_SHAPE = 2
 _PARK_Z = -100.0
 #: A contact point counts for a slab when it lies within this distance of the slab's box (world units).
 _SLAB_TOLERANCE = 0.02
+#: The light of a fresh PyBullet client's tiny renderer (z up), which the reference's camera used by passing no light
+#: settings (fact sheet §1.7). Given explicitly, because PyBullet keeps the last light a call set (e.g. a figure's)
+#: for later calls without settings; these values reproduce a fresh client's image bit for bit (tested).
+_PYBULLET_DEFAULT_LIGHT: dict[str, Any] = dict(
+    lightDirection=[-50.0, 30.0, 100.0], lightAmbientCoeff=0.6, lightDiffuseCoeff=0.35, lightSpecularCoeff=0.05
+)
+#: Near plane of the agent's camera per fidelity (fact sheet §1.7: the reference's 0.91).
+_REFERENCE_CAMERA_NEAR = 0.91
+_IMPROVED_CAMERA_NEAR = 0.92
+
+
+def gaussian_prefilter(image: np.ndarray, sigma: float) -> np.ndarray:
+    """Blur the two leading (image) axes of ``image`` with a Gaussian of std ``sigma`` pixels, mirrored edges.
+
+    This is the anti-aliasing step of ``skimage.transform.resize`` when it shrinks an image by an integer factor
+    k (σ = (k − 1)/2, kernel truncated at 4σ, its "reflect" edge mode); its bilinear sampling then averages each
+    k×k block for k = 2 (fact sheet §1.7: the reference resizes its 32 × 32 × 4 render to 16 × 16 × 4 that way).
+    """
+    if sigma <= 0:
+        return image
+    radius = int(4.0 * sigma + 0.5)
+    offsets = np.arange(-radius, radius + 1, dtype=np.float64)
+    kernel = np.exp(-0.5 * (offsets / sigma) ** 2)
+    kernel /= kernel.sum()
+    out = image.astype(np.float64)
+    for axis in (0, 1):
+        padded = np.pad(out, [(radius, radius) if a == axis else (0, 0) for a in range(out.ndim)], mode="reflect")
+        n = out.shape[axis]
+        out = sum(w * np.take(padded, np.arange(i, i + n), axis=axis) for i, w in enumerate(kernel))
+    return out.astype(image.dtype)
 
 
 def _touch_squash(x: np.ndarray) -> np.ndarray:
@@ -103,17 +134,26 @@ class Arena:
         joint_force: velocity-motor force of the arm joints (30000, fact sheet §1.4).
         camera_fov: vertical and horizontal field of view in degrees (90, fact sheet §1.7).
         camera_eye_offset: the eye's distance ahead of the body centre along the heading (0.1, fact sheet §1.7).
-        camera_near: near plane from the eye (0.92: the reference's 0.91 plus 0.01, so that the near plane,
-            1.02 ahead of the body centre, lies beyond every part of the robot's own front, cosmetic edge
-            outlines included, yet before the front touch slab's face at 1.03 where a touching object starts).
+        fidelity: ``"reference"`` (default) or ``"improved"``; sets the robot model and the camera's defaults below
+            (:doc:`/differences`). ``"reference"``: the authors' robot (colliding wheels and camera discs,
+            :func:`~torchrl_cdd.envs.urdf.robot_urdf`), near plane 0.91, PyBullet's default lighting, the
+            per-image min-max depth, and the 32 → 16 resize of ``skimage.transform.resize`` (a Gaussian pre-filter
+            of σ 0.5 with mirrored edges, then bilinear sampling, i.e. the mean of each 2×2 block).
+            ``"improved"``: the lens drawn on the front face and visual-only wheels, near plane 0.92, a fixed
+            directional light, metric depth and a plain 2×2 block mean.
+        camera_near: near plane from the eye; ``None``: the fidelity's (reference 0.91; improved 0.92, so that the
+            near plane, 1.02 ahead of the body centre, lies beyond every part of the robot's own front, cosmetic
+            edge outlines included, yet before the front touch slab's face at 1.03 where a touching object starts).
         camera_far: far plane from the eye (9, fact sheet §1.7); it also normalises linear depth.
         camera_supersample: render at ``image_size·camera_supersample`` and average blocks (2, as the reference
             rendered 32×32 and resized to 16×16).
-        depth: ``"linear"`` (metric depth / far, default) or ``"reference"`` (per-image min-max of the raw z-buffer).
+        depth: ``"linear"`` (metric depth / far) or ``"reference"`` (per-image min-max of the raw z-buffer);
+            ``None``: the fidelity's.
         touch_squash: apply the reference's tanh squash to touch (True, fact sheet §1.8).
         stop_at_limits: also cap each substep's joint speed target so that it would not carry the joint past a
-            software limit within the substep (True). The reference only restored a joint once it was past a
-            limit, so its joints overshot by up to about 0.04 rad; ``False`` reproduces that.
+            software limit within the substep; ``None``: the fidelity's (improved ``True``, reference ``False``).
+            The reference only restored a joint once it was past a limit, so its joints overshot by up to about
+            0.04 rad.
     """
 
     def __init__(
@@ -134,12 +174,13 @@ class Arena:
         joint_force: float = 30000.0,
         camera_fov: float = 90.0,
         camera_eye_offset: float = 0.1,
-        camera_near: float = 0.92,
+        fidelity: Fidelity = "reference",
+        camera_near: float | None = None,
         camera_far: float = 9.0,
         camera_supersample: int = 2,
-        depth: DepthMode = "linear",
+        depth: DepthMode | None = None,
         touch_squash: bool = True,
-        stop_at_limits: bool = True,
+        stop_at_limits: bool | None = None,
     ) -> None:
         if not (isinstance(n_substeps, int) and n_substeps >= 1):
             raise ValueError(f"n_substeps must be a positive int, got {n_substeps!r}")
@@ -149,6 +190,14 @@ class Arena:
             raise ValueError(f"image_size must be a positive int, got {image_size!r}")
         if not (isinstance(camera_supersample, int) and camera_supersample >= 1):
             raise ValueError(f"camera_supersample must be a positive int, got {camera_supersample!r}")
+        self.fidelity = check_fidelity(fidelity)
+        reference = self.fidelity == "reference"
+        if camera_near is None:
+            camera_near = _REFERENCE_CAMERA_NEAR if reference else _IMPROVED_CAMERA_NEAR
+        if depth is None:
+            depth = "reference" if reference else "linear"
+        if stop_at_limits is None:
+            stop_at_limits = not reference
         if depth not in ("linear", "reference"):
             raise ValueError(f"depth must be 'linear' or 'reference', got {depth!r}")
         if not 0 < camera_near < camera_far:
@@ -196,7 +245,8 @@ class Arena:
             str(assets / "floor.urdf"), [0.0, 0.0, self.floor_height], useFixedBase=True, physicsClientId=cid
         )
         self._robot_rest_z = self.floor_height + 1.0 + urdf.SLAB_THICKNESS / 2
-        self._robot = p.loadURDF(str(assets / "robot.urdf"), [0.0, 0.0, self._robot_rest_z], physicsClientId=cid)
+        robot_file = assets / urdf.ROBOT_FILES[self.fidelity]
+        self._robot = p.loadURDF(str(robot_file), [0.0, 0.0, self._robot_rest_z], physicsClientId=cid)
         links = {
             p.getJointInfo(self._robot, j, physicsClientId=cid)[12].decode(): j
             for j in range(p.getNumJoints(self._robot, physicsClientId=cid))
@@ -533,6 +583,15 @@ class Arena:
         self, width: int, height: int, view: Sequence[float], projection: Sequence[float], figure: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
         """Tiny-renderer RGBA (uint8) and z-buffer; ``figure`` uses stronger directional light and shadows."""
+        if figure or self.fidelity == "improved":
+            light = dict(
+                lightDirection=[-0.5, -0.8, 1.0] if figure else [-0.4, -0.3, 1.0],
+                lightAmbientCoeff=0.45 if figure else 0.6,
+                lightDiffuseCoeff=0.6 if figure else 0.45,
+                lightSpecularCoeff=0.0,
+            )
+        else:
+            light = _PYBULLET_DEFAULT_LIGHT
         _, _, rgba, depth, _ = p.getCameraImage(
             width,
             height,
@@ -540,12 +599,9 @@ class Arena:
             projectionMatrix=projection,
             renderer=p.ER_TINY_RENDERER,
             shadow=0,
-            lightDirection=[-0.5, -0.8, 1.0] if figure else [-0.4, -0.3, 1.0],
-            lightAmbientCoeff=0.45 if figure else 0.6,
-            lightDiffuseCoeff=0.6 if figure else 0.45,
-            lightSpecularCoeff=0.0,
             flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self._client,
+            **light,
         )
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         depth = np.asarray(depth, dtype=np.float32).reshape(height, width)
@@ -570,6 +626,8 @@ class Arena:
             depth = (zbuf - lo) / (hi - lo) if hi > lo else zbuf
         image = np.concatenate([rgb, depth[..., None].astype(np.float32)], axis=-1)  # (nk, nk, 4)
         if k > 1:
+            if self.fidelity == "reference":
+                image = gaussian_prefilter(image, sigma=(k - 1) / 2)
             image = image.reshape(n, k, n, k, IMAGE_CHANNELS).mean(axis=(1, 3))
         out = np.ascontiguousarray(np.clip(image, 0.0, 1.0).transpose(2, 0, 1), dtype=np.float32)
         self._vision = out

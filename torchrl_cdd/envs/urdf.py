@@ -60,6 +60,7 @@ __all__ = [
     "OBJECT_HEIGHT",
     "shape_max_radius",
     "robot_urdf",
+    "ROBOT_FILES",
     "shape_urdf",
     "floor_urdf",
     "write_assets",
@@ -80,6 +81,9 @@ OBJECT_SIZE = 2.5
 #: Software joint limits (fact sheet §1.3): yaw ±π/6, pitch [-π/2, 0] (0 = horizontal, -π/2 = straight up).
 YAW_LIMITS = (-math.pi / 6.0, math.pi / 6.0)
 PITCH_LIMITS = (-math.pi / 2.0, 0.0)
+#: The reference URDF's own yaw limit (±π/4, fact sheet §1.3); the arena enforces the software limit ±π/6 (PyBullet
+#: does not enforce URDF limits under velocity control).
+REFERENCE_URDF_YAW_LIMITS = (-math.pi / 4.0, math.pi / 4.0)
 #: ``max_joint_speed`` (fact sheet §1.4), rad/s.
 JOINT_MAX_SPEED = 8.0
 
@@ -385,6 +389,18 @@ def _outline(box: _Solid, width: float = 0.03) -> list[_Solid]:
 
 
 _BODY_BOX = (2 * _BODY_HALF,) * 3
+#: The reference's wheel centre, 0.3 URDF units (0.6) below the body centre (fact sheet §1.3).
+_REFERENCE_WHEEL_Z = -0.3 * _S
+#: The reference's camera discs (fact sheet §1.3, §1.7): (radius, centre ahead of the body centre, material).
+_CAMERA_DISCS = (
+    (0.2 * _S, 0.5 * _S, "black"),
+    (0.175 * _S, 0.501 * _S, "glass_3"),
+    (0.1 * _S, 0.502 * _S, "glass_1"),
+    (0.025 * _S, 0.503 * _S, "black"),
+)
+_CAMERA_DISC_LENGTH = 0.05 * _S
+#: The robot's URDF per fidelity mode (:func:`robot_urdf`).
+ROBOT_FILES = {"improved": "robot.urdf", "reference": "robot_reference.urdf"}
 _ARM_BOX = (_ARM_LENGTH, _ARM_WIDTH, _ARM_WIDTH)  # 3.5 × 0.4 × 0.4: x = 0.2 … 3.7 ahead of the pitch axis
 _ARM_CENTRE = (_ARM_X, 0.0, 0.0)  # in the pitch (joint_2) frame
 _HAND_CENTRE = HAND_CENTRE_OFFSET
@@ -412,14 +428,24 @@ def sensor_slabs() -> tuple[SensorSlab, ...]:
     return tuple(slabs)
 
 
-def robot_urdf() -> str:
+def robot_urdf(fidelity: str = "improved") -> str:
     """The truck-crane robot (fact sheet §1.3, §1.8), in world units.
 
     Fixed parts are written into the link that moves them (the reference's fixed-joint links merged), which
     makes the multibody 5 links instead of 22 and the physics about twice as fast: the body carries its six touch
     slabs; ``joint_2`` carries its cube, the arm, the hand and their ten slabs. Each slab is a named ``collision``
     element, so the arena attributes a contact point to the slab whose box holds it.
+
+    ``fidelity="improved"`` (``robot.urdf``): the wheels are visual only and the camera lens is drawn on the front
+    face, so nothing opaque stands in front of the eye. ``fidelity="reference"`` (``robot_reference.urdf``), as the
+    authors' robot: the yaw joint's URDF limit is ±π/4 (the software limit ±π/6 is the arena's), the wheels collide (cylinders r 0.4, width 0.2, centre 0.6 below the body centre), and the four
+    camera discs (r 0.4, 0.35, 0.2, 0.05, 0.1 long, centred 1.0, 1.002, 1.004 and 1.006 ahead of the body centre;
+    black, white at alpha 0.3, white at alpha 0.1, black) are links of their own that collide, the first standing
+    0.02 proud of the front slab; neither wheels nor discs are touch sensors, so a contact there lights none.
     """
+    if fidelity not in ("improved", "reference"):
+        raise ValueError(f"fidelity must be 'improved' or 'reference', got {fidelity!r}")
+    reference = fidelity == "reference"
     grey, dark, black, white = "grey", "dark", "black", "white"
     links: list[str] = []
     joints: list[str] = []
@@ -431,15 +457,22 @@ def robot_urdf() -> str:
     def slab_solids(link: str) -> list[tuple[str, _Solid]]:
         return [(s.name, _Solid("box", s.centre, 0.0, size=s.size)) for s in slabs if s.link == link]
 
+    lens_visuals = [] if reference else [(lens_ring, white), (lens, black)]
     links.append(
         _link(
             "body",
             [body_box],
             [body_box],
-            [(body_box, grey), (lens_ring, white), (lens, black)] + [(b, white) for b in _outline(body_box)],
+            [(body_box, grey), *lens_visuals] + [(b, white) for b in _outline(body_box)],
             named_collision=slab_solids("body"),
         )
     )
+    if reference:
+        for i, (radius, x, colour) in enumerate(_CAMERA_DISCS, start=1):
+            disc = _Solid("cylinder", (0.0, 0.0, 0.0), 0.0, radius=radius, length=_CAMERA_DISC_LENGTH, axis="x")
+            links.append(_link(f"camera_{i}", [disc], [disc], [(disc, colour)]))
+            joints.append(_joint(f"body_camera_{i}", "fixed", "body", f"camera_{i}", (x, 0.0, 0.0)))
+    wheel_z = _REFERENCE_WHEEL_Z if reference else _WHEEL_Z
     for side, y in (("left", _WHEEL_Y), ("right", -_WHEEL_Y)):
         wheel = _Solid("cylinder", (0.0, 0.0, 0.0), 0.1, radius=_WHEEL_RADIUS, length=_WHEEL_WIDTH, axis="y")
         sy = math.copysign(_WHEEL_WIDTH / 2 + 0.005, y)
@@ -448,13 +481,12 @@ def robot_urdf() -> str:
             (_Solid("box", (0.0, sy, 0.0), 0.0, size=(0.08, 0.01, 1.5 * _WHEEL_RADIUS)), white),
         ]
         wheel_mesh = _Solid("mesh", (0.0, 0.0, 0.0), 0.0, mesh="wheel.obj")
-        links.append(_link(f"{side}_wheel", [wheel], [], [(wheel_mesh, black), *spokes]))
-        joints.append(
-            _joint(f"body_{side}_wheel", "continuous", "body", f"{side}_wheel", (0.0, y, _WHEEL_Z), (0, 1, 0))
-        )
+        links.append(_link(f"{side}_wheel", [wheel], [wheel] if reference else [], [(wheel_mesh, black), *spokes]))
+        joints.append(_joint(f"body_{side}_wheel", "continuous", "body", f"{side}_wheel", (0.0, y, wheel_z), (0, 1, 0)))
     cube = _Solid("box", (0.0, 0.0, 0.0), 2.0, size=(_JOINT_CUBE,) * 3)
     links.append(_link("joint_1", [cube], [cube], [(cube, black)]))
-    joints.append(_joint("body_joint_1", "revolute", "body", "joint_1", (0, 0, _JOINT_1_Z), (0, 0, 1), YAW_LIMITS))
+    yaw_limits = REFERENCE_URDF_YAW_LIMITS if reference else YAW_LIMITS
+    joints.append(_joint("body_joint_1", "revolute", "body", "joint_1", (0, 0, _JOINT_1_Z), (0, 0, 1), yaw_limits))
     arm = _Solid("box", _ARM_CENTRE, 2.0, size=_ARM_BOX)
     hand = _Solid("box", _HAND_CENTRE, 2.0, size=_HAND_SIZE)
     links.append(
@@ -475,6 +507,8 @@ def robot_urdf() -> str:
         black: (0.05, 0.05, 0.05, 1.0),
         white: (1.0, 1.0, 1.0, 1.0),
     }
+    if reference:
+        colours.update({"glass_3": (1.0, 1.0, 1.0, 0.3), "glass_1": (1.0, 1.0, 1.0, 0.1)})
     return (
         _HEADER + '<robot name="truck_crane">\n' + _materials(colours) + "".join(links) + "".join(joints) + "</robot>\n"
     )
@@ -533,6 +567,7 @@ def assets() -> dict[str, str]:
     """File name -> text of every shipped asset (URDFs and their OBJ visual meshes)."""
     files = {
         "robot.urdf": robot_urdf(),
+        ROBOT_FILES["reference"]: robot_urdf("reference"),
         "floor.urdf": floor_urdf(),
         "wheel.obj": revolution_obj([(_WHEEL_RADIUS, -_WHEEL_WIDTH / 2, _WHEEL_WIDTH / 2)], axis="y"),
         "lens.obj": revolution_obj([(0.35, -0.01, 0.01)], axis="x"),

@@ -82,7 +82,10 @@ class CuriositySACLoss(SACLoss):
 
     Args:
         actor_network: a probabilistic actor on ``hidden`` (e.g. ``ProbabilisticActor`` with ``TanhNormal``).
-        qvalue_network: Q(h, a) writing ``"state_action_value"``; duplicated ``num_qvalue_nets`` times.
+        qvalue_network: Q(h, a) writing ``"state_action_value"``, or a list of ``num_qvalue_nets`` critics built
+            one by one (recommended, and what :func:`~torchrl_cdd.trainers.make_agent` gives: each starts from its
+            own Xavier-normal draw; a single module is expanded by TorchRL, which re-samples the copies uniformly
+            between each tensor's min and max).
 
     Keyword Args:
         curiosity: optional :class:`KLCuriosity` run on the batch before the loss; its

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from copy import deepcopy
 
 import torch
 from tensordict import TensorDictBase
@@ -24,7 +23,6 @@ from torchrl_cdd import keys
 
 __all__ = [
     "xavier_init_",
-    "reinitialised_copy",
     "xavier_normal_blocks_",
     "check_features",
     "check_finite",
@@ -45,23 +43,6 @@ def xavier_init_(module: nn.Module) -> nn.Module:
         elif isinstance(layer, nn.Embedding):
             nn.init.xavier_normal_(layer.weight)
     return module
-
-
-def reinitialised_copy(module: nn.Module) -> nn.Module:
-    """A deep copy of ``module`` with freshly drawn weights, from the same distribution as at construction.
-
-    Every sub-module with a ``reset_parameters`` (GRU, BatchNorm, PReLU, ...) gets PyTorch's default again, then
-    Linear/Conv/Embedding layers get Xavier-normal weights and zero biases (:func:`xavier_init_`): the reference's
-    initialisation (fact sheet §3, §3.5). This is how twin critics get independent initial weights: TorchRL's
-    ``SACLoss(critic, num_qvalue_nets=2)`` would instead re-sample the copy uniformly between each tensor's min
-    and max, which starts the critics 1.3-2.35x wider than Xavier-normal.
-    """
-    copy = deepcopy(module)
-    for layer in copy.modules():
-        reset = getattr(layer, "reset_parameters", None)
-        if callable(reset):
-            reset()
-    return xavier_init_(copy)
 
 
 @torch.no_grad()

@@ -27,8 +27,10 @@ from torchrl.data import Bounded
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
 from torchrl_cdd import keys
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
-from torchrl_cdd.modules._utils import DirectTensorDictModule, check_features, xavier_init_
+from torchrl_cdd.modules._utils import DirectTensorDictModule, check_features, xavier_init_, xavier_normal_blocks_
+from torchrl_cdd.modules.distributions import ReferenceTanhNormal
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN
 
@@ -83,11 +85,16 @@ def make_actor(
     scale_max: float = SCALE_MAX,
     in_key: NestedKey = keys.HIDDEN,
     action_key: NestedKey = keys.ACTION,
+    fidelity: Fidelity = "reference",
 ) -> ProbabilisticActor:
     """The tanh-normal actor on h_t (fact sheet §3.4), as a ``ProbabilisticActor``.
 
     It writes ``loc``, ``scale``, ``action`` and ``action_log_prob`` (summed over the action dimensions).
+    ``fidelity="reference"`` scores actions with the reference's log(1 − a² + 1e-6) tanh correction
+    (:class:`~torchrl_cdd.modules.distributions.ReferenceTanhNormal`); ``"improved"`` with TorchRL's exact
+    :class:`~torchrl.modules.TanhNormal`.
     """
+    distribution = ReferenceTanhNormal if check_fidelity(fidelity) == "reference" else TanhNormal
     net = DirectTensorDictModule(
         ActorNetwork(
             hidden_size=hidden_size, action_size=action_size, width=width, scale_min=scale_min, scale_max=scale_max
@@ -100,7 +107,7 @@ def make_actor(
         in_keys=[ACTOR_LOC, ACTOR_SCALE],
         out_keys=[action_key],
         spec=Bounded(-1.0, 1.0, shape=(action_size,)),
-        distribution_class=TanhNormal,
+        distribution_class=distribution,
         distribution_kwargs={"low": -1.0, "high": 1.0},
         return_log_prob=True,
     )
@@ -118,6 +125,10 @@ class QNetwork(nn.Module):
             voice with a :class:`~torchrl_cdd.modules.encoders.VoiceEncoder` (input 264 → 520). Default ``False``.
         voice_embedding: size of that voice encoding (256).
         dropout: the voice encoder's dropout.
+        fidelity: with ``agent_voice=False``, ``"reference"`` (default) draws the first layer's Xavier-normal
+            weights as if its fan-in still held the silent voice encoding (264 + 256 = 520, fact sheet §3.5), which
+            is the reference's initial distribution; ``"improved"`` uses the layer's own fan-in (264), so its
+            weights start 1.33× wider.
     """
 
     def __init__(
@@ -130,6 +141,7 @@ class QNetwork(nn.Module):
         agent_voice: bool = False,
         voice_embedding: int = 256,
         dropout: float = DROPOUT,
+        fidelity: Fidelity = "reference",
     ) -> None:
         super().__init__()
         self.hidden_size = hidden_size
@@ -143,6 +155,9 @@ class QNetwork(nn.Module):
             nn.Linear(in_features, width), nn.PReLU(), nn.Linear(width, width), nn.PReLU(), nn.Linear(width, 1)
         )
         xavier_init_(self.net)
+        if check_fidelity(fidelity) == "reference" and not agent_voice:
+            first = self.net[0]
+            xavier_normal_blocks_(first.weight, [first.out_features], in_features + voice_embedding)
 
     def forward(self, hidden: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         check_features(keys.HIDDEN, hidden, (self.hidden_size,), kind="float")
@@ -163,6 +178,7 @@ def make_critic(
     agent_voice: bool = False,
     in_key: NestedKey = keys.HIDDEN,
     action_key: NestedKey = keys.ACTION,
+    fidelity: Fidelity = "reference",
 ) -> ValueOperator:
     """One critic Q(h_t, a_t) as a ``ValueOperator`` writing ``state_action_value`` (fact sheet §3.5).
 
@@ -175,6 +191,7 @@ def make_critic(
             action_embedding=action_embedding,
             width=width,
             agent_voice=agent_voice,
+            fidelity=fidelity,
         ),
         in_keys=[in_key, action_key],
         out_keys=["state_action_value"],

@@ -33,6 +33,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import check_features, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
@@ -88,6 +89,10 @@ class VRNN(nn.Module):
             every prior/posterior condition (264 → 520). Off by default: the paper's model has no such input.
         scale_min, scale_max: σ clamp (e^-20, e^2).
         dropout: dropout of the agent-voice encoder (only with ``agent_voice``).
+        fidelity: with ``agent_voice=False``, ``"reference"`` (default) draws the prior/posterior heads' weights as
+            if their condition still held the 256-wide silent voice encoding (fan-in 520 + e_m instead of 264 +
+            e_m, fact sheet §3.2), the reference's initial distribution; ``"improved"`` uses the layers' own fan-in,
+            so the weights start 1.22-1.38× wider.
     """
 
     def __init__(
@@ -109,6 +114,7 @@ class VRNN(nn.Module):
         scale_min: float = SCALE_MIN,
         scale_max: float = SCALE_MAX,
         dropout: float = DROPOUT,
+        fidelity: Fidelity = "reference",
     ) -> None:
         super().__init__()
         if not 0.0 < scale_min < scale_max:
@@ -141,6 +147,10 @@ class VRNN(nn.Module):
         )
         #: size of the condition c_t = [h_{t-1}, enc(a_{t-1})(, enc(agent voice))]
         self.condition_size = hidden_size + action_embedding + (voice_embedding if agent_voice else 0)
+        #: the fan-in the prior/posterior heads' init assumes: with ``fidelity="reference"`` and no agent voice,
+        #: the reference's, whose condition still held the silent voice encoding (fact sheet §3.2)
+        silent_voice = check_fidelity(fidelity) == "reference" and not agent_voice
+        self._init_condition_size = self.condition_size + (voice_embedding if silent_voice else 0)
 
         d_total = self.state_latent
         # rows: [loc_v, loc_ta, loc_p, loc_fw, scale_v, scale_ta, scale_p, scale_fw]
@@ -158,13 +168,13 @@ class VRNN(nn.Module):
     def reset_parameters(self) -> None:
         """The reference's init: Xavier-normal per original (unfused) layer, zero biases (fact sheet §3)."""
         rows = self._state_sizes * 2
-        xavier_normal_blocks_(self.prior.weight, rows, self.condition_size)
-        post_fan_in = [self.condition_size + self.embedding_sizes[m] for m in STATE_MODALITIES] * 2
+        xavier_normal_blocks_(self.prior.weight, rows, self._init_condition_size)
+        post_fan_in = [self._init_condition_size + self.embedding_sizes[m] for m in STATE_MODALITIES] * 2
         xavier_normal_blocks_(self.posterior_condition.weight, rows, post_fan_in)
         for m in STATE_MODALITIES:
             d = self.latent_sizes[m]
             xavier_normal_blocks_(
-                self.posterior_embedding[m].weight, [d, d], self.condition_size + self.embedding_sizes[m]
+                self.posterior_embedding[m].weight, [d, d], self._init_condition_size + self.embedding_sizes[m]
             )
         d_c = self.latent_sizes[keys.COMMAND]
         xavier_normal_blocks_(self.command_posterior.weight, [d_c, d_c], self.embedding_sizes[keys.COMMAND])

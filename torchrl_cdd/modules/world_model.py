@@ -7,8 +7,10 @@
 * the previous action of frame 0 is ``prev_action[:, 0]`` (zero at an episode start), of frame t + 1 ``action[:, t]``;
 * frame 0 is valid where step 0 is, frame t + 1 where step t is.
 
-Encoders and decoders see the valid frames only, in one batched call each (BatchNorm statistics are therefore those
-of real data; the reference's buffer feeds zeros for padding to its BatchNorms, see ``docs/agent.rst``). It writes,
+Encoders and decoders run in one batched call each. With ``fidelity="reference"`` (default) they see every frame,
+padding included, as the reference does: its buffer feeds the padded zeros to its BatchNorms, so their batch
+statistics include them. With ``"improved"`` they see the valid frames only, so the statistics are those of real
+data. It writes,
 for every modality m (fact sheet §3.2, §3.3, §4.2):
 
 * ``hidden`` = h_t (frame t) and ``("next", "hidden")`` = h_{t+1} (frame t + 1), ``[B, T, 256]``;
@@ -31,6 +33,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
+from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.modules._utils import check_episode_batch
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
@@ -80,6 +83,10 @@ class CDDWorldModel(TensorDictModuleBase):
         agent_voice: reproduce the reference's layer shapes with the robot's own (always-silent) voice as an extra
             input to every prior/posterior head (see :class:`~torchrl_cdd.modules.vrnn.VRNN`). Default ``False``.
         scale_min, scale_max: σ clamp of every Gaussian head (e^-20, e^2).
+        fidelity: ``"reference"`` (default): the encoders' and decoders' BatchNorm statistics include the padded
+            frames, and (without ``agent_voice``) the prior/posterior heads start from the reference's initial
+            distribution (:class:`~torchrl_cdd.modules.vrnn.VRNN`); ``"improved"``: valid frames only, and
+            Xavier-normal on each head's own fan-in.
 
     Example:
         >>> wm = CDDWorldModel()
@@ -112,8 +119,10 @@ class CDDWorldModel(TensorDictModuleBase):
         agent_voice: bool = False,
         scale_min: float = SCALE_MIN,
         scale_max: float = SCALE_MAX,
+        fidelity: Fidelity = "reference",
     ) -> None:
         super().__init__()
+        self.fidelity = check_fidelity(fidelity)
         self.observation_shapes = dict(OBSERVATION_SHAPES)
         self.observation_shapes[keys.VISION] = (tuple(vision_shape), "float")
         self.observation_shapes[keys.TOUCH] = ((touch_size,), "float")
@@ -150,6 +159,7 @@ class CDDWorldModel(TensorDictModuleBase):
             scale_min=scale_min,
             scale_max=scale_max,
             dropout=dropout,
+            fidelity=fidelity,
         )
         dec_in = hidden_size + action_embedding
         self.decoders = nn.ModuleDict(
@@ -226,9 +236,11 @@ class CDDWorldModel(TensorDictModuleBase):
         else:
             frame_init = None
 
-        # encoders: the valid frames only, one batched call per modality
+        # encoders: one batched call per modality, over the valid frames only ("improved") or over every frame,
+        # padding included, as the reference (its BatchNorm statistics then include the padded zeros)
         all_valid = bool(frame_valid.all())
-        frame_index = None if all_valid else frame_valid.reshape(-1).nonzero().squeeze(1)
+        every_frame = all_valid or self.fidelity == "reference"
+        frame_index = None if every_frame else frame_valid.reshape(-1).nonzero().squeeze(1)
         embeddings = {}
         for m in keys.MODALITIES:
             frames = torch.cat([td.get(m)[:, :1], td.get(("next", m))], dim=1)
@@ -238,8 +250,9 @@ class CDDWorldModel(TensorDictModuleBase):
         prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
         out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
 
-        # decoders: the valid steps only, from (h_t, enc(a_t))
-        step_index = None if bool(mask.all()) else mask.reshape(-1).nonzero().squeeze(1)
+        # decoders: from (h_t, enc(a_t)), over the valid steps only or (reference) every step
+        every_step = self.fidelity == "reference" or bool(mask.all())
+        step_index = None if every_step else mask.reshape(-1).nonzero().squeeze(1)
         dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
         dec_in = self._gather(dec_in, step_index)
         predictions = {m: self._scatter(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}

@@ -22,7 +22,6 @@ from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary
 from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
-from torchrl_cdd.modules._utils import reinitialised_copy
 from torchrl_cdd.optimization import make_adam
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 
@@ -101,10 +100,19 @@ def make_env(
     max_steps: int = 30,
     seed: int | None = None,
     clip_actions: bool = False,
-    reference_control_feedback: bool = False,
+    reference_control_feedback: bool | None = None,
+    fidelity: Fidelity = "reference",
     device: torch.device | str = "cpu",
 ) -> CDDEnv:
-    """One :class:`~torchrl_cdd.envs.CDDEnv` (fact sheet §1-§2 defaults)."""
+    """One :class:`~torchrl_cdd.envs.CDDEnv` (fact sheet §1-§2 defaults).
+
+    ``fidelity`` picks the arena's robot and camera (:class:`~torchrl_cdd.envs.arena.Arena`), and, when
+    ``reference_control_feedback`` is ``None``, the control condition's feedback: silence for a performed goal in
+    ``"reference"`` (fact sheet quirk #6), its name in ``"improved"``.
+    """
+    fidelity = check_fidelity(fidelity)
+    if reference_control_feedback is None:
+        reference_control_feedback = fidelity == "reference"
     return CDDEnv(
         vocabulary=vocabulary,
         split=split,
@@ -113,6 +121,7 @@ def make_env(
         seed=seed,
         clip_actions=clip_actions,
         reference_control_feedback=reference_control_feedback,
+        arena_kwargs={"fidelity": fidelity},
         device=device,
     )
 
@@ -129,22 +138,43 @@ class CDDAgent:
 
     world_model: CDDWorldModel
     actor: nn.Module
-    critic: nn.Module
+    critics: tuple[nn.Module, ...]
     policy: nn.Module
 
+    @property
+    def critic(self) -> nn.Module:
+        """The first critic (the functional template of the twin critics in the SAC loss)."""
+        return self.critics[0]
+
     def to(self, device: torch.device | str) -> CDDAgent:
-        for m in (self.world_model, self.actor, self.critic, self.policy):
+        for m in (self.world_model, self.actor, *self.critics, self.policy):
             m.to(device)
         return self
 
 
-def make_agent(*, hidden_size: int = 256, agent_voice: bool = False, device: torch.device | str = "cpu") -> CDDAgent:
-    """The paper's agent (Tables S2-S7; fact sheet §3) with every size at its default."""
-    world_model = CDDWorldModel(hidden_size=hidden_size, agent_voice=agent_voice)
-    actor = make_actor(hidden_size=hidden_size)
-    critic = make_critic(hidden_size=hidden_size, agent_voice=agent_voice)
+def make_agent(
+    *,
+    hidden_size: int = 256,
+    agent_voice: bool = False,
+    num_critics: int = 2,
+    fidelity: Fidelity = "reference",
+    device: torch.device | str = "cpu",
+) -> CDDAgent:
+    """The paper's agent (Tables S2-S7; fact sheet §3) with every size at its default.
+
+    Each of the ``num_critics`` critics is built on its own, so each starts from its own Xavier-normal draw, as in
+    the reference (fact sheet §3.5). (Handing TorchRL's ``SACLoss`` one critic with ``num_qvalue_nets=2`` would
+    instead re-sample the copy uniformly between each tensor's min and max, 1.3-2.35× wider.) ``fidelity`` goes to
+    the world model, the actor and the critics.
+    """
+    fidelity = check_fidelity(fidelity)
+    world_model = CDDWorldModel(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity)
+    actor = make_actor(hidden_size=hidden_size, fidelity=fidelity)
+    critics = tuple(
+        make_critic(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity) for _ in range(num_critics)
+    )
     policy = make_acting_policy(world_model, actor)
-    return CDDAgent(world_model, actor, critic, policy).to(device)
+    return CDDAgent(world_model, actor, critics, policy).to(device)
 
 
 # ============================================================================================== losses
@@ -195,7 +225,8 @@ def make_losses(
     action_size = agent.world_model.action_size
     sac = CuriositySACLoss(
         agent.actor,
-        [agent.critic, reinitialised_copy(agent.critic)],
+        list(agent.critics),
+        num_qvalue_nets=len(agent.critics),
         action_prior_coef=action_prior_coef,
         target_entropy=action_size * target_entropy_per_dim,
         reference_padding_dilution=reference,

@@ -148,7 +148,7 @@ class CDDTrainingRun:
         max_steps: int = 30,
         num_envs: int = 1,
         clip_actions: bool = False,
-        reference_control_feedback: bool = False,
+        reference_control_feedback: bool | None = None,
         hidden_size: int | None = None,
         agent_voice: bool = False,
         curiosity: str = "all",
@@ -239,9 +239,12 @@ class CDDTrainingRun:
             max_steps=max_steps,
             clip_actions=clip_actions,
             reference_control_feedback=reference_control_feedback,
+            fidelity=fidelity,
         )
         if architecture == "cdd":
-            self.agent = make_agent(hidden_size=hidden_size, agent_voice=agent_voice, device=self.device)
+            self.agent = make_agent(
+                hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity, device=self.device
+            )
             self.losses = make_losses(
                 self.agent,
                 curiosity=curiosity,
@@ -258,7 +261,7 @@ class CDDTrainingRun:
                 self.losses, self.optimizers, actor_delay=actor_delay, fidelity=fidelity
             )
         else:
-            self.agent = make_sac_gru_agent(hidden_size=hidden_size, device=self.device)
+            self.agent = make_sac_gru_agent(hidden_size=hidden_size, fidelity=fidelity, device=self.device)
             self.losses = make_sac_gru_losses(
                 self.agent,
                 gamma=gamma,

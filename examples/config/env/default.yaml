@@ -5,4 +5,4 @@ exceptions: none       # none | exceptions (Experiment 3) | pseudo_exceptions (i
 max_steps: 30          # steps per episode
 num_envs: 1            # parallel training environments (1 = the paper's one episode per epoch)
 clip_actions: false    # raise on out-of-range actions (the policy's tanh keeps them in range)
-reference_control_feedback: false   # true: the reference's silence feedback in the control (quirk #6)
+reference_control_feedback: null    # null: as the fidelity (reference: silence feedback in the control, quirk #6)
