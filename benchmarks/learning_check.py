@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from _cli import nonnegative_int, positive_int
 
+from torchrl_cdd.fidelity import FIDELITY_MODES
 from torchrl_cdd.language import VERBS, Goal, Vocabulary
 from torchrl_cdd.trainers import CDDTrainingRun, make_env
 from torchrl_cdd.trainers.builders import restrict_verbs
@@ -54,9 +55,12 @@ def learning_check_vocabulary(verbs: list[str] | None = None) -> Vocabulary:
     return VOCABULARY if not verbs else restrict_verbs(VOCABULARY, verbs)
 
 
-def random_policy_success(episodes: int, seed: int, vocabulary: Vocabulary = VOCABULARY) -> dict[str, float]:
-    """Success of uniformly random actions on the learned goals of ``vocabulary``, per verb."""
-    env = make_env(vocabulary=vocabulary, split="train", seed=seed)
+def random_policy_success(
+    episodes: int, seed: int, vocabulary: Vocabulary = VOCABULARY, fidelity: str = "reference"
+) -> dict[str, float]:
+    """Success of uniformly random actions on the learned goals of ``vocabulary``, per verb (in the arena of
+    ``fidelity``)."""
+    env = make_env(vocabulary=vocabulary, split="train", seed=seed, fidelity=fidelity)
     wins: dict[str, list[int]] = {}
     for _ in range(episodes):
         td = env.reset()
@@ -97,6 +101,9 @@ def main() -> None:
     parser.add_argument("--random-episodes", type=positive_int, default=600)
     parser.add_argument("--out", type=Path, default=Path("outputs/learning_check"))
     parser.add_argument("--threads", type=nonnegative_int, default=0, help="torch threads (0: leave the default)")
+    parser.add_argument(
+        "--fidelity", choices=FIDELITY_MODES, default="reference", help="reference (default) or improved"
+    )
     parser.add_argument("--report-only", action="store_true", help="do not train: report the run in --out as it is")
     args = parser.parse_args()
     if args.alpha_init is not None and not args.alpha_init > 0:
@@ -119,6 +126,7 @@ def main() -> None:
         alpha_init=args.alpha_init,
         updates_per_epoch=args.updates_per_epoch,
         curiosity=args.curiosity,
+        fidelity=args.fidelity,
         sweep_every=0,
         strip_every=0,
         checkpoint_every=500,
@@ -132,7 +140,9 @@ def main() -> None:
 
 def report(args: argparse.Namespace, vocabulary: Vocabulary, training: tuple[int, int, float] | None) -> None:
     """Print the run's learning curve in blocks next to a freshly measured random policy."""
-    random_rates = random_policy_success(args.random_episodes, seed=args.seed + 7, vocabulary=vocabulary)
+    random_rates = random_policy_success(
+        args.random_episodes, seed=args.seed + 7, vocabulary=vocabulary, fidelity=args.fidelity
+    )
     verbs = sorted(random_rates)
     p_random = float(np.mean([random_rates[v] for v in verbs]))  # learned goals are sampled uniformly
     # compare against the upper end of the random rate's 95% interval: its own sampling error favours no one
