@@ -43,18 +43,27 @@ class DelayedActorStepper(OptimizationStepper):
     Args:
         optimizers: the optimisers by name; ``required`` names those a subclass needs.
         actor_delay: the actor steps on every ``actor_delay``-th update (α on every update).
+        first_update_epoch: the epoch of the first update (1 when every epoch updates; 2 with the reference's
+            timing, where epoch 1 has no update). The actor steps on the epochs divisible by ``actor_delay``, as the
+            reference's ``epochs % d == 0`` (fact sheet §4.5), so with the reference's timing the first update
+            steps the actor.
     """
 
     required: tuple[str, ...] = ("critic", "actor", "alpha")
 
-    def __init__(self, optimizers: Mapping[str, torch.optim.Optimizer], *, actor_delay: int = 2) -> None:
+    def __init__(
+        self, optimizers: Mapping[str, torch.optim.Optimizer], *, actor_delay: int = 2, first_update_epoch: int = 1
+    ) -> None:
         missing = set(self.required) - set(optimizers)
         if missing:
             raise ValueError(f"optimizers lack {sorted(missing)}")
         if isinstance(actor_delay, bool) or not isinstance(actor_delay, int) or actor_delay < 1:
             raise ValueError(f"actor_delay must be a positive int, got {actor_delay!r}")
         self.optimizers = dict(optimizers)
+        if isinstance(first_update_epoch, bool) or not isinstance(first_update_epoch, int) or first_update_epoch < 1:
+            raise ValueError(f"first_update_epoch must be a positive int, got {first_update_epoch!r}")
         self.actor_delay = actor_delay
+        self.first_update_epoch = first_update_epoch
         self.updates = 0
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
@@ -64,7 +73,8 @@ class DelayedActorStepper(OptimizationStepper):
     def next_update_steps_actor(self) -> bool:
         """Count an update and tell whether the actor steps on it."""
         self.updates += 1
-        return self.updates % self.actor_delay == 0
+        epoch = self.updates + self.first_update_epoch - 1
+        return epoch % self.actor_delay == 0
 
     @staticmethod
     def scalar_metrics(*outputs: TensorDictBase) -> TensorDict:

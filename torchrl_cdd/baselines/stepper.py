@@ -38,6 +38,8 @@ class SACGRUOptimizationStepper(DelayedActorStepper):
         losses: the SAC loss and target updater (:func:`~torchrl_cdd.baselines.make_sac_gru_losses`).
         optimizers: ``{"critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.baselines.make_sac_gru_optimizers`).
         actor_delay: the actor steps on every ``actor_delay``-th update (the reference: 2); α on every update.
+        first_update_epoch: the epoch of the first update (2 with the reference's timing; see
+            :class:`~torchrl_cdd.optimization.DelayedActorStepper`).
     """
 
     def __init__(
@@ -47,8 +49,9 @@ class SACGRUOptimizationStepper(DelayedActorStepper):
         optimizers: Mapping[str, torch.optim.Optimizer],
         *,
         actor_delay: int = 2,
+        first_update_epoch: int = 1,
     ) -> None:
-        super().__init__(optimizers, actor_delay=actor_delay)
+        super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=first_update_epoch)
         self.agent = agent
         self.losses = losses
         self._groups = parameter_groups(agent, losses)

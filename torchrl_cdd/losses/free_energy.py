@@ -88,7 +88,8 @@ class FreeEnergyLoss(LossModule):
     zero where invalid.
 
     Outputs: ``loss_complexity_<m>`` and ``loss_accuracy_<m>`` for every m, and (for ``"mean"`` / ``"sum"``) the
-    unweighted logging scalars ``kl_<m>``, ``nll_<m>`` and the total ``free_energy`` (all detached).
+    unweighted logging scalars ``kl_<m>`` and ``nll_<m>`` (means over the valid frames and steps, whatever the
+    reduction and the padding dilution) and the total ``free_energy`` (all detached).
 
     Side effect (for the SAC loss and the curiosity): it writes the *detached* ``hidden``, ``("next", "hidden")``,
     ``("kl", m)`` and ``("next", "kl", m)`` into the input tensordict. Every other world-model output stays in the
@@ -317,9 +318,9 @@ class FreeEnergyLoss(LossModule):
             beta, upsilon = getattr(self, f"beta_{m}"), getattr(self, f"upsilon_{m}")
             out[f"loss_complexity_{m}"] = beta * complexity
             out[f"loss_accuracy_{m}"] = upsilon * accuracy
-            if self.reduction != "none":
-                out[f"kl_{m}"] = complexity.detach()
-                out[f"nll_{m}"] = accuracy.detach()
+            if self.reduction != "none":  # logging: means over the valid entries, whatever the loss's reduction
+                out[f"kl_{m}"] = _valid_mean(kl_frames, frames_valid)
+                out[f"nll_{m}"] = _valid_mean(nll, mask)
                 free_energy = free_energy + (beta * complexity + upsilon * accuracy).detach()
         if self.reduction != "none":
             out["free_energy"] = free_energy
@@ -331,3 +332,9 @@ class FreeEnergyLoss(LossModule):
         for key, value in write_back.items():
             tensordict.set(key, value)
         return TensorDict(out, batch_size=[])
+
+
+def _valid_mean(values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """The detached mean of ``values`` over the entries where ``valid`` is set (0 if none)."""
+    values = values.detach()
+    return torch.where(valid, values, torch.zeros_like(values)).sum() / valid.sum().clamp_min(1)

@@ -271,7 +271,13 @@ class CDDTrainingRun:
                 **({} if alpha_init is None else {"alpha_init": alpha_init}),
             )
             self.optimizers = make_sac_gru_optimizers(self.agent, self.losses, lr=lr, weight_decay=weight_decay)
-            self.stepper = SACGRUOptimizationStepper(self.agent, self.losses, self.optimizers, actor_delay=actor_delay)
+            self.stepper = SACGRUOptimizationStepper(
+                self.agent,
+                self.losses,
+                self.optimizers,
+                actor_delay=actor_delay,
+                first_update_epoch=2 if fidelity == "reference" else 1,
+            )
         self.replay = make_replay_buffer(
             capacity=replay_capacity, max_steps=max_steps, batch_size=batch_size, seed=seed + 1
         )

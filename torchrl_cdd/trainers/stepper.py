@@ -58,9 +58,11 @@ class CDDOptimizationStepper(DelayedActorStepper):
         actor_delay: int = 2,
         fidelity: Fidelity = "reference",
     ) -> None:
-        super().__init__(optimizers, actor_delay=actor_delay)
+        fidelity = check_fidelity(fidelity)
+        # the reference's first update is at epoch 2 (epoch 1 has an empty replay), where its actor steps
+        super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=2 if fidelity == "reference" else 1)
         self.losses = losses
-        self.fidelity = check_fidelity(fidelity)
+        self.fidelity = fidelity
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
