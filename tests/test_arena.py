@@ -263,6 +263,10 @@ def test_reference_and_improved_robot_models():
     assert radius == pytest.approx(0.4) and front == pytest.approx(1.0 + urdf.SLAB_THICKNESS / 2 + 0.02)
     with pytest.raises(ValueError, match="fidelity"):
         urdf.robot_urdf("paper")
+    # the reference's floor and dark parts: a white plane, pure black links (fact sheet §1.2, §1.3)
+    assert '<color rgba="1 1 1 1"/>' in urdf.floor_urdf(fidelity="reference")
+    assert '<color rgba="1 1 1 1"/>' not in urdf.floor_urdf()
+    assert '<material name="black">\n    <color rgba="0 0 0 1"/>' in urdf.robot_urdf("reference")
 
 
 def test_reference_camera_light_does_not_depend_on_earlier_renders(arena):

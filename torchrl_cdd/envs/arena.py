@@ -242,7 +242,10 @@ class Arena:
         )
         assets = urdf.asset_directory()
         self._floor = p.loadURDF(
-            str(assets / "floor.urdf"), [0.0, 0.0, self.floor_height], useFixedBase=True, physicsClientId=cid
+            str(assets / urdf.FLOOR_FILES[self.fidelity]),
+            [0.0, 0.0, self.floor_height],
+            useFixedBase=True,
+            physicsClientId=cid,
         )
         self._robot_rest_z = self.floor_height + 1.0 + urdf.SLAB_THICKNESS / 2
         robot_file = assets / urdf.ROBOT_FILES[self.fidelity]

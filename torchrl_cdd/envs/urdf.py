@@ -61,6 +61,7 @@ __all__ = [
     "shape_max_radius",
     "robot_urdf",
     "ROBOT_FILES",
+    "FLOOR_FILES",
     "shape_urdf",
     "floor_urdf",
     "write_assets",
@@ -401,6 +402,8 @@ _CAMERA_DISCS = (
 _CAMERA_DISC_LENGTH = 0.05 * _S
 #: The robot's URDF per fidelity mode (:func:`robot_urdf`).
 ROBOT_FILES = {"improved": "robot.urdf", "reference": "robot_reference.urdf"}
+#: The floor's URDF per fidelity mode (:func:`floor_urdf`).
+FLOOR_FILES = {"improved": "floor.urdf", "reference": "floor_reference.urdf"}
 _ARM_BOX = (_ARM_LENGTH, _ARM_WIDTH, _ARM_WIDTH)  # 3.5 × 0.4 × 0.4: x = 0.2 … 3.7 ahead of the pitch axis
 _ARM_CENTRE = (_ARM_X, 0.0, 0.0)  # in the pitch (joint_2) frame
 _HAND_CENTRE = HAND_CENTRE_OFFSET
@@ -437,10 +440,10 @@ def robot_urdf(fidelity: str = "improved") -> str:
     element, so the arena attributes a contact point to the slab whose box holds it.
 
     ``fidelity="improved"`` (``robot.urdf``): the wheels are visual only and the camera lens is drawn on the front
-    face, so nothing opaque stands in front of the eye. ``fidelity="reference"`` (``robot_reference.urdf``), as the
+    face, so nothing opaque stands in front of the eye, and the arm is dark grey. ``fidelity="reference"`` (``robot_reference.urdf``), as the
     authors' robot: the yaw joint's URDF limit is ±π/4 (the software limit ±π/6 is the arena's), the wheels collide (cylinders r 0.4, width 0.2, centre 0.6 below the body centre), and the four
     camera discs (r 0.4, 0.35, 0.2, 0.05, 0.1 long, centred 1.0, 1.002, 1.004 and 1.006 ahead of the body centre;
-    black, white at alpha 0.3, white at alpha 0.1, black) are links of their own that collide, the first standing
+    black, white at alpha 0.3, white at alpha 0.1, black) are links of their own, every dark part is pure black, that collide, the first standing
     0.02 proud of the front slab; neither wheels nor discs are touch sensors, so a contact there lights none.
     """
     if fidelity not in ("improved", "reference"):
@@ -494,7 +497,8 @@ def robot_urdf(fidelity: str = "improved") -> str:
             "joint_2",
             [cube, arm, hand],
             [cube, arm, hand],
-            [(cube, black), (arm, dark), (hand, black)] + [(b, white) for b in _outline(arm) + _outline(hand)],
+            [(cube, black), (arm, black if reference else dark), (hand, black)]
+            + [(b, white) for b in _outline(arm) + _outline(hand)],
             named_collision=slab_solids("joint_2"),
         )
     )
@@ -507,8 +511,8 @@ def robot_urdf(fidelity: str = "improved") -> str:
         black: (0.05, 0.05, 0.05, 1.0),
         white: (1.0, 1.0, 1.0, 1.0),
     }
-    if reference:
-        colours.update({"glass_3": (1.0, 1.0, 1.0, 0.3), "glass_1": (1.0, 1.0, 1.0, 0.1)})
+    if reference:  # the reference's colours (fact sheet §1.3): pure black links, see-through camera discs
+        colours.update({black: (0.0, 0.0, 0.0, 1.0), "glass_3": (1.0, 1.0, 1.0, 0.3), "glass_1": (1.0, 1.0, 1.0, 0.1)})
     return (
         _HEADER + '<robot name="truck_crane">\n' + _materials(colours) + "".join(links) + "".join(joints) + "</robot>\n"
     )
@@ -551,13 +555,20 @@ def shape_obj(shape: int) -> str:
     return revolution_obj(bands)
 
 
-def floor_urdf(size: float = 200.0, thickness: float = 1.0) -> str:
-    """A static slab ``size`` × ``size`` × ``thickness`` whose top face is at the link origin (fact sheet §1.2)."""
+def floor_urdf(size: float = 200.0, thickness: float = 1.0, fidelity: str = "improved") -> str:
+    """A static slab ``size`` × ``size`` × ``thickness`` whose top face is at the link origin (fact sheet §1.2).
+
+    ``fidelity="reference"`` (``floor_reference.urdf``): white, as the reference's plane; ``"improved"``: a light
+    warm grey, so that the floor and the sky differ in the agent's image.
+    """
+    if fidelity not in ("improved", "reference"):
+        raise ValueError(f"fidelity must be 'improved' or 'reference', got {fidelity!r}")
+    colour = (1.0, 1.0, 1.0, 1.0) if fidelity == "reference" else (0.86, 0.86, 0.82, 1.0)
     slab = _Solid("box", (0.0, 0.0, -thickness / 2), 0.0, size=(size, size, thickness))
     return (
         _HEADER
         + '<robot name="floor">\n'
-        + _materials({"floor": (0.86, 0.86, 0.82, 1.0)})
+        + _materials({"floor": colour})
         + _link("floor", [slab], [slab], [(slab, "floor")])
         + "</robot>\n"
     )
@@ -569,6 +580,7 @@ def assets() -> dict[str, str]:
         "robot.urdf": robot_urdf(),
         ROBOT_FILES["reference"]: robot_urdf("reference"),
         "floor.urdf": floor_urdf(),
+        FLOOR_FILES["reference"]: floor_urdf(fidelity="reference"),
         "wheel.obj": revolution_obj([(_WHEEL_RADIUS, -_WHEEL_WIDTH / 2, _WHEEL_WIDTH / 2)], axis="y"),
         "lens.obj": revolution_obj([(0.35, -0.01, 0.01)], axis="x"),
         "lens_ring.obj": revolution_obj([(0.5, -0.01, 0.01)], axis="x"),

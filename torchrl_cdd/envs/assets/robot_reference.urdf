@@ -8,7 +8,7 @@
     <color rgba="0.2 0.2 0.2 1"/>
   </material>
   <material name="black">
-    <color rgba="0.05 0.05 0.05 1"/>
+    <color rgba="0 0 0 1"/>
   </material>
   <material name="white">
     <color rgba="1 1 1 1"/>
@@ -261,7 +261,7 @@
     <visual>
       <origin xyz="1.95 0 0" rpy="0 0 0"/>
       <geometry><box size="3.5 0.4 0.4"/></geometry>
-      <material name="dark"/>
+      <material name="black"/>
     </visual>
     <visual>
       <origin xyz="4.7 0 -1.05" rpy="0 0 0"/>
