@@ -3,7 +3,8 @@
 Run: ``python docs/render_arena.py`` (needs matplotlib). Everything is drawn by the arena's own tiny renderer.
 
 * ``arena.png``: the truck crane between a magenta cone and a green pillar, seen over its right shoulder and from
-  above, next to what the robot senses: its 16×16 colour image and its depth channel (the paper's vision figure).
+  the side, next to what the robot senses: its 16×16 colour image and its depth channel (the paper's vision figure),
+  in the ``reference`` arena of the paper's presets (white floor, the authors' robot and camera).
 * ``shapes.png``: the five shapes in the paper's colours (paper Fig. 1B): red pillar, green pole, blue dumbbell,
   cyan cone, magenta hourglass.
 """
@@ -37,7 +38,7 @@ def arena_figure(arena: Arena, path: Path) -> None:
         (shoulder, "over the right shoulder", None),
         (side, "from the side", None),
         (vision[:3].transpose(1, 2, 0), "robot's vision: RGB (16×16)", None),
-        (vision[3], "robot's vision: depth / far plane", "viridis"),
+        (vision[3], "robot's vision: depth (per-image min-max)", "viridis"),
     ]
     for ax, (img, title, cmap) in zip(axes, panels, strict=True):
         ax.imshow(img, cmap=cmap, interpolation="nearest", vmin=0.0 if cmap else None, vmax=1.0 if cmap else None)

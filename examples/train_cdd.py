@@ -21,6 +21,7 @@ every run from its ``checkpoints/last.pt``. See ``docs/reproducing.rst`` for eve
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -219,10 +220,24 @@ def main(cfg: DictConfig) -> None:
     except (ConfigError, CheckpointError, LanguageError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    if run.state.epoch >= run.epochs:
+        print(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
+        run.close()
+        return
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     print(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
+    if run.state.epoch > 0:
+        print(f"resuming from epoch {run.state.epoch} of {run.epochs}")
     rates = run.train()
-    print("final rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
+    print("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
+    if run.state.stop_signal is not None:
+        name = signal.Signals(run.state.stop_signal).name
+        print(
+            f"interrupted by {name} after epoch {run.state.epoch} of {run.epochs}; the checkpoint is written: run "
+            f"the same command to resume (exit code {128 + run.state.stop_signal})",
+            file=sys.stderr,
+        )
+        sys.exit(128 + run.state.stop_signal)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -208,6 +210,7 @@ def _train_cli(*overrides: str, cwd: Path) -> subprocess.CompletedProcess:
         ("replay.batch_size=0", "replay.batch_size"),
         ("env.vocabulary=7", "env.vocabulary"),
         ("loss.alpha_init=0", "loss.alpha_init"),
+        ("fidelity=paper", "fidelity"),
     ],
 )
 def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, message: str) -> None:
@@ -215,6 +218,34 @@ def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, m
     assert proc.returncode != 0
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, pytest.param(signal.SIGHUP, marks=pytest.mark.slow)])
+def test_stop_signal_checkpoints_exits_non_zero_and_resumes(tmp_path: Path, signum: int) -> None:
+    """SIGTERM (kill, SLURM preemption) and SIGHUP stop a run like Ctrl-C: a checkpoint after the current epoch,
+    then exit code 128 + signal; the same command resumes from that epoch, and a finished run says so."""
+    args = [sys.executable, str(ROOT / "examples" / "train_cdd.py"), "preset=smoke", "epochs=400"]
+    args += ["logger.progress_bar=false", "eval.sweep_every=0", "checkpoint.every=0", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    episodes = tmp_path / "episodes.csv"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and (not episodes.exists() or len(episodes.read_text().splitlines()) < 4):
+        time.sleep(0.2)
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=120)
+    # within 10 s on an idle 2-core machine (docs/training.rst); the bound here only catches a hang on a busy one
+    assert time.monotonic() - sent < 60, "the run took over 60 s to stop"
+    assert proc.returncode == 128 + signum, err[-2000:]
+    assert f"interrupted by {signal.Signals(signum).name}" in err
+    stopped = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["state"]["epoch"]
+    assert 1 <= stopped < 400
+    assert max(int(r["epoch"]) for r in _read(episodes) if r["phase"] == "train") == stopped
+    resumed = _train_cli("preset=smoke", f"epochs={stopped + 2}", "logger.progress_bar=false", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert f"resuming from epoch {stopped} of {stopped + 2}" in resumed.stdout
+    again = _train_cli("preset=smoke", f"epochs={stopped + 2}", cwd=tmp_path)
+    assert again.returncode == 0 and "already complete" in again.stdout
 
 
 def test_train_cli_smoke_preset(tmp_path: Path) -> None:

@@ -53,11 +53,13 @@ TIMING_HISTORY = 1000
 
 @dataclass
 class RunState:
-    """Shared by the hooks: the completed epochs, the target, and a stop request (Ctrl-C)."""
+    """Shared by the hooks: the completed epochs, the target, and a stop request (a signal)."""
 
     epochs: int
     epoch: int = 0
     stop_requested: bool = False
+    #: the signal that asked for the stop (``signal.SIGINT``, ``SIGTERM`` or ``SIGHUP``), or None
+    stop_signal: int | None = None
     started: float = field(default_factory=time.monotonic)
     epoch_times: list[float] = field(default_factory=list)
     #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
@@ -359,10 +361,17 @@ class CheckpointHook(TrainerHookBase):
         trainer.register_module(name, self)
 
 
+#: The signals that ask a run for a checkpoint and a clean stop after the current epoch: Ctrl-C, ``kill`` and
+#: SLURM's preemption notice (``--signal=TERM@<seconds>``), and a closed terminal.
+STOP_SIGNALS: tuple[int, ...] = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
 class ProgressHook(TrainerHookBase):
     """Counts epochs, runs the per-epoch hooks in order, shows a progress bar with ETA and success rates, stops the
-    trainer after the last epoch or on Ctrl-C (the first Ctrl-C asks for a checkpoint and a clean stop; a second
-    one interrupts at once)."""
+    trainer after the last epoch or on a stop signal (:data:`STOP_SIGNALS`: the first asks for a checkpoint after
+    the current epoch and a clean stop; a second Ctrl-C interrupts at once)."""
 
     def __init__(
         self,
@@ -380,20 +389,26 @@ class ProgressHook(TrainerHookBase):
         self.progress_bar = progress_bar
         self._bar = None
         self._last = time.monotonic()
-        self._previous_handler = None
+        self._previous_handlers: dict[int, Any] = {}
 
-    def _on_sigint(self, signum: int, frame: Any) -> None:
+    def _on_signal(self, signum: int, frame: Any) -> None:
         if self.state.stop_requested:
-            raise KeyboardInterrupt
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            return  # a repeated SIGTERM/SIGHUP: the checkpoint is already on its way
         self.state.stop_requested = True
-        print("\nCtrl-C: saving a checkpoint after this epoch and stopping (Ctrl-C again to abort at once)")
+        self.state.stop_signal = signum
+        name = signal.Signals(signum).name
+        again = " (Ctrl-C again to abort at once)" if signum == signal.SIGINT else ""
+        print(f"\n{name}: saving a checkpoint after this epoch and stopping{again}", flush=True)
 
     def setup(self) -> None:
-        self._previous_handler = signal.getsignal(signal.SIGINT)
-        try:
-            signal.signal(signal.SIGINT, self._on_sigint)
-        except ValueError:  # not the main thread: leave Ctrl-C alone
-            self._previous_handler = None
+        self._previous_handlers = {}
+        for signum in STOP_SIGNALS:
+            try:
+                self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
+            except ValueError:  # not the main thread: leave the signals alone
+                break
         if self.progress_bar:
             from tqdm import tqdm
 
@@ -401,8 +416,9 @@ class ProgressHook(TrainerHookBase):
         self._last = time.monotonic()
 
     def shutdown(self) -> None:
-        if self._previous_handler is not None:
-            signal.signal(signal.SIGINT, self._previous_handler)
+        for signum, handler in self._previous_handlers.items():
+            signal.signal(signum, handler)
+        self._previous_handlers = {}
         if self._bar is not None:
             self._bar.close()
 
@@ -425,7 +441,9 @@ class ProgressHook(TrainerHookBase):
             self._bar.update(1)
         if self.state.epoch >= self.state.epochs or self.state.stop_requested:
             self.trainer._stop_training = True
-            self.trainer._stop_reason = "epochs reached" if not self.state.stop_requested else "Ctrl-C"
+            self.trainer._stop_reason = (
+                "epochs reached" if not self.state.stop_requested else signal.Signals(self.state.stop_signal).name
+            )
 
     def state_dict(self) -> dict[str, Any]:
         return {}
