@@ -21,6 +21,7 @@ every run from its ``checkpoints/last.pt``. See ``docs/reproducing.rst`` for eve
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 from collections.abc import Callable
@@ -53,12 +54,16 @@ def _nonneg_int(v: Any) -> bool:
     return _is_int(v) and v >= 0
 
 
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def _pos_float(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+    return _finite(v) and v > 0
 
 
 def _nonneg_float(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
+    return _finite(v) and v >= 0
 
 
 def _boolean(v: Any) -> bool:
@@ -105,18 +110,18 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "agent.hidden_size": (lambda v: v is None or _pos_int(v), "null (the architecture's) or a positive integer"),
     "agent.agent_voice": (_boolean, "true or false"),
     "loss.curiosity": (lambda v: v in ("none", "sensory_motor", "all"), "none, sensory_motor or all"),
-    "loss.dkl_max": (_pos_float, "a positive number"),
+    "loss.dkl_max": (_pos_float, "a positive finite number"),
     "loss.gamma": (lambda v: _nonneg_float(v) and v <= 1, "a number in [0, 1]"),
     "loss.tau": (lambda v: _pos_float(v) and v <= 1, "a number in (0, 1]"),
     "loss.actor_delay": (_pos_int, "a positive integer"),
-    "loss.target_entropy_per_dim": (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool), "a number"),
-    "loss.alpha_init": (lambda v: v is None or _pos_float(v), "null or a positive number"),
-    "loss.action_prior_coef": (_nonneg_float, "a non-negative number"),
+    "loss.target_entropy_per_dim": (_finite, "a finite number"),
+    "loss.alpha_init": (lambda v: v is None or _pos_float(v), "null or a positive finite number"),
+    "loss.action_prior_coef": (_nonneg_float, "a non-negative finite number"),
     "collector.updates_per_epoch": (_pos_int, "a positive integer"),
     "replay.capacity": (_pos_int, "a positive integer"),
     "replay.batch_size": (_pos_int, "a positive integer"),
-    "optim.lr": (_pos_float, "a positive number"),
-    "optim.weight_decay": (_nonneg_float, "a non-negative number"),
+    "optim.lr": (_pos_float, "a positive finite number"),
+    "optim.weight_decay": (_nonneg_float, "a non-negative finite number"),
     "logger.backend": (lambda v: v in ("tensorboard", "none"), "tensorboard or none"),
     "logger.scalar_every": (_nonneg_int, "a non-negative integer"),
     "logger.strip_every": (_nonneg_int, "a non-negative integer"),

@@ -211,6 +211,12 @@ def _train_cli(*overrides: str, cwd: Path) -> subprocess.CompletedProcess:
         ("env.vocabulary=7", "env.vocabulary"),
         ("loss.alpha_init=0", "loss.alpha_init"),
         ("fidelity=paper", "fidelity"),
+        ("optim.lr=inf", "optim.lr"),
+        ("loss.dkl_max=inf", "loss.dkl_max"),
+        ("loss.alpha_init=inf", "loss.alpha_init"),
+        ("optim.weight_decay=inf", "optim.weight_decay"),
+        ("loss.action_prior_coef=inf", "loss.action_prior_coef"),
+        ("loss.target_entropy_per_dim=nan", "loss.target_entropy_per_dim"),
     ],
 )
 def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, message: str) -> None:
