@@ -105,7 +105,7 @@ def test_two_seed_multirun_runs_in_parallel_into_one_folder_and_resumes(tmp_path
         assert yaml.safe_load((run / "config.yaml").read_text())["seed"] == seed
         first[seed] = _train_rows(run)
         assert [r["epoch"] for r in first[seed]] == ["1", "2"]
-        assert torch.load(run / "checkpoints" / "last.pt", weights_only=False)["epoch"] == 2
+        assert torch.load(run / "checkpoints" / "last.pt", weights_only=True)["epoch"] == 2
     assert [(r["verb"], r["colour"], r["shape"]) for r in first[0]] != [
         (r["verb"], r["colour"], r["shape"]) for r in first[1]
     ]  # two seeds, two different runs

@@ -104,6 +104,32 @@ def test_checkpoint_round_trip_and_errors(tmp_path: Path) -> None:
         load_checkpoint(other)
 
 
+class _RunsCode:
+    """A pickle payload that would create a file when unpickled (the attack a shared checkpoint could carry)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_without_running(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    crafted = tmp_path / "crafted.pt"
+    payload = {"format": "torchrl-cdd-checkpoint", "version": 1, "epoch": 1, "fingerprint": {}, "state": {}}
+    payload["state"]["x"] = _RunsCode(marker)
+    torch.save(payload, crafted)
+    with pytest.raises(CheckpointError, match="refused"):
+        load_checkpoint(crafted)
+    assert not marker.exists()
+    # and the package's own checkpoints, random states and a held-back episode included, load safely
+    run = CDDTrainingRun(tmp_path / "run", epochs=2, seed=0, checkpoint_every=2, **SMALL)
+    run.train()
+    state = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)["state"]
+    assert state["replay_pending"] is not None and isinstance(state["rng"]["numpy"]["key"], torch.Tensor)
+
+
 # ---------------------------------------------------------------------------------------------------- training
 def _read(path: Path) -> list[dict[str, str]]:
     with path.open() as f:

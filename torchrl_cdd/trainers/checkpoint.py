@@ -4,6 +4,11 @@ A checkpoint is one ``torch.save`` file holding a header (format tag, version, a
 settings), the epoch, and a ``state`` dict (models, optimisers, replay buffer, every RNG state, logger step).
 It is written to a temporary file in the same folder, flushed and ``fsync``-ed, then renamed over the target, so
 a crash never leaves a half-written checkpoint behind.
+
+A checkpoint holds only tensors and plain containers (dicts, lists, tuples, strings, numbers), so it loads with
+``torch.load(..., weights_only=True)``: opening a checkpoint that someone shared cannot run code. A file whose
+pickle holds anything else is refused before any of it runs (:func:`load_checkpoint`). Tensordicts are stored as
+plain dicts (:func:`tensordict_to_plain`), NumPy's random state as a tensor.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict import TensorDict, TensorDictBase
 
 __all__ = [
     "CheckpointError",
@@ -28,6 +34,8 @@ __all__ = [
     "restore_rng_state",
     "FORMAT",
     "VERSION",
+    "tensordict_to_plain",
+    "tensordict_from_plain",
 ]
 
 FORMAT = "torchrl-cdd-checkpoint"
@@ -80,8 +88,13 @@ def load_checkpoint(path: str | os.PathLike, *, fingerprint: Mapping[str, Any] |
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except (EOFError, RuntimeError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as err:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} was refused: it holds objects other than tensors and plain containers, which "
+            f"could run code when loaded (a torchrl-cdd checkpoint never does): {str(err).splitlines()[0]}"
+        ) from err
+    except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or truncated: {err}") from err
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{str(path)!r} is not a torchrl-cdd checkpoint")
@@ -106,11 +119,32 @@ def load_checkpoint(path: str | os.PathLike, *, fingerprint: Mapping[str, Any] |
     return payload
 
 
+def tensordict_to_plain(td: TensorDictBase | None) -> dict[str, Any] | None:
+    """A tensordict as a plain dict (its batch size and nested tensors), for a checkpoint; ``None`` stays ``None``."""
+    if td is None:
+        return None
+    return {"batch_size": list(td.batch_size), "data": td.to_dict()}
+
+
+def tensordict_from_plain(plain: Mapping[str, Any] | None) -> TensorDictBase | None:
+    """The inverse of :func:`tensordict_to_plain`."""
+    if plain is None:
+        return None
+    return TensorDict(dict(plain["data"]), batch_size=list(plain["batch_size"]))
+
+
 def capture_rng_state() -> dict[str, Any]:
     """The global RNG states of Python, NumPy and torch (CPU and, where present, every CUDA device)."""
+    name, key, pos, has_gauss, cached_gaussian = np.random.get_state()
     state: dict[str, Any] = {
         "python": random.getstate(),
-        "numpy": np.random.get_state(),
+        "numpy": {
+            "name": str(name),
+            "key": torch.from_numpy(np.asarray(key, dtype=np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached_gaussian),
+        },
         "torch": torch.get_rng_state(),
     }
     if torch.cuda.is_available():
@@ -121,7 +155,9 @@ def capture_rng_state() -> dict[str, Any]:
 def restore_rng_state(state: Mapping[str, Any]) -> None:
     """Restore what :func:`capture_rng_state` captured."""
     random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    n = state["numpy"]
+    key = n["key"].numpy().astype(np.uint32)
+    np.random.set_state((n["name"], key, n["pos"], n["has_gauss"], n["cached_gaussian"]))
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])

@@ -53,7 +53,14 @@ from torchrl_cdd.trainers.builders import (
     make_optimizers,
     restrict_verbs,
 )
-from torchrl_cdd.trainers.checkpoint import CheckpointError, capture_rng_state, load_checkpoint, restore_rng_state
+from torchrl_cdd.trainers.checkpoint import (
+    CheckpointError,
+    capture_rng_state,
+    load_checkpoint,
+    restore_rng_state,
+    tensordict_from_plain,
+    tensordict_to_plain,
+)
 from torchrl_cdd.trainers.evaluation import Evaluator
 from torchrl_cdd.trainers.hooks import (
     CheckpointHook,
@@ -418,7 +425,7 @@ class CDDTrainingRun:
             "sac": self.losses.sac.state_dict(),
             "stepper": self.stepper.state_dict(),
             "replay": self.replay.state_dict(),
-            "replay_pending": self.replay_hook.pending,
+            "replay_pending": tensordict_to_plain(self.replay_hook.pending),
             "rng": capture_rng_state(),
             "statistics": self.statistics.state_dict(),
             "loss_logger": self.loss_logger.state_dict(),
@@ -437,7 +444,7 @@ class CDDTrainingRun:
             self.losses.sac.load_state_dict(s["sac"])
             self.stepper.load_state_dict(s["stepper"])
             self.replay.load_state_dict(s["replay"])
-            self.replay_hook.pending = s.get("replay_pending")
+            self.replay_hook.pending = tensordict_from_plain(s.get("replay_pending"))
             self.statistics.load_state_dict(s["statistics"])
             self.loss_logger.load_state_dict(s["loss_logger"])
             self.evaluation.load_state_dict(s["evaluation"])
