@@ -191,6 +191,13 @@ def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
     assert any(not torch.equal(before[k], after[k]) for k in before if after[k].is_floating_point())
 
 
+def test_the_trainer_keeps_no_per_epoch_history(tmp_path: Path) -> None:
+    """Memory stays flat: TorchRL's Trainer would append every epoch's losses to a list for ever."""
+    run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=0, **SMALL)
+    run.train()
+    assert sum(len(v) for v in run.trainer._log_dict.values()) == 0
+
+
 def test_resume_continues_exactly(tmp_path: Path) -> None:
     straight = CDDTrainingRun(tmp_path / "straight", epochs=4, seed=3, checkpoint_every=0, **SMALL)
     straight.train()

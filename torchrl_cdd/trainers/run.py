@@ -331,6 +331,9 @@ class CDDTrainingRun:
             progress_bar=False,
             save_trainer_interval=math.inf,
             log_interval=math.inf,
+            # the Trainer would keep every epoch's losses in memory for ever (about 1 GB over 120,000 epochs);
+            # LossLogger writes them to TensorBoard and scalars.csv instead
+            auto_log_optim_steps=False,
         )
         self.replay_hook = EpisodeReplayTrainer(
             self.replay, batch_size=batch_size, store_after_update=self.fingerprint["fidelity"] == "reference"
