@@ -36,6 +36,7 @@ from torchrl_cdd.fidelity import FIDELITY_MODES
 from torchrl_cdd.language import VERBS, LanguageError
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.checkpoint import CheckpointError
+from torchrl_cdd.trainers.run_folder import RunFolderError
 
 
 class ConfigError(ValueError):
@@ -132,6 +133,7 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "eval.sweep_max_goals": (lambda v: v is None or _pos_int(v), "null or a positive integer"),
     "checkpoint.every": (_nonneg_int, "a non-negative integer"),
     "checkpoint.keep_every": (_nonneg_int, "a non-negative integer"),
+    "checkpoint.overwrite": (_boolean, "true or false"),
     "checkpoint.resume": (
         lambda v: isinstance(v, str) and (v in ("auto", "never") or v.endswith(".pt")),
         "auto, never or a path to a .pt file",
@@ -201,6 +203,7 @@ def make_run(cfg: DictConfig, run_dir: str | Path) -> CDDTrainingRun:
         checkpoint_every=cfg.checkpoint.every,
         keep_every=cfg.checkpoint.keep_every,
         resume=cfg.checkpoint.resume,
+        overwrite=cfg.checkpoint.overwrite,
         hparams={k: str(v) for k, v in _flatten(OmegaConf.to_container(cfg, resolve=True)).items()},
     )
 
@@ -222,7 +225,7 @@ def main(cfg: DictConfig) -> None:
         torch.set_num_threads(cfg.threads)
     try:
         run = make_run(cfg, run_dir)
-    except (ConfigError, CheckpointError, LanguageError) as err:
+    except (ConfigError, CheckpointError, LanguageError, RunFolderError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     if run.state.epoch >= run.epochs:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import signal
 import subprocess
 import sys
@@ -327,3 +328,43 @@ def test_make_adam_is_the_papers_adam_and_checks_its_arguments() -> None:
         make_adam(fused, weight_decay=-1)
     with pytest.raises(ValueError, match="no parameters"):
         make_adam([])
+
+
+# ---------------------------------------------------------------------------------------------------- run folder
+def test_a_run_folder_has_one_owner_and_a_stale_lock_is_taken_over(tmp_path: Path) -> None:
+    import json
+    import socket
+
+    from torchrl_cdd.trainers.run_folder import RunFolderError, RunFolderLock
+
+    holder = RunFolderLock(tmp_path)
+    holder.acquire()
+    with pytest.raises(RunFolderError, match=rf"in use by pid {os.getpid()} on {socket.gethostname()}"):
+        CDDTrainingRun(tmp_path, epochs=2, seed=0, **SMALL)
+    holder.release()
+    # a lock left by a process that is gone (same host) is taken over
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / ".lock").write_text(json.dumps({"pid": int(dead.stdout), "host": socket.gethostname(), "started": "x"}))
+    run = CDDTrainingRun(tmp_path, epochs=1, seed=0, **SMALL)
+    assert json.loads((tmp_path / ".lock").read_text())["pid"] == os.getpid()
+    run.train()
+    assert not (tmp_path / ".lock").exists()  # released at the end
+
+
+def test_a_fresh_start_never_overwrites_results(tmp_path: Path) -> None:
+    from torchrl_cdd.trainers.run_folder import RunFolderError
+
+    CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=0, **SMALL).train()
+    (tmp_path / "checkpoints" / "last.pt").unlink()  # killed before its first checkpoint, say
+    rows = (tmp_path / "episodes.csv").read_text()
+    with pytest.raises(RunFolderError, match="already holds results"):
+        CDDTrainingRun(tmp_path, epochs=2, seed=0, **SMALL)
+    assert (tmp_path / "episodes.csv").read_text() == rows  # nothing appended
+    run = CDDTrainingRun(tmp_path, epochs=2, seed=0, overwrite=True, **SMALL)
+    run.train()
+    (aside,) = (tmp_path / "previous").iterdir()
+    assert (aside / "episodes.csv").read_text() == rows  # moved aside, not deleted
+    assert len(_read(tmp_path / "episodes.csv")) == len(_read(aside / "episodes.csv"))  # a new run, not appended
+    # resume=never on a folder with a checkpoint is refused in the same way
+    with pytest.raises(RunFolderError, match="checkpoints"):
+        CDDTrainingRun(tmp_path, epochs=2, seed=0, resume="never", **SMALL)

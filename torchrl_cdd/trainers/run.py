@@ -72,6 +72,7 @@ from torchrl_cdd.trainers.hooks import (
 )
 from torchrl_cdd.trainers.replay import EpisodeReplayTrainer, drop_acting_extras, make_replay_buffer
 from torchrl_cdd.trainers.results import ResultsWriter
+from torchrl_cdd.trainers.run_folder import RunFolderLock, prepare_fresh_start
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 from torchrl_cdd.trainers.strip import behaviour_strip
 
@@ -138,6 +139,9 @@ class CDDTrainingRun:
         test_every, rolling_window, sweep_every, sweep_max_goals: evaluation.
         checkpoint_every, keep_every: checkpoints.
         resume: ``"auto"`` (resume from ``run_dir/checkpoints/last.pt`` when it exists), ``"never"``, or a path.
+        overwrite: when the run starts from scratch in a folder that holds results, move them aside into
+            ``run_dir/previous/<time>/`` (:func:`~torchrl_cdd.trainers.run_folder.prepare_fresh_start`); without it
+            such a start is refused. The folder is locked for the run's lifetime (one launch per folder).
         hparams: a flat mapping logged as the run's hyperparameters.
         device: ``"cpu"`` (default) or a CUDA device.
     """
@@ -183,6 +187,7 @@ class CDDTrainingRun:
         checkpoint_every: int = 1000,
         keep_every: int = 10_000,
         resume: str | Path = "auto",
+        overwrite: bool = False,
         hparams: Mapping[str, Any] | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
@@ -216,174 +221,186 @@ class CDDTrainingRun:
         self.architecture = architecture
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.device = torch.device(device)
-        self.vocabulary = vocabulary if isinstance(vocabulary, Vocabulary) else make_vocabulary(vocabulary)
-        if verbs is not None:
-            self.vocabulary = restrict_verbs(self.vocabulary, list(verbs))
-        self.exceptions = exception_map(exceptions)
-        self.max_steps = max_steps
-        self.seed = seed
-        self.fingerprint = {
-            "seed": seed,
-            "vocabulary": self.vocabulary.name,
-            "exceptions": self.exceptions.name,
-            "max_steps": max_steps,
-            "num_envs": num_envs,
-            "hidden_size": hidden_size,
-            "agent_voice": agent_voice,
-            "curiosity": curiosity,
-            "replay_capacity": replay_capacity,
-            "batch_size": batch_size,
-            "architecture": architecture,
-            "fidelity": check_fidelity(fidelity),
-        }
-        checkpoint = self._find_checkpoint(resume)
+        self._lock = RunFolderLock(self.run_dir)
+        self._lock.acquire()  # one launch per folder; released by close(), or here if building fails
+        try:
+            self.device = torch.device(device)
+            self.vocabulary = vocabulary if isinstance(vocabulary, Vocabulary) else make_vocabulary(vocabulary)
+            if verbs is not None:
+                self.vocabulary = restrict_verbs(self.vocabulary, list(verbs))
+            self.exceptions = exception_map(exceptions)
+            self.max_steps = max_steps
+            self.seed = seed
+            self.fingerprint = {
+                "seed": seed,
+                "vocabulary": self.vocabulary.name,
+                "exceptions": self.exceptions.name,
+                "max_steps": max_steps,
+                "num_envs": num_envs,
+                "hidden_size": hidden_size,
+                "agent_voice": agent_voice,
+                "curiosity": curiosity,
+                "replay_capacity": replay_capacity,
+                "batch_size": batch_size,
+                "architecture": architecture,
+                "fidelity": check_fidelity(fidelity),
+            }
+            checkpoint = self._find_checkpoint(resume)
+            if checkpoint is None:
+                prepare_fresh_start(self.run_dir, overwrite=overwrite)
 
-        seed_everything(seed)
-        env_kwargs = dict(
-            vocabulary=self.vocabulary,
-            exceptions=self.exceptions,
-            max_steps=max_steps,
-            clip_actions=clip_actions,
-            reference_control_feedback=reference_control_feedback,
-            fidelity=fidelity,
-        )
-        if architecture == "cdd":
-            self.agent = make_agent(
-                hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity, device=self.device
-            )
-            self.losses = make_losses(
-                self.agent,
-                curiosity=curiosity,
-                dkl_max=dkl_max,
-                gamma=gamma,
-                tau=tau,
-                target_entropy_per_dim=target_entropy_per_dim,
-                alpha_init=alpha_init,
-                action_prior_coef=action_prior_coef,
+            seed_everything(seed)
+            env_kwargs = dict(
+                vocabulary=self.vocabulary,
+                exceptions=self.exceptions,
+                max_steps=max_steps,
+                clip_actions=clip_actions,
+                reference_control_feedback=reference_control_feedback,
                 fidelity=fidelity,
             )
-            self.optimizers = make_optimizers(self.losses, lr=lr, weight_decay=weight_decay)
-            self.stepper = CDDOptimizationStepper(
-                self.losses, self.optimizers, actor_delay=actor_delay, fidelity=fidelity
+            if architecture == "cdd":
+                self.agent = make_agent(
+                    hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity, device=self.device
+                )
+                self.losses = make_losses(
+                    self.agent,
+                    curiosity=curiosity,
+                    dkl_max=dkl_max,
+                    gamma=gamma,
+                    tau=tau,
+                    target_entropy_per_dim=target_entropy_per_dim,
+                    alpha_init=alpha_init,
+                    action_prior_coef=action_prior_coef,
+                    fidelity=fidelity,
+                )
+                self.optimizers = make_optimizers(self.losses, lr=lr, weight_decay=weight_decay)
+                self.stepper = CDDOptimizationStepper(
+                    self.losses, self.optimizers, actor_delay=actor_delay, fidelity=fidelity
+                )
+            else:
+                self.agent = make_sac_gru_agent(hidden_size=hidden_size, fidelity=fidelity, device=self.device)
+                self.losses = make_sac_gru_losses(
+                    self.agent,
+                    gamma=gamma,
+                    tau=tau,
+                    target_entropy_per_dim=target_entropy_per_dim,
+                    fidelity=fidelity,
+                    **({} if alpha_init is None else {"alpha_init": alpha_init}),
+                )
+                self.optimizers = make_sac_gru_optimizers(self.agent, self.losses, lr=lr, weight_decay=weight_decay)
+                self.stepper = SACGRUOptimizationStepper(
+                    self.agent,
+                    self.losses,
+                    self.optimizers,
+                    actor_delay=actor_delay,
+                    first_update_epoch=2 if fidelity == "reference" else 1,
+                )
+            self.replay = make_replay_buffer(
+                capacity=replay_capacity, max_steps=max_steps, batch_size=batch_size, seed=seed + 1
             )
-        else:
-            self.agent = make_sac_gru_agent(hidden_size=hidden_size, fidelity=fidelity, device=self.device)
-            self.losses = make_sac_gru_losses(
-                self.agent,
-                gamma=gamma,
-                tau=tau,
-                target_entropy_per_dim=target_entropy_per_dim,
-                fidelity=fidelity,
-                **({} if alpha_init is None else {"alpha_init": alpha_init}),
-            )
-            self.optimizers = make_sac_gru_optimizers(self.agent, self.losses, lr=lr, weight_decay=weight_decay)
-            self.stepper = SACGRUOptimizationStepper(
-                self.agent,
-                self.losses,
-                self.optimizers,
-                actor_delay=actor_delay,
-                first_update_epoch=2 if fidelity == "reference" else 1,
-            )
-        self.replay = make_replay_buffer(
-            capacity=replay_capacity, max_steps=max_steps, batch_size=batch_size, seed=seed + 1
-        )
 
-        # The training environment is built here (not in the collector) so that a resumed run can rewind its
-        # random state to the last reset before the collector's first reset replays it.
-        if num_envs == 1:
-            self.train_env = make_env(split="train", seed=seed, device=self.device, **env_kwargs)
+            # The training environment is built here (not in the collector) so that a resumed run can rewind its
+            # random state to the last reset before the collector's first reset replays it.
+            if num_envs == 1:
+                self.train_env = make_env(split="train", seed=seed, device=self.device, **env_kwargs)
+                if checkpoint is not None:
+                    self.train_env.set_rng_state(checkpoint["state"]["train_env"], rewind_to_last_reset=True)
+                env_arg: Any = self.train_env
+            else:
+                self.train_env = None
+                from torchrl_cdd.trainers.builders import make_env_factory
+
+                env_arg = make_env_factory(split="train", seed=seed, **env_kwargs)
+            self.collector = make_collector(
+                env_arg, self.agent.policy, num_envs=num_envs, max_steps=max_steps, device=self.device
+            )
+            if num_envs > 1:
+                self.collector.set_seed(seed)
+
+            self.evaluator = Evaluator(
+                lambda split: make_env(
+                    split=split, seed=seed + (1000 if split == "train" else 2000), device=self.device, **env_kwargs
+                ),
+                self.agent.policy,
+                vocabulary=self.vocabulary,
+                is_exception=self.exceptions.is_exception,
+                max_steps=max_steps,
+            )
+            self.logger = (
+                TensorboardLogger(exp_name="tb", log_dir=str(self.run_dir)) if logger == "tensorboard" else None
+            )
+            self.results = ResultsWriter(self.run_dir)
+            self.state = RunState(epochs=self.epochs)
+
+            self.trainer = Trainer(
+                collector=self.collector,
+                total_frames=(self.epochs + 1) * max_steps * num_envs,
+                frame_skip=1,
+                optim_steps_per_batch=updates_per_epoch,
+                loss_module=self.losses.sac,
+                optimization_stepper=self.stepper,
+                logger=None,
+                progress_bar=False,
+                save_trainer_interval=math.inf,
+                log_interval=math.inf,
+                # the Trainer would keep every epoch's losses in memory for ever (about 1 GB over 120,000 epochs);
+                # LossLogger writes them to TensorBoard and scalars.csv instead
+                auto_log_optim_steps=False,
+            )
+            self.replay_hook = EpisodeReplayTrainer(
+                self.replay, batch_size=batch_size, store_after_update=self.fingerprint["fidelity"] == "reference"
+            )
+            rb_hook = self.replay_hook
+            self.trainer.register_op(
+                "batch_process", drop_acting_extras if architecture == "cdd" else _drop_sac_gru_acting_extras
+            )
+            self.trainer.register_op("batch_process", rb_hook.extend)
+            self.trainer.register_op("process_optim_batch", rb_hook.sample)
+            self.statistics = EpisodeStatistics(
+                self.state, self.results, vocabulary=self.vocabulary, exceptions=self.exceptions, window=rolling_window
+            )
+            self.statistics.register(self.trainer)
+            self.loss_logger = LossLogger(
+                self.state, self.results, self.statistics, self.logger, every=scalar_every or self.epochs
+            )
+            self.loss_logger.register(self.trainer)
+            self.evaluation = EvaluationHook(
+                self.state,
+                self.evaluator,
+                self.statistics,
+                test_every=test_every,
+                sweep_every=sweep_every,
+                sweep_max_goals=sweep_max_goals,
+                strip_every=strip_every if self.logger is not None else 0,
+                strip_writer=self._write_strip,
+            )
+            self.evaluation.register(self.trainer)
+            self.checkpoints = CheckpointHook(
+                self.state,
+                self.run_dir / "checkpoints",
+                self.gather_state,
+                self.fingerprint,
+                every=checkpoint_every,
+                keep_every=keep_every,
+            )
+            self.checkpoints.register(self.trainer)
+            after_epoch = [
+                lambda: self.evaluation.run(self.state.epoch),
+                self.loss_logger.after_epoch,
+                self.checkpoints.after_epoch,
+            ]
+            self.progress = ProgressHook(
+                self.state, self.trainer, self.statistics, after_epoch, progress_bar=progress_bar
+            )
+            self.progress.register(self.trainer)
+
             if checkpoint is not None:
-                self.train_env.set_rng_state(checkpoint["state"]["train_env"], rewind_to_last_reset=True)
-            env_arg: Any = self.train_env
-        else:
-            self.train_env = None
-            from torchrl_cdd.trainers.builders import make_env_factory
-
-            env_arg = make_env_factory(split="train", seed=seed, **env_kwargs)
-        self.collector = make_collector(
-            env_arg, self.agent.policy, num_envs=num_envs, max_steps=max_steps, device=self.device
-        )
-        if num_envs > 1:
-            self.collector.set_seed(seed)
-
-        self.evaluator = Evaluator(
-            lambda split: make_env(
-                split=split, seed=seed + (1000 if split == "train" else 2000), device=self.device, **env_kwargs
-            ),
-            self.agent.policy,
-            vocabulary=self.vocabulary,
-            is_exception=self.exceptions.is_exception,
-            max_steps=max_steps,
-        )
-        self.logger = TensorboardLogger(exp_name="tb", log_dir=str(self.run_dir)) if logger == "tensorboard" else None
-        self.results = ResultsWriter(self.run_dir)
-        self.state = RunState(epochs=self.epochs)
-
-        self.trainer = Trainer(
-            collector=self.collector,
-            total_frames=(self.epochs + 1) * max_steps * num_envs,
-            frame_skip=1,
-            optim_steps_per_batch=updates_per_epoch,
-            loss_module=self.losses.sac,
-            optimization_stepper=self.stepper,
-            logger=None,
-            progress_bar=False,
-            save_trainer_interval=math.inf,
-            log_interval=math.inf,
-            # the Trainer would keep every epoch's losses in memory for ever (about 1 GB over 120,000 epochs);
-            # LossLogger writes them to TensorBoard and scalars.csv instead
-            auto_log_optim_steps=False,
-        )
-        self.replay_hook = EpisodeReplayTrainer(
-            self.replay, batch_size=batch_size, store_after_update=self.fingerprint["fidelity"] == "reference"
-        )
-        rb_hook = self.replay_hook
-        self.trainer.register_op(
-            "batch_process", drop_acting_extras if architecture == "cdd" else _drop_sac_gru_acting_extras
-        )
-        self.trainer.register_op("batch_process", rb_hook.extend)
-        self.trainer.register_op("process_optim_batch", rb_hook.sample)
-        self.statistics = EpisodeStatistics(
-            self.state, self.results, vocabulary=self.vocabulary, exceptions=self.exceptions, window=rolling_window
-        )
-        self.statistics.register(self.trainer)
-        self.loss_logger = LossLogger(
-            self.state, self.results, self.statistics, self.logger, every=scalar_every or self.epochs
-        )
-        self.loss_logger.register(self.trainer)
-        self.evaluation = EvaluationHook(
-            self.state,
-            self.evaluator,
-            self.statistics,
-            test_every=test_every,
-            sweep_every=sweep_every,
-            sweep_max_goals=sweep_max_goals,
-            strip_every=strip_every if self.logger is not None else 0,
-            strip_writer=self._write_strip,
-        )
-        self.evaluation.register(self.trainer)
-        self.checkpoints = CheckpointHook(
-            self.state,
-            self.run_dir / "checkpoints",
-            self.gather_state,
-            self.fingerprint,
-            every=checkpoint_every,
-            keep_every=keep_every,
-        )
-        self.checkpoints.register(self.trainer)
-        after_epoch = [
-            lambda: self.evaluation.run(self.state.epoch),
-            self.loss_logger.after_epoch,
-            self.checkpoints.after_epoch,
-        ]
-        self.progress = ProgressHook(self.state, self.trainer, self.statistics, after_epoch, progress_bar=progress_bar)
-        self.progress.register(self.trainer)
-
-        if checkpoint is not None:
-            self._restore(checkpoint)
-        elif self.logger is not None and hparams:
-            self.logger.log_hparams(dict(hparams))
+                self._restore(checkpoint)
+            elif self.logger is not None and hparams:
+                self.logger.log_hparams(dict(hparams))
+        except BaseException:
+            self._lock.release()
+            raise
 
     # ------------------------------------------------------------------------------------------ checkpoints
     def _find_checkpoint(self, resume: str | Path) -> dict[str, Any] | None:
@@ -480,7 +497,11 @@ class CDDTrainingRun:
         return self.statistics.summary()
 
     def close(self) -> None:
-        self.collector.shutdown()
-        self.evaluator.close()
-        if self.logger is not None:
-            self.logger.experiment.flush()
+        """Shut the collector and the evaluation envs down, flush the logger and release the run folder."""
+        try:
+            self.collector.shutdown()
+            self.evaluator.close()
+            if self.logger is not None:
+                self.logger.experiment.flush()
+        finally:
+            self._lock.release()

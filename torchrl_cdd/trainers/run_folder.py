@@ -1,0 +1,119 @@
+"""One owner per run folder, and results that always agree with the checkpoint.
+
+* **Lock.** :class:`RunFolderLock` creates ``<run>/.lock`` atomically (``O_CREAT | O_EXCL``) holding the owner's
+  pid, host and start time. A second launch on the same folder is refused with a message that names the holder.
+  A lock whose process is gone (same host, pid not running) is stale: it is taken over, with a message.
+* **Fresh starts.** :func:`prepare_fresh_start` refuses to start a run from scratch in a folder that already holds
+  results (``episodes.csv``, ``scalars.csv``, TensorBoard events or a checkpoint), since the new run would append to
+  or replace them; with ``overwrite=True`` the old run is moved aside into ``<run>/previous/<time>/``, never
+  deleted.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import socket
+from pathlib import Path
+
+__all__ = ["RunFolderError", "RunFolderLock", "prepare_fresh_start", "RESULT_ENTRIES"]
+
+#: What a run writes into its folder; a folder with any of them holds results.
+RESULT_ENTRIES: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "checkpoints", "config.yaml")
+LOCK_NAME = ".lock"
+PREVIOUS_DIR = "previous"
+
+
+class RunFolderError(RuntimeError):
+    """The run folder is held by another launch, or holds results a fresh start would overwrite."""
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+class RunFolderLock:
+    """An exclusive lock on a run folder for the lifetime of one launch (:meth:`acquire` / :meth:`release`)."""
+
+    def __init__(self, run_dir: str | os.PathLike) -> None:
+        self.run_dir = Path(run_dir)
+        self.path = self.run_dir / LOCK_NAME
+        self.held = False
+
+    def _holder(self) -> dict[str, object] | None:
+        try:
+            return json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            return None
+
+    def acquire(self) -> None:
+        """Take the lock, taking over a stale one; raise :class:`RunFolderError` if another launch holds it."""
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "started": _dt.datetime.now().isoformat(" ", "seconds")}
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                holder = self._holder()
+                if holder is None:  # unreadable: a launch that died while writing it
+                    self.path.unlink(missing_ok=True)
+                    continue
+                same_host = holder.get("host") == me["host"]
+                if same_host and not _process_alive(int(holder.get("pid", -1))):
+                    print(
+                        f"taking over the stale lock of {str(self.run_dir)!r} (pid {holder.get('pid')} on "
+                        f"{holder.get('host')}, started {holder.get('started')}, is gone)",
+                        flush=True,
+                    )
+                    self.path.unlink(missing_ok=True)
+                    continue
+                raise RunFolderError(
+                    f"run folder {str(self.run_dir)!r} is in use by pid {holder.get('pid')} on {holder.get('host')} "
+                    f"(started {holder.get('started')}); wait for it to finish, or remove {str(self.path)!r} if "
+                    "that process is gone"
+                ) from None
+            except OSError as err:
+                raise RunFolderError(f"cannot write to the run folder {str(self.run_dir)!r}: {err}") from err
+            with os.fdopen(fd, "w") as f:
+                json.dump(me, f)
+            self.held = True
+            return
+        raise RunFolderError(f"could not take the lock {str(self.path)!r}")
+
+    def release(self) -> None:
+        if self.held:
+            self.path.unlink(missing_ok=True)
+            self.held = False
+
+
+def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path | None:
+    """Make sure a run that starts from scratch in ``run_dir`` overwrites nothing.
+
+    Returns the folder the old results were moved into (with ``overwrite``), or ``None`` when there were none.
+
+    Raises:
+        RunFolderError: the folder holds results and ``overwrite`` is false.
+    """
+    run_dir = Path(run_dir)
+    found = [name for name in RESULT_ENTRIES if (run_dir / name).exists()]
+    if not found:
+        return None
+    if not overwrite:
+        raise RunFolderError(
+            f"run folder {str(run_dir)!r} already holds results ({', '.join(found)}) and this run would start from "
+            "scratch: resume it (checkpoint.resume=auto, with its checkpoint in checkpoints/last.pt), use another "
+            "folder, or pass checkpoint.overwrite=true to move the old results aside"
+        )
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+    aside = run_dir / PREVIOUS_DIR / stamp
+    aside.mkdir(parents=True)
+    for name in found:
+        os.replace(run_dir / name, aside / name)
+    print(f"moved the previous results of {str(run_dir)!r} to {str(aside)!r}", flush=True)
+    return aside
