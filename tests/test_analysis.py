@@ -233,6 +233,11 @@ def test_episodes_csv_roundtrip_and_errors(tmp_path):
     )
     with pytest.raises(ValueError, match="warmup"):
         read_episodes(bad)
+    # a second run appended to the first (a rerun without its checkpoint) is refused, not averaged
+    text = (run_dir / "episodes.csv").read_text()
+    bad.write_text(text + "".join(text.splitlines(keepends=True)[1:6]))
+    with pytest.raises(ValueError, match="epochs go back"):
+        read_episodes(bad)
     with pytest.raises(ValueError, match="window"):
         rolling_success(ep, window=0)
     with pytest.raises(ValueError, match="unknown verb"):

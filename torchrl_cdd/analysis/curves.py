@@ -195,7 +195,9 @@ def read_episodes(path: str | Path) -> Episodes:
 
     Raises:
         FileNotFoundError: if the file does not exist.
-        ValueError: for a bad header or a bad value (the message names the file and line).
+        ValueError: for a bad header or a bad value (the message names the file and line), or when the epochs of
+            one phase go back (a file that holds a second run appended to the first, e.g. by a rerun without its
+            checkpoint): such a file is refused rather than averaged.
     """
     path = Path(path)
     with path.open(newline="") as f:
@@ -208,6 +210,7 @@ def read_episodes(path: str | Path) -> Episodes:
             raise ValueError(f"{path}: header {header} does not match {list(EPISODE_COLUMNS)}")
         index = {name: header.index(name) for name in EPISODE_COLUMNS}
         columns: dict[str, list] = {name: [] for name in EPISODE_COLUMNS}
+        last_epoch: dict[str, int] = {}
         for line_no, row in enumerate(reader, start=2):
             if not row:
                 continue
@@ -226,6 +229,13 @@ def read_episodes(path: str | Path) -> Episodes:
                         columns[name].append(int(raw))
             except ValueError as err:
                 raise ValueError(f"{path}:{line_no}: column {name!r}: {err}") from None
+            phase, epoch = columns["phase"][-1], columns["epoch"][-1]
+            if epoch < last_epoch.get(phase, epoch):
+                raise ValueError(
+                    f"{path}:{line_no}: {phase!r} epochs go back from {last_epoch[phase]} to {epoch}: the file holds "
+                    "more than one run (appended by a rerun?); refusing to mix them"
+                )
+            last_epoch[phase] = epoch
     return Episodes.from_columns(source=str(path), **columns)
 
 
