@@ -225,7 +225,7 @@ def main(cfg: DictConfig) -> None:
         torch.set_num_threads(cfg.threads)
     try:
         run = make_run(cfg, run_dir)
-    except (ConfigError, CheckpointError, LanguageError, RunFolderError) as err:
+    except (ConfigError, CheckpointError, LanguageError, RunFolderError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     if run.state.epoch >= run.epochs:

@@ -476,6 +476,8 @@ def test_gymnasium_env_passes_check_env():
     assert env.render().shape == (256, 256, 3)
     with pytest.raises(ValueError, match="non-finite"):
         env.step(np.array([np.nan, 0, 0, 0], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['gaol'\]"):
+        env.reset(options={"gaol": "push left red cone"})
     env.close()
 
 

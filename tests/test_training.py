@@ -368,3 +368,35 @@ def test_a_fresh_start_never_overwrites_results(tmp_path: Path) -> None:
     # resume=never on a folder with a checkpoint is refused in the same way
     with pytest.raises(RunFolderError, match="checkpoints"):
         CDDTrainingRun(tmp_path, epochs=2, seed=0, resume="never", **SMALL)
+
+
+def test_settings_that_would_be_changed_quietly_are_refused(tmp_path: Path) -> None:
+    settings = {**SMALL, "batch_size": 9, "replay_capacity": 8}
+    with pytest.raises(ValueError, match="batch_size=9 exceeds replay_capacity=8"):
+        CDDTrainingRun(tmp_path / "a", epochs=2, **settings)
+    with pytest.raises(ValueError, match="keep_every=15 must be a multiple of checkpoint_every=10"):
+        CDDTrainingRun(tmp_path / "b", epochs=2, **{**SMALL, "keep_every": 15}, checkpoint_every=10)
+
+
+def test_a_failed_checkpoint_write_names_the_file_and_keeps_the_last_one(tmp_path: Path, monkeypatch) -> None:
+    path = save_checkpoint(tmp_path / "last.pt", epoch=1, state={"w": torch.zeros(2)}, fingerprint={})
+
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full_disk)
+    with pytest.raises(CheckpointError, match=r"last\.pt.*disk full"):
+        save_checkpoint(path, epoch=2, state={"w": torch.ones(2)}, fingerprint={})
+    monkeypatch.undo()
+    assert load_checkpoint(path)["epoch"] == 1 and not list(tmp_path.glob("*.tmp"))
+
+
+def test_resume_with_another_thread_count_warns(tmp_path: Path) -> None:
+    threads = torch.get_num_threads()
+    CDDTrainingRun(tmp_path, epochs=1, seed=0, checkpoint_every=1, **SMALL).train()
+    torch.set_num_threads(threads + 1)
+    try:
+        with pytest.warns(UserWarning, match=f"written with {threads} torch threads"):
+            CDDTrainingRun(tmp_path, epochs=2, seed=0, **SMALL).close()
+    finally:
+        torch.set_num_threads(threads)

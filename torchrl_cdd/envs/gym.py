@@ -136,6 +136,9 @@ class CDDGymEnv(gymnasium.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
+        unknown = sorted(set(options or {}) - {"goal"})
+        if unknown:
+            raise ValueError(f"reset(options=...): unknown option(s) {unknown}; the only option is 'goal'")
         goal = None if options is None else options.get("goal")
         return self._split(self._core.reset(self.np_random, goal=goal))
 

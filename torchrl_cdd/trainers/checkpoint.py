@@ -59,16 +59,25 @@ def save_checkpoint(
         "fingerprint": dict(fingerprint),
         "state": dict(state),
     }
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise CheckpointError(f"cannot write the checkpoint {str(path)!r}: {err.strerror or err}") from err
     try:
         with os.fdopen(fd, "wb") as f:
             torch.save(payload, f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(err, (OSError, RuntimeError)) and not isinstance(err, CheckpointError):
+            # a full disk surfaces as OSError (ENOSPC) or as torch's RuntimeError from its zip writer
+            raise CheckpointError(
+                f"could not write the checkpoint {str(path)!r} (is the disk full?): {err}; the previous checkpoint "
+                "there, if any, is untouched"
+            ) from err
         raise
     return path
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import random
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -203,6 +204,17 @@ class CDDTrainingRun:
         ):
             _positive_int(name, value, allow_zero=True)
         _positive_int("updates_per_epoch", updates_per_epoch)
+        _positive_int("replay_capacity", replay_capacity)
+        _positive_int("batch_size", batch_size)
+        if batch_size > replay_capacity:
+            raise ValueError(
+                f"batch_size={batch_size} exceeds replay_capacity={replay_capacity}: a batch samples distinct episodes"
+            )
+        if keep_every and checkpoint_every and keep_every % checkpoint_every:
+            raise ValueError(
+                f"keep_every={keep_every} must be a multiple of checkpoint_every={checkpoint_every} (the kept "
+                "checkpoints are copies of the periodic ones)"
+            )
         if logger not in ("tensorboard", None, "none"):
             raise ValueError(f"logger must be 'tensorboard' or None, got {logger!r}")
         if architecture not in ARCHITECTURES:
@@ -452,6 +464,8 @@ class CDDTrainingRun:
             "evaluation": self.evaluation.state_dict(),
             "trainer": {"collected_frames": self.trainer.collected_frames, "optim_count": self.trainer._optim_count},
             "epoch": self.state.epoch,
+            # the float results depend on it (about 1e-5 relative from epoch 2 on CPU): recorded, checked on resume
+            "threads": torch.get_num_threads(),
         }
         if self.train_env is not None:
             state["train_env"] = self.train_env.rng_state()
@@ -470,6 +484,13 @@ class CDDTrainingRun:
             self.evaluation.load_state_dict(s["evaluation"])
         except (KeyError, RuntimeError, ValueError) as err:
             raise CheckpointError(f"checkpoint does not match this run's models or buffers: {err}") from err
+        saved_threads = s.get("threads")
+        if saved_threads is not None and saved_threads != torch.get_num_threads():
+            warnings.warn(
+                f"resuming a run written with {saved_threads} torch threads on {torch.get_num_threads()}: the run "
+                "goes on correctly, but its numbers will not equal an uninterrupted run's (set threads= to match)",
+                stacklevel=2,
+            )
         self.trainer.collected_frames = s["trainer"]["collected_frames"]
         self.trainer._optim_count = s["trainer"]["optim_count"]
         self.state.epoch = int(s["epoch"])
