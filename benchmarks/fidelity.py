@@ -17,7 +17,8 @@ Quantities (ours → the reference's column), each the value of the epoch's upda
 * ``cur_<m>``, ``cur_total``: curiosity η_m·clamp(KL_{t+1}, 0, 1), mean over valid steps → ``cur_<m>``, ``cur_total``;
 * ``q_pi``: min of the twin critics on fresh policy actions, mean over valid steps, actor epochs only → ``q_pi``;
 * ``critic_loss``: 0.5·MSE(Q·mask, y·mask) over all B × 30 slots, the mean of the two critics → the mean of
-  ``critic_loss_1`` and ``critic_loss_2``.
+  ``critic_loss_1`` and ``critic_loss_2``;
+* ``win``: whether the epoch's training episode succeeded (its window mean is the success rate) → ``win``.
 
 The table gives, at each checkpoint epoch E (50, 100, 250, 500, 1,000), the mean over the window of ``--window``
 epochs ending at E (single epochs are one noisy sample; α is exact and read at E): our seeds' mean, the reference,
@@ -67,7 +68,7 @@ def quantities() -> list[str]:
     names += [f"acc_{m}" for m in MODALITIES.values()]
     names += [f"kl_{m}" for m in MODALITIES.values()]
     names += [f"cur_{m}" for m in ("vision", "touch", "prop", "feedback_voice")] + ["cur_total"]
-    return names + ["q_pi", "critic_loss"]
+    return names + ["q_pi", "critic_loss", "win"]
 
 
 def _float(value: str | None) -> float:
@@ -92,6 +93,7 @@ def reference_trace(path: Path = REFERENCE_TRACE) -> dict[int, dict[str, float]]
         if r.get("actor_updated") != "1":
             row["q_pi"] = math.nan
         row["critic_loss"] = (_float(r["critic_loss_1"]) + _float(r["critic_loss_2"])) / 2
+        row["win"] = _float(r["win"])
         trace[int(r["epoch"])] = row
     return trace
 
@@ -119,6 +121,10 @@ def our_trace(run_dir: Path) -> dict[int, dict[str, float]]:
             if ref != "command_voice":
                 row[f"cur_{ref}"] = v[f"curiosity/{ours}"]
         trace[epoch] = row
+    with (run_dir / "episodes.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            if r["phase"] == "train" and int(r["epoch"]) in trace:
+                trace[int(r["epoch"])]["win"] = float(r["success"])
     return trace
 
 

@@ -56,11 +56,11 @@ def learning_check_vocabulary(verbs: list[str] | None = None) -> Vocabulary:
 
 
 def random_policy_success(
-    episodes: int, seed: int, vocabulary: Vocabulary = VOCABULARY, fidelity: str = "reference"
+    episodes: int, seed: int, vocabulary: Vocabulary = VOCABULARY, fidelity: str = "reference", split: str = "train"
 ) -> dict[str, float]:
-    """Success of uniformly random actions on the learned goals of ``vocabulary``, per verb (in the arena of
-    ``fidelity``)."""
-    env = make_env(vocabulary=vocabulary, split="train", seed=seed, fidelity=fidelity)
+    """Success of uniformly random actions on the learned (``split="train"``) or unlearned (``"test"``) goals of
+    ``vocabulary``, per verb (in the arena of ``fidelity``)."""
+    env = make_env(vocabulary=vocabulary, split=split, seed=seed, fidelity=fidelity)
     wins: dict[str, list[int]] = {}
     for _ in range(episodes):
         td = env.reset()
