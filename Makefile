@@ -1,33 +1,43 @@
-# The two set-up commands of the README. Each installs what it needs (torch pinned to the CPU build on disk).
-PYTHON ?= python3
+# The two set-up commands of the README. Each creates the project's virtual environment (.venv) if needed, so they
+# work where the system Python refuses pip ("externally managed"), installs what it needs into it (torch pinned to
+# 2.13.0; `pip install torch==2.13.0` takes the CPU build where the package index serves it), and runs.
+# PYTHON_BASE picks the interpreter that creates the venv; VENV its folder.
+PYTHON_BASE ?= python3
+VENV ?= .venv
+PYTHON = $(VENV)/bin/python
 PIP_INSTALL = $(PYTHON) -m pip install --quiet --disable-pip-version-check
 ARGS ?=
 
-.PHONY: train test test-all lint docs bench
+.PHONY: train test test-all lint docs bench venv
+
+$(PYTHON):
+	@$(PYTHON_BASE) -m venv $(VENV) || { echo "error: '$(PYTHON_BASE) -m venv' failed; on Debian/Ubuntu install python3-venv (apt-get install python3-venv), or set PYTHON_BASE to another Python >= 3.10" >&2; exit 1; }
+
+venv: $(PYTHON)
 
 # Train the agent: the paper's default run (all curiosity, full vocabulary, 60,000 epochs). Extra Hydra
 # overrides go in ARGS, e.g. `make train ARGS="preset=smoke"`.
-train:
+train: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
 	$(PYTHON) examples/train_cdd.py $(ARGS)
 
 # Run the default test suite (slow tests deselected) and the linters.
-test:
+test: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test]"
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
 	$(PYTHON) -m pytest -q $(ARGS)
 
 # Everything, the slow tests included.
-test-all:
+test-all: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test]"
 	$(PYTHON) -m pytest -q -m "slow or not slow" $(ARGS)
 
-docs:
+docs: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test,docs]"
 	$(PYTHON) -m sphinx -b html docs docs/_build/html
 
-bench:
+bench: $(PYTHON)
 	$(PYTHON) benchmarks/env_speed.py
 	$(PYTHON) benchmarks/model_speed.py
 	$(PYTHON) benchmarks/epoch_speed.py

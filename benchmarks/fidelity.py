@@ -22,8 +22,9 @@ Quantities (ours → the reference's column), each the value of the epoch's upda
 
 The table gives, at each checkpoint epoch E (50, 100, 250, 500, 1,000), the mean over the window of ``--window``
 epochs ending at E (single epochs are one noisy sample; α is exact and read at E): our seeds' mean, the reference,
-their ratio, and whether the reference lies inside our seeds' band (min..max of the seeds' window means). For α the
-criterion is |ours / reference − 1| ≤ 2 %.
+their ratio, whether the reference lies inside our seeds' band (min..max of the seeds' window means), and whether
+it lies inside the 95% prediction interval of one more seed of ours (:func:`prediction_interval`; the min..max band
+of 3 seeds holds one more seed only half the time). For α the criterion is |ours / reference − 1| ≤ 2 % per seed.
 
     python benchmarks/fidelity.py --epochs 1000 --seeds 0 1 2 --threads 1 --out outputs/fidelity
     python benchmarks/fidelity.py --report-only --out outputs/fidelity      # table and plots of finished seeds
@@ -163,10 +164,12 @@ def compare(
                 continue
             mean = sum(seeds) / len(seeds)
             ratio = mean / ref if ref != 0 else math.nan
+            pi_low, pi_high = prediction_interval(seeds)
             if name == "alpha":
-                inside = all(abs(s / ref - 1) <= alpha_tolerance for s in seeds)
+                inside = in_interval = all(abs(s / ref - 1) <= alpha_tolerance for s in seeds)
             else:
                 inside = min(seeds) <= ref <= max(seeds)
+                in_interval = pi_low <= ref <= pi_high
             rows.append(
                 {
                     "quantity": name,
@@ -177,21 +180,46 @@ def compare(
                     "reference": ref,
                     "ratio": ratio,
                     "inside": inside,
+                    "pi_low": pi_low,
+                    "pi_high": pi_high,
+                    "in_interval": in_interval,
                     "seeds": len(seeds),
                 }
             )
     return rows
 
 
+#: Student's t, two-sided 95%, by degrees of freedom (1..10)
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228)
+
+
+def prediction_interval(values: Sequence[float]) -> tuple[float, float]:
+    """The 95% prediction interval of one more seed, from ``values`` (mean ± t·s·sqrt(1 + 1/n)).
+
+    It answers "could the reference's value be one more seed of ours?". The min..max band of n seeds holds an
+    exchangeable new value with probability (n − 1)/(n + 1) only, i.e. half the time for 3 seeds.
+    """
+    n = len(values)
+    if n < 2:
+        return math.nan, math.nan
+    mean = sum(values) / n
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    t = _T975[min(n - 1, len(_T975)) - 1]
+    half = t * sd * math.sqrt(1 + 1 / n)
+    return mean - half, mean + half
+
+
 def markdown_table(rows: Sequence[dict[str, object]]) -> str:
     lines = [
-        "| quantity | epoch | ours (seed mean) | our band (min..max) | reference | ratio | inside |",
-        "|---|---|---|---|---|---|---|",
+        "| quantity | epoch | ours (seed mean) | our band (min..max) | reference | ratio | in band | "
+        "95% prediction interval | in it |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['quantity']} | {r['epoch']} | {r['ours']:.4g} | {r['low']:.4g}..{r['high']:.4g} | "
-            f"{r['reference']:.4g} | {r['ratio']:.3f} | {'yes' if r['inside'] else 'NO'} |"
+            f"{r['reference']:.4g} | {r['ratio']:.3f} | {'yes' if r['inside'] else 'NO'} | "
+            f"{r['pi_low']:.4g}..{r['pi_high']:.4g} | {'yes' if r['in_interval'] else 'NO'} |"
         )
     return "\n".join(lines)
 
@@ -303,8 +331,12 @@ def main() -> None:
     plot(traces, reference, args.out / "fidelity_overlay.png")
     print(table)
     outside = [f"{r['quantity']}@{r['epoch']}" for r in rows if not r["inside"]]
+    off = [f"{r['quantity']}@{r['epoch']}" for r in rows if not r["in_interval"]]
+    n = len(traces)
     print(
-        f"\n{len(rows) - len(outside)} of {len(rows)} inside" + (f"; outside: {', '.join(outside)}" if outside else "")
+        f"\nin our {n} seeds' min..max band: {len(rows) - len(outside)} of {len(rows)} (an extra seed of ours would "
+        f"be in it with probability {(n - 1) / (n + 1):.2f}); in the 95% prediction interval: "
+        f"{len(rows) - len(off)} of {len(rows)}" + (f"; outside it: {', '.join(off)}" if off else "")
     )
     print(f"wrote {args.out / 'fidelity_table.md'}, {args.out / 'fidelity_overlay.png'} and the seeds' traces")
 

@@ -43,3 +43,31 @@ def test_learning_check_rejects_bad_arguments(tmp_path: Path) -> None:
         proc = subprocess.run([sys.executable, script, *args], capture_output=True, text=True, timeout=120)
         assert proc.returncode == 2, proc.stderr
         assert message in proc.stderr
+
+
+def test_fidelity_harness_reads_the_reference_trace_and_compares() -> None:
+    import fidelity
+
+    reference = fidelity.reference_trace()
+    assert min(reference) == 2 and max(reference) == 1000 and len(reference) == 999  # epoch 1 has no update
+    # α on the reference's scale starts at 1 and falls by about Adam's lr per epoch while the entropy is high
+    assert reference[2]["alpha"] == pytest.approx(1.0)
+    assert reference[1000]["alpha"] == pytest.approx(math.exp(-3e-4 * 999), rel=0.01)
+    assert math.isnan(reference[3]["q_pi"]) and not math.isnan(reference[2]["q_pi"])  # actor epochs only
+    # a seed that equals the reference is inside every band; one far off is not
+    same = {e: dict(r) for e, r in reference.items()}
+    far = {e: {k: v * 3 for k, v in r.items()} for e, r in reference.items()}
+    rows = fidelity.compare([same, same, same], reference, checkpoints=[100, 1000])
+    assert rows and all(r["inside"] and r["ratio"] == pytest.approx(1.0) for r in rows if r["reference"])
+    rows = fidelity.compare([far, far, far], reference, checkpoints=[1000])
+    alpha = next(r for r in rows if r["quantity"] == "alpha")
+    assert not alpha["inside"] and alpha["ratio"] == pytest.approx(3.0)
+
+
+def test_prediction_interval_of_one_more_seed() -> None:
+    import fidelity
+
+    lo, hi = fidelity.prediction_interval([1.0, 2.0, 3.0])
+    # mean 2, sd 1, t(2 df) = 4.303, sqrt(1 + 1/3)
+    assert (lo, hi) == pytest.approx((2 - 4.303 * math.sqrt(4 / 3), 2 + 4.303 * math.sqrt(4 / 3)), rel=1e-4)
+    assert all(math.isnan(v) for v in fidelity.prediction_interval([1.0]))
