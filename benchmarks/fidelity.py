@@ -224,6 +224,23 @@ def markdown_table(rows: Sequence[dict[str, object]]) -> str:
     return "\n".join(lines)
 
 
+def rst_table(rows: Sequence[dict[str, object]]) -> str:
+    """The comparison as a reST ``csv-table`` (for the docs)."""
+    lines = [
+        ".. csv-table::",
+        '   :header: "quantity", "epoch", "ours (mean)", "our band", "reference", "ratio", "in band", '
+        '"95% prediction interval", "in it"',
+        "",
+    ]
+    for r in rows:
+        lines.append(
+            f'   "{r["quantity"]}", {r["epoch"]}, {r["ours"]:.4g}, "{r["low"]:.4g}..{r["high"]:.4g}", '
+            f"{r['reference']:.4g}, {r['ratio']:.3f}, {'yes' if r['inside'] else 'no'}, "
+            f'"{r["pi_low"]:.4g}..{r["pi_high"]:.4g}", {"yes" if r["in_interval"] else "no"}'
+        )
+    return "\n".join(lines)
+
+
 def plot(
     ours: Sequence[dict[int, dict[str, float]]],
     reference: dict[int, dict[str, float]],
@@ -324,6 +341,7 @@ def main() -> None:
     rows = compare(traces, reference, checkpoints=checkpoints, window=args.window)
     table = markdown_table(rows)
     (args.out / "fidelity_table.md").write_text(table + "\n")
+    (args.out / "fidelity_table.rst").write_text(rst_table(rows) + "\n")
     with (args.out / "fidelity_table.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
