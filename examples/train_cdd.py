@@ -34,6 +34,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from torchrl_cdd.fidelity import FIDELITY_MODES
 from torchrl_cdd.language import VERBS, LanguageError
+from torchrl_cdd.optimization import NonFiniteError
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.checkpoint import CheckpointError
 from torchrl_cdd.trainers.run_folder import RunFolderError
@@ -236,7 +237,11 @@ def main(cfg: DictConfig) -> None:
     print(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
     if run.state.epoch > 0:
         print(f"resuming from epoch {run.state.epoch} of {run.epochs}")
-    rates = run.train()
+    try:
+        rates = run.train()
+    except NonFiniteError as err:
+        print(f"error: {err}; the last checkpoint is the last good state", file=sys.stderr)
+        sys.exit(3)
     print("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
     if run.state.stop_signal is not None:
         name = signal.Signals(run.state.stop_signal).name

@@ -186,7 +186,9 @@ def test_reference_timing_updates_before_storing_the_new_episode() -> None:
     hook = EpisodeReplayTrainer(replay, batch_size=4, store_after_update=True)
     first, second = padded_episodes(lengths=(5,)), padded_episodes(lengths=(3,), seed=2)
     hook.extend(first)
-    assert len(replay) == 0 and hook.sample(first) is None  # epoch 1: no update
+    assert len(replay) == 0
+    with pytest.raises(StopIteration):  # epoch 1: no update (the Trainer stops this batch's optimisation)
+        hook.sample(first)
     hook.extend(second)
     assert len(replay) == 1  # epoch 2's update sees episode 1 only
     torch.testing.assert_close(hook.sample(second)[keys.ACTION], first[keys.ACTION])
@@ -208,3 +210,26 @@ def test_fidelity_is_validated() -> None:
         make_agent(fidelity="paper")
     with pytest.raises(ValueError, match="fidelity"):
         make_losses(make_agent(), fidelity="exact")
+
+
+@pytest.mark.parametrize(("fidelity", "first"), [("reference", 2), ("improved", 1)])
+def test_in_a_run_the_first_update_is_at_the_fidelitys_epoch(tmp_path, fidelity: str, first: int) -> None:
+    from torchrl_cdd.trainers import CDDTrainingRun
+
+    run = CDDTrainingRun(
+        tmp_path, epochs=3, seed=0, fidelity=fidelity, vocabulary=1, batch_size=2, replay_capacity=8, test_every=0,
+        sweep_every=0, strip_every=0, logger=None, progress_bar=False, checkpoint_every=0, keep_every=0,
+    )  # fmt: skip
+    seen: list[tuple[int, int]] = []
+    update = run.stepper.update
+
+    def spy(batch):
+        seen.append((run.state.epoch + 1, len(run.replay)))  # (the epoch in progress, episodes stored)
+        return update(batch)
+
+    run.stepper.update = spy
+    run.train()
+    if fidelity == "reference":
+        assert seen == [(2, 1), (3, 2)]  # update k samples episodes 1..k-1; epoch 1 makes none
+    else:
+        assert seen == [(1, 1), (2, 2), (3, 3)]

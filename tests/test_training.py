@@ -400,3 +400,16 @@ def test_resume_with_another_thread_count_warns(tmp_path: Path) -> None:
             CDDTrainingRun(tmp_path, epochs=2, seed=0, **SMALL).close()
     finally:
         torch.set_num_threads(threads)
+
+
+def test_a_non_finite_update_stops_the_run_naming_it_and_keeps_the_good_checkpoint(tmp_path: Path) -> None:
+    from torchrl_cdd.optimization import NonFiniteError
+
+    run = CDDTrainingRun(tmp_path, epochs=8, seed=0, checkpoint_every=1, lr=1e30, **SMALL)
+    with pytest.raises(NonFiniteError, match=r"update \d+: .*(is nan|is inf|NaN or infinity)"):
+        run.train()
+    run.close()
+    saved = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["state"]
+    assert 1 <= saved["epoch"] < 8
+    params = [v for k, v in saved["world_model"].items() if v.is_floating_point()]
+    assert all(bool(torch.isfinite(v).all()) for v in params)  # never a non-finite model on disk

@@ -13,7 +13,11 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.trainers import OptimizationStepper
 
-__all__ = ["DelayedActorStepper", "make_adam"]
+__all__ = ["DelayedActorStepper", "NonFiniteError", "make_adam"]
+
+
+class NonFiniteError(FloatingPointError):
+    """A loss term or a trained parameter became NaN or infinite; the message names it and the update."""
 
 
 def make_adam(params: Iterable[torch.Tensor], *, lr: float = 3e-4, weight_decay: float = 1e-5) -> torch.optim.Adam:
@@ -87,7 +91,28 @@ class DelayedActorStepper(OptimizationStepper):
         return metrics
 
     def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
-        return self.update(sub_batch)
+        metrics = self.update(sub_batch)
+        self.check_finite(metrics)
+        return metrics
+
+    def check_finite(self, metrics: TensorDictBase) -> None:
+        """Stop with :class:`NonFiniteError` if a loss term or any trained parameter is NaN or infinite, so that a
+        diverged model never reaches a checkpoint; the message names the term (or tensor) and the update."""
+        for name, value in metrics.items():
+            if isinstance(value, torch.Tensor) and not bool(torch.isfinite(value).all()):
+                raise NonFiniteError(
+                    f"update {self.updates}: {name} is {value.item() if value.numel() == 1 else 'non-finite'}; the "
+                    "run stops before a checkpoint (lower optim.lr, or check the inputs)"
+                )
+        for opt_name, optimizer in self.optimizers.items():
+            for group in optimizer.param_groups:
+                for p in group["params"]:
+                    if not bool(torch.isfinite(p).all()):
+                        raise NonFiniteError(
+                            f"update {self.updates}: a parameter of the {opt_name!r} optimiser (shape "
+                            f"{tuple(p.shape)}) holds NaN or infinity after its step; the run stops before a "
+                            "checkpoint (lower optim.lr)"
+                        )
 
     def state_dict(self) -> dict[str, Any]:
         return {"updates": self.updates, "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}

@@ -168,8 +168,9 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
 
     * ``store_after_update=True`` (the reference, fact sheet §4.9): the episodes of epoch k are stored only after
       epoch k's update, so update k samples from episodes 1..k−1, and epoch 1, with an empty store, makes no update
-      (:meth:`sample` returns ``None``, which TorchRL's Trainer takes as "no optimisation step"). The held episodes
-      are part of :meth:`state_dict`, so a resumed run is exact.
+      (:meth:`sample` raises ``StopIteration``, which TorchRL's Trainer takes as "no more optimisation steps on
+      this batch"; a ``None`` would make it optimise on the collected batch itself). The held episodes are part of
+      :meth:`state_dict`, so a resumed run is exact.
     * ``store_after_update=False``: the episodes are stored at once, so update k also learns from episode k.
     """
 
@@ -188,9 +189,9 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
         self.pending = batch.clone()
         return batch
 
-    def sample(self, batch: TensorDictBase) -> TensorDictBase | None:
+    def sample(self, batch: TensorDictBase) -> TensorDictBase:
         if len(self.replay_buffer) == 0:
-            return None
+            raise StopIteration  # the Trainer's signal to make no (more) optimisation steps on this batch
         return super().sample(batch)
 
     def state_dict(self) -> dict[str, Any]:
