@@ -413,3 +413,14 @@ def test_a_non_finite_update_stops_the_run_naming_it_and_keeps_the_good_checkpoi
     assert 1 <= saved["epoch"] < 8
     params = [v for k, v in saved["world_model"].items() if v.is_floating_point()]
     assert all(bool(torch.isfinite(v).all()) for v in params)  # never a non-finite model on disk
+
+
+def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(tmp_path: Path) -> None:
+    CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=2, **SMALL).train()
+    with pytest.raises(CheckpointError, match=r"gamma: checkpoint has 0.9, this run has 0.8; lr: checkpoint has 0.0003, this run has 0.001"):
+        CDDTrainingRun(tmp_path, epochs=4, seed=0, lr=1e-3, gamma=0.8, **SMALL)
+    run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **{**SMALL, "scalar_every": 1})
+    assert run.loss_logger.every == 1  # a changeable setting is applied
+    run.train()
+    launches = _read(tmp_path / "launches.csv")
+    assert [(r["start_epoch"], r["epochs"]) for r in launches] == [("0", "2"), ("2", "4")]

@@ -73,7 +73,7 @@ from torchrl_cdd.trainers.hooks import (
 )
 from torchrl_cdd.trainers.replay import EpisodeReplayTrainer, drop_acting_extras, make_replay_buffer
 from torchrl_cdd.trainers.results import ResultsWriter
-from torchrl_cdd.trainers.run_folder import RunFolderLock, prepare_fresh_start
+from torchrl_cdd.trainers.run_folder import RunFolderLock, prepare_fresh_start, record_launch
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 from torchrl_cdd.trainers.strip import behaviour_strip
 
@@ -256,6 +256,22 @@ class CDDTrainingRun:
                 "batch_size": batch_size,
                 "architecture": architecture,
                 "fidelity": check_fidelity(fidelity),
+                # what a resume cannot change: the restored state (optimisers, α, the statistics' windows) would
+                # keep the old value without a word, so a changed value is refused, naming the setting
+                "verbs": None if verbs is None else sorted(str(v) for v in verbs),
+                "clip_actions": clip_actions,
+                "reference_control_feedback": reference_control_feedback,
+                "dkl_max": dkl_max,
+                "gamma": gamma,
+                "tau": tau,
+                "actor_delay": actor_delay,
+                "target_entropy_per_dim": target_entropy_per_dim,
+                "alpha_init": alpha_init,
+                "action_prior_coef": action_prior_coef,
+                "updates_per_epoch": updates_per_epoch,
+                "lr": lr,
+                "weight_decay": weight_decay,
+                "rolling_window": rolling_window,
             }
             checkpoint = self._find_checkpoint(resume)
             if checkpoint is None:
@@ -505,7 +521,13 @@ class CDDTrainingRun:
 
     # ------------------------------------------------------------------------------------------ running
     def train(self) -> dict[str, float]:
-        """Run the remaining epochs; returns the final rolling success rates."""
+        """Run the remaining epochs; returns the final rolling success rates.
+
+        Each call that has epochs left appends a row to ``launches.csv`` (time, host, pid, the epoch it starts
+        from, the target, the torch thread count), the run folder's history of launches.
+        """
+        if self.state.epoch < self.epochs:
+            record_launch(self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs)
         if self.state.epoch == 0 and self.evaluation.test_every:
             self.statistics.add([self.evaluator.generalisation_test(0)])  # the reference also tests at epoch 0
         if self.state.epoch < self.epochs:

@@ -17,10 +17,11 @@ import os
 import socket
 from pathlib import Path
 
-__all__ = ["RunFolderError", "RunFolderLock", "prepare_fresh_start", "RESULT_ENTRIES"]
+__all__ = ["RunFolderError", "RunFolderLock", "prepare_fresh_start", "record_launch", "RESULT_ENTRIES"]
 
 #: What a run writes into its folder; a folder with any of them holds results.
-RESULT_ENTRIES: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "checkpoints", "config.yaml")
+RESULT_ENTRIES: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "checkpoints", "config.yaml", "launches.csv")
+LAUNCH_COLUMNS: tuple[str, ...] = ("time", "host", "pid", "start_epoch", "epochs", "threads")
 LOCK_NAME = ".lock"
 PREVIOUS_DIR = "previous"
 
@@ -90,6 +91,22 @@ class RunFolderLock:
         if self.held:
             self.path.unlink(missing_ok=True)
             self.held = False
+
+
+def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int) -> None:
+    """Append this launch to ``<run>/launches.csv`` (:data:`LAUNCH_COLUMNS`)."""
+    import csv
+
+    import torch
+
+    path = Path(run_dir) / "launches.csv"
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        writer = csv.writer(f)
+        if new:
+            writer.writerow(LAUNCH_COLUMNS)
+        now = _dt.datetime.now().isoformat(" ", "seconds")
+        writer.writerow([now, socket.gethostname(), os.getpid(), start_epoch, epochs, torch.get_num_threads()])
 
 
 def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path | None:
