@@ -417,10 +417,28 @@ def test_a_non_finite_update_stops_the_run_naming_it_and_keeps_the_good_checkpoi
 
 def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(tmp_path: Path) -> None:
     CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=2, **SMALL).train()
-    with pytest.raises(CheckpointError, match=r"gamma: checkpoint has 0.9, this run has 0.8; lr: checkpoint has 0.0003, this run has 0.001"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"gamma: checkpoint has 0.9, this run has 0.8; lr: checkpoint has 0.0003, this run has 0.001",
+    ):
         CDDTrainingRun(tmp_path, epochs=4, seed=0, lr=1e-3, gamma=0.8, **SMALL)
     run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **{**SMALL, "scalar_every": 1})
     assert run.loss_logger.every == 1  # a changeable setting is applied
     run.train()
     launches = _read(tmp_path / "launches.csv")
     assert [(r["start_epoch"], r["epochs"]) for r in launches] == [("0", "2"), ("2", "4")]
+
+
+def test_tensorboard_has_no_duplicate_steps_after_a_resume(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    settings = {**SMALL, "scalar_every": 1, "keep_every": 2}
+    CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **settings).train()
+    # an interrupted launch had logged epochs 3-4 past the checkpoint of epoch 2; the resume re-runs them
+    resumed = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, resume=str(
+        tmp_path / "checkpoints" / "epoch_2.pt"), **settings)  # fmt: skip
+    resumed.train()
+    events = EventAccumulator(str(tmp_path / "tb"))
+    events.Reload()
+    steps = [e.step for e in events.Scalars("loss/qvalue")]
+    assert sorted(steps) == sorted(set(steps)) and max(steps) == 4

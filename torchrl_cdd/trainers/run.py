@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.record.loggers import TensorboardLogger
 from torchrl.trainers import Trainer
 
 from torchrl_cdd import keys
@@ -76,6 +75,7 @@ from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.run_folder import RunFolderLock, prepare_fresh_start, record_launch
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 from torchrl_cdd.trainers.strip import behaviour_strip
+from torchrl_cdd.trainers.tensorboard import ResumableTensorboardLogger
 
 __all__ = ["CDDTrainingRun", "seed_everything", "ARCHITECTURES"]
 
@@ -355,7 +355,13 @@ class CDDTrainingRun:
                 max_steps=max_steps,
             )
             self.logger = (
-                TensorboardLogger(exp_name="tb", log_dir=str(self.run_dir)) if logger == "tensorboard" else None
+                ResumableTensorboardLogger(
+                    exp_name="tb",
+                    log_dir=str(self.run_dir),
+                    purge_step=None if checkpoint is None else int(checkpoint["state"]["epoch"]) + 1,
+                )
+                if logger == "tensorboard"
+                else None
             )
             self.results = ResultsWriter(self.run_dir)
             self.state = RunState(epochs=self.epochs)
