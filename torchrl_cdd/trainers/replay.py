@@ -19,6 +19,7 @@ from torchrl.data.replay_buffers.storages import Storage
 from torchrl.trainers import ReplayBufferTrainer
 
 from torchrl_cdd import keys
+from torchrl_cdd.trainers.checkpoint import tensordict_from_plain, tensordict_to_plain
 
 __all__ = [
     "EpisodeSampler",
@@ -195,8 +196,8 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
         return super().sample(batch)
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "pending": self.pending}
+        return {**super().state_dict(), "pending": tensordict_to_plain(self.pending)}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         super().load_state_dict(state_dict)
-        self.pending = state_dict.get("pending")
+        self.pending = tensordict_from_plain(state_dict.get("pending"))

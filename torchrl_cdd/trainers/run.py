@@ -58,8 +58,6 @@ from torchrl_cdd.trainers.checkpoint import (
     capture_rng_state,
     load_checkpoint,
     restore_rng_state,
-    tensordict_from_plain,
-    tensordict_to_plain,
 )
 from torchrl_cdd.trainers.evaluation import Evaluator
 from torchrl_cdd.trainers.hooks import (
@@ -474,12 +472,13 @@ class CDDTrainingRun:
 
     def gather_state(self) -> dict[str, Any]:
         """Everything needed to continue the run exactly: models, optimisers, replay, every RNG, counters."""
+        replay = self.replay_hook.state_dict()
         state = {
             **self._model_state(),
             "sac": self.losses.sac.state_dict(),
             "stepper": self.stepper.state_dict(),
-            "replay": self.replay.state_dict(),
-            "replay_pending": tensordict_to_plain(self.replay_hook.pending),
+            "replay": replay["replay_buffer"],
+            "replay_pending": replay["pending"],
             "rng": capture_rng_state(),
             "statistics": self.statistics.state_dict(),
             "loss_logger": self.loss_logger.state_dict(),
@@ -499,8 +498,7 @@ class CDDTrainingRun:
             self._load_model_state(s)
             self.losses.sac.load_state_dict(s["sac"])
             self.stepper.load_state_dict(s["stepper"])
-            self.replay.load_state_dict(s["replay"])
-            self.replay_hook.pending = tensordict_from_plain(s.get("replay_pending"))
+            self.replay_hook.load_state_dict({"replay_buffer": s["replay"], "pending": s.get("replay_pending")})
             self.statistics.load_state_dict(s["statistics"])
             self.loss_logger.load_state_dict(s["loss_logger"])
             self.evaluation.load_state_dict(s["evaluation"])

@@ -11,11 +11,14 @@
 
 from __future__ import annotations
 
+import csv
 import datetime as _dt
 import json
 import os
 import socket
 from pathlib import Path
+
+import torch
 
 __all__ = ["RunFolderError", "RunFolderLock", "prepare_fresh_start", "record_launch", "RESULT_ENTRIES"]
 
@@ -95,10 +98,6 @@ class RunFolderLock:
 
 def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int) -> None:
     """Append this launch to ``<run>/launches.csv`` (:data:`LAUNCH_COLUMNS`)."""
-    import csv
-
-    import torch
-
     path = Path(run_dir) / "launches.csv"
     new = not path.exists()
     with path.open("a", newline="") as f:
