@@ -1,0 +1,94 @@
+"""Memory soak: a training run at the paper's defaults, with its resident memory (RSS) every 250 epochs.
+
+The run is the one ``examples/train_cdd.py`` makes with no overrides (all curiosity, full vocabulary, replay of
+256 episodes, checkpoints every 1,000 epochs, the generalisation test every 50 and the sweep every 5,000), for
+``--epochs`` epochs. A TorchRL ``post_steps`` hook reads the process's RSS after every ``--every``-th epoch. The
+target (issue: no unbounded growth): RSS at the end within 10% of RSS at epoch 500, when the replay has been full
+for 244 epochs. Not a test (the machines are noisy, and it takes about an hour)::
+
+    python benchmarks/soak.py --epochs 5000 --threads 1 --out soak_run
+
+It prints one line per sample, then the summary, and writes ``rss.csv`` (epoch, RSS in MB, peak RSS in MB, seconds
+since the start) in the run folder. Linux only (it reads ``/proc/self/statm``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+import torch
+from _cli import nonnegative_int, positive_int
+
+from torchrl_cdd.trainers import CDDTrainingRun
+
+PAGE_MB = os.sysconf("SC_PAGE_SIZE") / 2**20 if hasattr(os, "sysconf") else None
+GROWTH_TARGET = 0.10
+BASE_EPOCH = 500
+
+
+def rss_mb() -> float:
+    """The current resident set size of this process, in MB (the second field of ``/proc/self/statm``)."""
+    try:
+        with open("/proc/self/statm") as f:
+            pages = int(f.read().split()[1])
+    except OSError as err:
+        raise SystemExit(f"soak.py reads /proc/self/statm (Linux only): {err}") from err
+    return pages * PAGE_MB
+
+
+def peak_mb() -> float:
+    """The peak resident set size so far, in MB (``ru_maxrss`` is in kB on Linux)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--epochs", type=positive_int, default=5000)
+    parser.add_argument("--every", type=positive_int, default=250, help="epochs between RSS samples")
+    parser.add_argument("--threads", type=positive_int, default=1)
+    parser.add_argument("--seed", type=nonnegative_int, default=0)
+    parser.add_argument("--out", type=Path, required=True, help="the run folder (must not hold a run)")
+    args = parser.parse_args()
+    if args.epochs < BASE_EPOCH:
+        parser.error(f"--epochs must be at least {BASE_EPOCH} (the growth is measured from epoch {BASE_EPOCH})")
+    torch.set_num_threads(args.threads)
+
+    run = CDDTrainingRun(args.out, epochs=args.epochs, seed=args.seed, progress_bar=False, resume="never")
+    start = time.perf_counter()
+    samples: list[tuple[int, float, float, float]] = []
+
+    def sample() -> None:
+        epoch = run.state.epoch
+        if epoch % args.every == 0 or epoch == BASE_EPOCH:
+            row = (epoch, rss_mb(), peak_mb(), time.perf_counter() - start)
+            samples.append(row)
+            print(f"epoch {row[0]:>6}  rss {row[1]:8.1f} MB  peak {row[2]:8.1f} MB  {row[3]:8.0f} s", flush=True)
+
+    run.trainer.register_op("post_steps", sample)
+    run.train()
+
+    with open(args.out / "rss.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["epoch", "rss_mb", "peak_rss_mb", "seconds"])
+        writer.writerows((e, f"{r:.1f}", f"{p:.1f}", f"{s:.1f}") for e, r, p, s in samples)
+    by_epoch = {e: r for e, r, _, _ in samples}
+    if BASE_EPOCH not in by_epoch or not samples:
+        sys.exit(f"no sample at epoch {BASE_EPOCH}: the run stopped early")
+    end_epoch, end_rss = samples[-1][0], samples[-1][1]
+    growth = end_rss / by_epoch[BASE_EPOCH] - 1
+    verdict = "meets" if growth <= GROWTH_TARGET else "misses"
+    print(
+        f"RSS at epoch {BASE_EPOCH}: {by_epoch[BASE_EPOCH]:.1f} MB; at epoch {end_epoch}: {end_rss:.1f} MB; "
+        f"growth {growth:+.1%} ({verdict} the target of +{GROWTH_TARGET:.0%}); peak {samples[-1][2]:.1f} MB; "
+        f"{(samples[-1][3]) / max(end_epoch, 1):.3f} s per epoch"
+    )
+
+
+if __name__ == "__main__":
+    main()
