@@ -23,3 +23,19 @@ def _int_at_least(value: str, low: int) -> int:
     if n < low:
         raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value!r}")
     return n
+
+
+def benchmark_parser(doc: str | None, *, threads: int = 2) -> argparse.ArgumentParser:
+    """A parser with the module docstring as its help and the ``--threads`` and ``--seed`` every benchmark takes."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=positive_int, default=threads, help="torch intra-op threads")
+    parser.add_argument("--seed", type=nonnegative_int, default=0)
+    return parser
+
+
+def apply_threads_and_seed(args: argparse.Namespace) -> None:
+    """Set torch's thread count and seed torch from ``--threads`` and ``--seed``."""
+    import torch
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)

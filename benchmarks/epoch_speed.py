@@ -11,13 +11,11 @@ Target on a 2-core CPU: <= 0.4 s per epoch (the reference implementation: median
 
 from __future__ import annotations
 
-import argparse
 import resource
 import statistics
 import time
 
-import torch
-from _cli import nonnegative_int, positive_int
+from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 
 from torchrl_cdd.trainers import (
     CDDOptimizationStepper,
@@ -34,14 +32,11 @@ REFERENCE_PEAK_GB = 1.1
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = benchmark_parser(__doc__)
     parser.add_argument("--epochs", type=positive_int, default=40, help="timed epochs")
     parser.add_argument("--warmup", type=positive_int, default=32, help="untimed epochs that fill the replay first")
-    parser.add_argument("--threads", type=positive_int, default=2)
-    parser.add_argument("--seed", type=nonnegative_int, default=0)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
+    apply_threads_and_seed(args)
 
     agent = make_agent()
     losses = make_losses(agent)

@@ -77,6 +77,54 @@ def test_replay_sampling_is_seeded_and_checkpointable() -> None:
     assert torch.equal(c.sample()["x"], expected)
 
 
+def _rollout_like(lengths: list[int], steps: int = 6) -> TensorDict:
+    """Padded episodes as a collector writes them: ("next", "obs") at step t is "obs" at step t+1."""
+    n = len(lengths)
+    frames = torch.randn(n, steps + 1, 3, 2)
+    t = torch.arange(steps)
+    mask = t < torch.tensor(lengths).unsqueeze(-1)
+    pad = mask.view(n, steps, 1, 1)
+    return TensorDict(
+        {
+            "obs": torch.where(pad, frames[:, :-1], 0.0),
+            "action": torch.where(mask.unsqueeze(-1), torch.randn(n, steps, 2), 0.0),
+            ("collector", "mask"): mask,
+            ("next", "obs"): torch.where(pad, frames[:, 1:], 0.0),
+            ("next", "reward"): torch.where(mask.unsqueeze(-1), torch.randn(n, steps, 1), 0.0),
+            ("next", "action"): torch.randn(n, steps, 2),  # not a shifted copy: must be kept whole
+        },
+        [n, steps],
+    )
+
+
+def test_replay_checkpoint_keeps_only_stored_episodes_and_each_frame_once() -> None:
+    from torchrl_cdd.trainers.replay import compact_episodes, expand_episodes
+
+    episodes = _rollout_like([6, 2, 4, 1])
+    plain = compact_episodes(episodes)
+    assert plain["shifted"] == [["obs"]]  # ("next", "action") differs from the shifted actions: kept whole
+    assert "obs" not in plain["episodes"]["data"]["next"]
+    rebuilt = expand_episodes(plain)
+    assert set(rebuilt.keys(True, True)) == set(episodes.keys(True, True))
+    for key in episodes.keys(True, True):
+        assert torch.equal(rebuilt.get(key), episodes.get(key)), key
+
+    rb = make_replay_buffer(capacity=16, max_steps=6, batch_size=2, seed=0)
+    rb.extend(episodes)
+    state = rb.state_dict()
+    stored = state["_storage"]["compact_episodes"]["episodes"]
+    assert stored["batch_size"] == [4, 6]  # the 4 stored episodes, not the capacity of 16
+    other = make_replay_buffer(capacity=16, max_steps=6, batch_size=2, seed=5)
+    other.load_state_dict(state)
+    assert len(other) == 4
+    for key in episodes.keys(True, True):
+        assert torch.equal(other[:].get(key), rb[:].get(key)), key
+    assert torch.equal(other.sample()["obs"], rb.sample()["obs"])  # the sampler's generator is restored too
+    small = make_replay_buffer(capacity=2, max_steps=6, batch_size=2)
+    with pytest.raises(ValueError, match="capacity"):
+        small.load_state_dict(state)
+
+
 def test_replay_rejects_overlong_and_unmasked_episodes() -> None:
     rb = make_replay_buffer(capacity=3, max_steps=4, batch_size=2)
     with pytest.raises(ValueError, match="more than max_steps"):
@@ -442,3 +490,26 @@ def test_tensorboard_has_no_duplicate_steps_after_a_resume(tmp_path: Path) -> No
     events.Reload()
     steps = [e.step for e in events.Scalars("loss/qvalue")]
     assert sorted(steps) == sorted(set(steps)) and max(steps) == 4
+
+
+def test_resume_with_two_envs_continues_exactly(tmp_path: Path) -> None:
+    """Every worker's random state is saved and restored: 2 + resume + 2 epochs equal 4 straight (2 envs)."""
+    two = dict(SMALL, num_envs=2, test_every=0, sweep_every=0)
+    straight = CDDTrainingRun(tmp_path / "straight", epochs=4, seed=3, checkpoint_every=0, **two)
+    straight.train()
+    CDDTrainingRun(tmp_path / "resumed", epochs=2, seed=3, checkpoint_every=2, **two).train()
+    resumed = CDDTrainingRun(tmp_path / "resumed", epochs=4, seed=3, checkpoint_every=2, **two)
+    assert resumed.state.epoch == 2
+    resumed.train()
+    a, b = _params(straight), _params(resumed)
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+
+    def goals(p: Path) -> list[tuple[str, ...]]:
+        return [(r["epoch"], r["verb"], r["colour"], r["shape"], r["success"]) for r in _read(p / "episodes.csv")]
+
+    straight_goals = goals(tmp_path / "straight")
+    assert len(straight_goals) == 8  # two whole episodes per epoch
+    assert straight_goals == goals(tmp_path / "resumed")
+    # the two workers draw their own goals (not one stream twice)
+    assert [g[1:4] for g in straight_goals[0::2]] != [g[1:4] for g in straight_goals[1::2]]

@@ -271,7 +271,14 @@ def make_collector(
     on the environment (``auto_register_policy_transforms=True``)."""
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-    create_env = env_factory if num_envs == 1 else partial(ParallelEnv, num_envs, env_factory)
+    if isinstance(env_factory, EnvBase) and num_envs > 1:
+        if tuple(env_factory.batch_size) != (num_envs,):
+            raise ValueError(
+                f"num_envs={num_envs} but the environment given has batch size {tuple(env_factory.batch_size)}"
+            )
+        create_env = env_factory  # an already batched environment (e.g. a ParallelEnv whose workers were restored)
+    else:
+        create_env = env_factory if num_envs == 1 else partial(ParallelEnv, num_envs, env_factory)
     return Collector(
         create_env,
         policy,

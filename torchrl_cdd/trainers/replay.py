@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase, pad
+from tensordict import TensorDict, TensorDictBase, pad
 from torchrl.data import LazyTensorStorage, RoundRobinWriter, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import Sampler
 from torchrl.data.replay_buffers.storages import Storage
@@ -29,6 +29,8 @@ __all__ = [
     "pad_episodes",
     "drop_acting_extras",
     "ACTING_EXTRAS",
+    "compact_episodes",
+    "expand_episodes",
 ]
 
 
@@ -138,6 +140,92 @@ class EpisodeReplayBuffer(TensorDictReplayBuffer):
         size = self.episode_batch_size if batch_size is None else batch_size
         return super().sample(min(size, len(self)), *args, **kwargs)
 
+    def state_dict(self) -> dict[str, Any]:
+        """TorchRL's replay state, with the storage in :func:`compact_episodes` form: only the stored episodes
+        (not the whole pre-allocated capacity), and each next-step frame that repeats the following step's
+        observation kept once. :meth:`load_state_dict` rebuilds the storage exactly."""
+        state = super().state_dict()
+        n = len(self)
+        state["_storage"] = {"compact_episodes": compact_episodes(self.storage[:n]) if n else None}
+        return state
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        storage_state = state_dict["_storage"]
+        if isinstance(storage_state, dict) and "compact_episodes" in storage_state:
+            episodes = expand_episodes(storage_state["compact_episodes"])
+            if episodes is not None:
+                if episodes.batch_size[0] > self.storage.max_size:
+                    raise ValueError(
+                        f"the saved replay holds {episodes.batch_size[0]} episodes, more than this buffer's "
+                        f"capacity of {self.storage.max_size}"
+                    )
+                self.storage.set(torch.arange(episodes.batch_size[0]), episodes)
+            storage_state = self.storage.state_dict()
+        super().load_state_dict({**state_dict, "_storage": storage_state})
+
+
+def _shifted_next(root: torch.Tensor, at_end: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+    """The next-step values of padded episodes rebuilt from their observations: step t's next value is step t+1's
+    observation, the last valid step's comes from ``at_end``, and the padding is zero."""
+    n, steps = root.shape[:2]
+    t = torch.arange(steps).view(1, steps, *([1] * (root.dim() - 2)))
+    shifted = torch.zeros_like(root)
+    shifted[:, :-1] = root[:, 1:]
+    shifted = torch.where(t < (lengths - 1).view(n, 1, *([1] * (root.dim() - 2))), shifted, torch.zeros_like(root))
+    shifted[torch.arange(n), lengths - 1] = at_end
+    return shifted
+
+
+def compact_episodes(episodes: TensorDictBase) -> dict[str, Any]:
+    """Padded ``[N, T]`` episodes as a plain dict without repeated frames, for a checkpoint.
+
+    A collector's episode holds every observation twice: at step t+1 and as step t's ``("next", ...)``. For each
+    such key, only the observations and each episode's last next value are kept, when the rebuilt values equal the
+    stored ones exactly (checked here; any key where they do not is kept whole). :func:`expand_episodes` inverts it.
+    """
+    mask = episodes.get(keys.MASK)
+    lengths = mask.sum(-1)
+    steps = mask.shape[-1]
+    contiguous = bool(torch.equal(mask, torch.arange(steps) < lengths.unsqueeze(-1))) and bool((lengths > 0).all())
+    shifted: list[tuple[str, ...]] = []
+    at_end = TensorDict({}, batch_size=episodes.batch_size[:1])
+    if contiguous and "next" in episodes:
+        rows = torch.arange(episodes.batch_size[0])
+        for key in episodes.get("next").keys(True, True):
+            key = key if isinstance(key, tuple) else (key,)
+            root, nxt = episodes.get(key, None), episodes.get(("next", *key))
+            if not isinstance(root, torch.Tensor):
+                continue
+            end = nxt[rows, lengths - 1]
+            if (
+                root.shape == nxt.shape
+                and root.dtype == nxt.dtype
+                and torch.equal(_shifted_next(root, end, lengths), nxt)
+            ):
+                shifted.append(key)
+                at_end.set(key, end)
+    kept = episodes.exclude(*[("next", *key) for key in shifted])
+    return {
+        "episodes": tensordict_to_plain(kept),
+        "next_at_end": tensordict_to_plain(at_end),
+        "shifted": [list(key) for key in shifted],
+    }
+
+
+def expand_episodes(plain: dict[str, Any] | None) -> TensorDictBase | None:
+    """The episodes that :func:`compact_episodes` packed, equal to the original; ``None`` stays ``None``."""
+    if plain is None:
+        return None
+    try:
+        episodes = tensordict_from_plain(plain["episodes"])
+        at_end = tensordict_from_plain(plain["next_at_end"])
+        lengths = episodes.get(keys.MASK).sum(-1)
+        for key in (tuple(k) for k in plain["shifted"]):
+            episodes.set(("next", *key), _shifted_next(episodes.get(key), at_end.get(key), lengths))
+    except (KeyError, TypeError, IndexError, RuntimeError) as err:
+        raise ValueError(f"the saved replay episodes are malformed: {err!r}") from err
+    return episodes
+
 
 def make_replay_buffer(
     *,
@@ -196,8 +284,11 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
         return super().sample(batch)
 
     def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "pending": tensordict_to_plain(self.pending)}
+        pending = None if self.pending is None else compact_episodes(self.pending)
+        return {**super().state_dict(), "pending": pending}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         super().load_state_dict(state_dict)
-        self.pending = tensordict_from_plain(state_dict.get("pending"))
+        pending = state_dict.get("pending")
+        # checkpoints written before the compact form hold the episode as a plain tensordict
+        self.pending = expand_episodes(pending) if pending and "shifted" in pending else tensordict_from_plain(pending)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDictBase
+from torchrl.envs import ParallelEnv
 from torchrl.trainers import Trainer
 
 from torchrl_cdd import keys
@@ -49,6 +50,7 @@ from torchrl_cdd.trainers.builders import (
     make_agent,
     make_collector,
     make_env,
+    make_env_factory,
     make_losses,
     make_optimizers,
     restrict_verbs,
@@ -333,15 +335,20 @@ class CDDTrainingRun:
                     self.train_env.set_rng_state(checkpoint["state"]["train_env"], rewind_to_last_reset=True)
                 env_arg: Any = self.train_env
             else:
-                self.train_env = None
-                from torchrl_cdd.trainers.builders import make_env_factory
-
-                env_arg = make_env_factory(split="train", seed=seed, **env_kwargs)
+                # Several workers: each has its own goal/placement generator, seeded apart by ParallelEnv.set_seed
+                # on a fresh start, restored from the checkpoint (rewound to the reset that began the next epoch)
+                # on a resume. The collector's first reset then draws what the uninterrupted run drew.
+                self.train_env = ParallelEnv(
+                    num_envs, make_env_factory(split="train", seed=seed, device=self.device, **env_kwargs)
+                )
+                if checkpoint is None:
+                    self.train_env.set_seed(seed)
+                else:
+                    self._restore_worker_rng(checkpoint["state"])
+                env_arg = self.train_env
             self.collector = make_collector(
                 env_arg, self.agent.policy, num_envs=num_envs, max_steps=max_steps, device=self.device
             )
-            if num_envs > 1:
-                self.collector.set_seed(seed)
 
             self.evaluator = Evaluator(
                 lambda split: make_env(
@@ -421,6 +428,11 @@ class CDDTrainingRun:
                 self.loss_logger.after_epoch,
                 self.checkpoints.after_epoch,
             ]
+            if num_envs > 1:
+                # Every epoch starts each worker on a fresh episode: the episodes still in flight when the batch of
+                # num_envs whole episodes is complete are dropped (never stored), so nothing but the workers'
+                # random states carries over from one epoch to the next, and a resume continues exactly.
+                self.trainer.register_op("post_steps", self.collector.reset)
             self.progress = ProgressHook(
                 self.state, self.trainer, self.statistics, after_epoch, progress_bar=progress_bar
             )
@@ -488,9 +500,21 @@ class CDDTrainingRun:
             # the float results depend on it (about 1e-5 relative from epoch 2 on CPU): recorded, checked on resume
             "threads": torch.get_num_threads(),
         }
-        if self.train_env is not None:
+        if isinstance(self.train_env, ParallelEnv):
+            state["train_envs"] = list(self.train_env.rng_state())  # one per worker, in worker order
+        else:
             state["train_env"] = self.train_env.rng_state()
         return state
+
+    def _restore_worker_rng(self, state: Mapping[str, Any]) -> None:
+        saved = state.get("train_envs")
+        if not isinstance(saved, list) or len(saved) != self.train_env.num_workers:
+            raise CheckpointError(
+                f"checkpoint holds no random state for each of the {self.train_env.num_workers} training "
+                "environments (it was written by an older version, which could not resume several envs exactly)"
+            )
+        for index, worker_state in enumerate(saved):
+            self.train_env[index].set_rng_state(worker_state, rewind_to_last_reset=True)
 
     def _restore(self, checkpoint: Mapping[str, Any]) -> None:
         s = checkpoint["state"]
