@@ -229,7 +229,7 @@ def main(cfg: DictConfig) -> None:
     except (ConfigError, CheckpointError, LanguageError, RunFolderError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    if run.state.epoch >= run.epochs:
+    if run.complete:
         print(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
         run.close()
         return

@@ -513,3 +513,75 @@ def test_resume_with_two_envs_continues_exactly(tmp_path: Path) -> None:
     assert straight_goals == goals(tmp_path / "resumed")
     # the two workers draw their own goals (not one stream twice)
     assert [g[1:4] for g in straight_goals[0::2]] != [g[1:4] for g in straight_goals[1::2]]
+
+
+def test_a_run_folder_that_cannot_be_written_is_named(tmp_path: Path, capsys) -> None:
+    """The run's log file is the first thing a launch writes: its handler names the folder and exits with 2."""
+    import logging.config
+
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_cdd.trainers.run_folder import RunLogFileHandler
+
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")  # a file where the run folder should be: no user can create a file inside it
+    with pytest.raises(SystemExit) as exit_info:
+        logging.config.dictConfig(
+            {
+                "version": 1,
+                "handlers": {
+                    "file": {
+                        "class": f"{RunLogFileHandler.__module__}.RunLogFileHandler",
+                        "filename": str(blocker / "train_cdd.log"),
+                    }
+                },
+            }
+        )
+    assert exit_info.value.code == 2
+    assert f"cannot write to the run folder {str(blocker)!r}" in capsys.readouterr().err
+    with initialize_config_dir(config_dir=str(ROOT / "examples" / "config"), version_base="1.3"):
+        cfg = compose(config_name="config", return_hydra_config=True)
+    assert cfg.hydra.job_logging.handlers.file["class"] == "torchrl_cdd.trainers.run_folder.RunLogFileHandler"
+
+
+def test_a_stop_during_a_sweep_checkpoints_at_once_and_the_resumed_run_evaluates_that_epoch(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A full sweep takes about a minute: a stop request ends it after the current episode, its effects rolled
+    back; the resumed run evaluates that epoch first and equals the uninterrupted run, rows included."""
+    import torchrl_cdd.trainers.evaluation as evaluation
+
+    settings = dict(SMALL, test_every=2, sweep_every=2, sweep_max_goals=1, epochs=4, seed=4)
+    straight = CDDTrainingRun(tmp_path / "straight", checkpoint_every=0, **settings)
+    straight.train()
+
+    interrupted = CDDTrainingRun(tmp_path / "resumed", checkpoint_every=0, **settings)
+    real_run_episode = evaluation.run_episode
+    calls = {"sweep": 0}
+
+    def stop_in_the_sweep(env, policy, **kwargs):
+        if "goal" in kwargs:  # a sweep's episode
+            calls["sweep"] += 1
+            if calls["sweep"] == 2:
+                interrupted.state.stop_requested, interrupted.state.stop_signal = True, signal.SIGTERM
+        return real_run_episode(env, policy, **kwargs)
+
+    monkeypatch.setattr(evaluation, "run_episode", stop_in_the_sweep)
+    interrupted.train()
+    monkeypatch.setattr(evaluation, "run_episode", real_run_episode)
+    assert interrupted.state.epoch == 2 and calls["sweep"] == 2
+    assert load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.pt")["state"]["evaluation"]["pending"] == 2
+    assert not [r for r in _read(tmp_path / "resumed" / "episodes.csv") if r["epoch"] == "2" and r["phase"] != "train"]
+
+    resumed = CDDTrainingRun(tmp_path / "resumed", checkpoint_every=0, **settings)
+    assert not resumed.complete
+    resumed.train()
+    a, b = _params(straight), _params(resumed)
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert _read(tmp_path / "straight" / "episodes.csv") == _read(tmp_path / "resumed" / "episodes.csv")
+    straight_scalars = [(r["epoch"], r["tag"], r["value"]) for r in _read(tmp_path / "straight" / "scalars.csv")]
+    resumed_scalars = [(r["epoch"], r["tag"], r["value"]) for r in _read(tmp_path / "resumed" / "scalars.csv")]
+    assert [s for s in straight_scalars if not s[1].startswith("time/")] == [
+        s for s in resumed_scalars if not s[1].startswith("time/")
+    ]

@@ -37,3 +37,8 @@ hydra:
     subdir: seed${seed}
   job:
     chdir: false
+  job_logging:
+    handlers:
+      file:
+        # the stock FileHandler, except that a run folder it cannot write is named (exit code 2)
+        class: torchrl_cdd.trainers.run_folder.RunLogFileHandler

@@ -23,7 +23,7 @@ from torchrl_cdd import keys
 from torchrl_cdd.language import Goal, Vocabulary
 from torchrl_cdd.trainers.results import EpisodeRecord
 
-__all__ = ["EpisodeOutcome", "run_episode", "Evaluator"]
+__all__ = ["EpisodeOutcome", "run_episode", "Evaluator", "EvaluationInterrupted"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,10 @@ def run_episode(
     return EpisodeOutcome(goal=commanded, success=success, reward=reward, steps=rollout.batch_size[-1], rollout=rollout)
 
 
+class EvaluationInterrupted(RuntimeError):
+    """An evaluation stopped part-way because the run was asked to stop (see :class:`Evaluator.sweep`)."""
+
+
 class Evaluator:
     """Evaluation environments with the policy's primers, and the two evaluation schedules.
 
@@ -114,16 +118,25 @@ class Evaluator:
         )
 
     def sweep(
-        self, epoch: int, *, modes: Iterable[bool] = (True, False), max_goals: int | None = None
+        self,
+        epoch: int,
+        *,
+        modes: Iterable[bool] = (True, False),
+        max_goals: int | None = None,
+        should_stop: Callable[[], bool] | None = None,
     ) -> list[EpisodeRecord]:
         """Every learned and every unlearned goal once per action mode (deterministic, then stochastic).
 
-        ``max_goals`` keeps only the first goals of each split (for smoke runs)."""
+        ``max_goals`` keeps only the first goals of each split (for smoke runs). ``should_stop`` is asked before
+        every episode; when it answers true the sweep stops with :class:`EvaluationInterrupted` (a full sweep
+        takes about a minute, longer than a preemption notice may allow)."""
         records = []
         for deterministic in modes:
             phase = "sweep_deterministic" if deterministic else "sweep_stochastic"
             for split in ("train", "test"):
                 for goal in self.vocabulary.goals(split)[:max_goals]:
+                    if should_stop is not None and should_stop():
+                        raise EvaluationInterrupted(f"the sweep of epoch {epoch} was interrupted")
                     out = run_episode(
                         self.envs[split], self.policy, goal=goal, deterministic=deterministic, max_steps=self.max_steps
                     )

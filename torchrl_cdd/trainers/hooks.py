@@ -11,6 +11,7 @@ TensorBoard tags follow the project's taxonomy: ``train/*``, ``eval/learned/<ver
 
 from __future__ import annotations
 
+import copy
 import math
 import signal
 import time
@@ -26,8 +27,8 @@ from torchrl.trainers import Trainer, TrainerHookBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import VERBS, ExceptionMap, Goal, Vocabulary
-from torchrl_cdd.trainers.checkpoint import save_checkpoint
-from torchrl_cdd.trainers.evaluation import Evaluator
+from torchrl_cdd.trainers.checkpoint import capture_rng_state, restore_rng_state, save_checkpoint
+from torchrl_cdd.trainers.evaluation import EvaluationInterrupted, Evaluator
 from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter, RollingSuccess
 
 __all__ = [
@@ -265,7 +266,14 @@ class LossLogger(TrainerHookBase):
 
 class EvaluationHook(TrainerHookBase):
     """The reference's generalisation test every ``test_every`` epochs, full sweeps every ``sweep_every`` epochs,
-    and a behaviour image strip every ``strip_every`` epochs."""
+    and a behaviour image strip every ``strip_every`` epochs.
+
+    A stop request (:attr:`RunState.stop_requested`) during a sweep ends it at once: the evaluation's effects (its
+    episodes' rows, the rolling rates, every random state it drew from) are rolled back to where the epoch's
+    evaluation began, :attr:`pending` records the epoch, and :class:`EvaluationInterrupted` tells
+    :class:`ProgressHook` to checkpoint without the epoch's remaining hooks. The resumed run evaluates that epoch
+    first (:meth:`run_pending` through :class:`ProgressHook`), so its results equal an uninterrupted run's.
+    """
 
     def __init__(
         self,
@@ -287,22 +295,50 @@ class EvaluationHook(TrainerHookBase):
         self.sweep_max_goals = sweep_max_goals
         self.strip_every = strip_every
         self.strip_writer = strip_writer
+        #: the epoch whose evaluation a stop interrupted (run first on resume), or None
+        self.pending: int | None = None
+
+    def _snapshot(self) -> dict[str, Any]:
+        return {
+            "rng": capture_rng_state(),
+            "evaluator": copy.deepcopy(self.evaluator.state_dict()),
+            "statistics": copy.deepcopy(self.statistics.state_dict()),
+            "results": self.statistics.results.sizes(),
+        }
+
+    def _roll_back(self, snapshot: Mapping[str, Any]) -> None:
+        restore_rng_state(snapshot["rng"])
+        self.evaluator.load_state_dict(snapshot["evaluator"])
+        self.statistics.load_state_dict(snapshot["statistics"])
+        self.statistics.results.truncate_to(snapshot["results"])
 
     def run(self, epoch: int) -> None:
-        if self.test_every and epoch % self.test_every == 0:
-            self.statistics.add([self.evaluator.generalisation_test(epoch)])
         # strictly periodic (no extra sweep at the last epoch): a run that stops and resumes stays on the straight
         # run's random stream
-        if self.sweep_every and epoch > 0 and epoch % self.sweep_every == 0:
-            self.statistics.add(self.evaluator.sweep(epoch, max_goals=self.sweep_max_goals))
+        sweep_due = bool(self.sweep_every and epoch > 0 and epoch % self.sweep_every == 0)
+        snapshot = self._snapshot() if sweep_due else None
+        try:
+            if self.test_every and epoch % self.test_every == 0:
+                self.statistics.add([self.evaluator.generalisation_test(epoch)])
+            if sweep_due:
+                records = self.evaluator.sweep(
+                    epoch, max_goals=self.sweep_max_goals, should_stop=lambda: self.state.stop_requested
+                )
+                self.statistics.add(records)
+        except EvaluationInterrupted:
+            self._roll_back(snapshot)
+            self.pending = epoch
+            raise
+        self.pending = None
         if self.strip_writer is not None and self.strip_every and epoch > 0 and epoch % self.strip_every == 0:
             self.strip_writer(epoch)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"evaluator": self.evaluator.state_dict()}
+        return {"evaluator": self.evaluator.state_dict(), "pending": self.pending}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.evaluator.load_state_dict(state_dict["evaluator"])
+        self.pending = state_dict.get("pending")
 
     def register(self, trainer: Trainer, name: str = "evaluation") -> None:
         trainer.register_module(name, self)
@@ -380,12 +416,14 @@ class ProgressHook(TrainerHookBase):
         statistics: EpisodeStatistics,
         after_epoch: list[Callable[[], None]],
         *,
+        on_interrupted: Callable[[], Any] | None = None,
         progress_bar: bool = True,
     ) -> None:
         self.state = state
         self.trainer = trainer
         self.statistics = statistics
         self.after_epoch = after_epoch
+        self.on_interrupted = on_interrupted
         self.progress_bar = progress_bar
         self._bar = None
         self._last = time.monotonic()
@@ -428,8 +466,7 @@ class ProgressHook(TrainerHookBase):
         del self.state.epoch_times[:-TIMING_HISTORY]
         self._last = now
         self.state.epoch += 1
-        for op in self.after_epoch:
-            op()
+        self.run_after_epoch()
         if self._bar is not None:
             s = self.statistics.summary()
             post = {
@@ -440,10 +477,22 @@ class ProgressHook(TrainerHookBase):
             self._bar.set_postfix(post, refresh=False)
             self._bar.update(1)
         if self.state.epoch >= self.state.epochs or self.state.stop_requested:
-            self.trainer._stop_training = True
-            self.trainer._stop_reason = (
+            # the Trainer counts frames; the schedule counts epochs, so the run tells it when to stop
+            self.trainer.request_stop(
                 "epochs reached" if not self.state.stop_requested else signal.Signals(self.state.stop_signal).name
             )
+
+    def run_after_epoch(self) -> None:
+        """The per-epoch hooks of :attr:`RunState.epoch`, in order. An evaluation that a stop interrupted
+        (:class:`EvaluationInterrupted`, its effects rolled back) skips the rest and calls ``on_interrupted`` (the
+        checkpoint); a resumed run calls this first for that epoch."""
+        try:
+            for op in self.after_epoch:
+                op()
+        except EvaluationInterrupted:
+            print(f"the evaluation of epoch {self.state.epoch} was interrupted: it runs first on resume", flush=True)
+            if self.on_interrupted is not None:
+                self.on_interrupted()
 
     def state_dict(self) -> dict[str, Any]:
         return {}

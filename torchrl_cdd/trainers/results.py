@@ -65,6 +65,16 @@ class ResultsWriter:
             for tag, value in values.items():
                 writer.writerow((epoch, tag, f"{float(value):.6g}"))
 
+    def sizes(self) -> tuple[int, int]:
+        """The byte sizes of ``episodes.csv`` and ``scalars.csv`` now (for :meth:`truncate_to`)."""
+        return self.episodes_path.stat().st_size, self.scalars_path.stat().st_size
+
+    def truncate_to(self, sizes: tuple[int, int]) -> None:
+        """Drop every row appended since :meth:`sizes` returned ``sizes`` (an interrupted evaluation's)."""
+        for path, size in zip((self.episodes_path, self.scalars_path), sizes, strict=True):
+            with path.open("r+b") as f:
+                f.truncate(size)
+
     def truncate(self, last_epoch: int) -> None:
         """Keep only rows with ``epoch <= last_epoch`` (used when resuming from a checkpoint)."""
         for path in (self.episodes_path, self.scalars_path):

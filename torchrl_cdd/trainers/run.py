@@ -434,7 +434,12 @@ class CDDTrainingRun:
                 # random states carries over from one epoch to the next, and a resume continues exactly.
                 self.trainer.register_op("post_steps", self.collector.reset)
             self.progress = ProgressHook(
-                self.state, self.trainer, self.statistics, after_epoch, progress_bar=progress_bar
+                self.state,
+                self.trainer,
+                self.statistics,
+                after_epoch,
+                on_interrupted=self.checkpoints.save,
+                progress_bar=progress_bar,
             )
             self.progress.register(self.trainer)
 
@@ -495,7 +500,9 @@ class CDDTrainingRun:
             "statistics": self.statistics.state_dict(),
             "loss_logger": self.loss_logger.state_dict(),
             "evaluation": self.evaluation.state_dict(),
-            "trainer": {"collected_frames": self.trainer.collected_frames, "optim_count": self.trainer._optim_count},
+            # the Trainer's frame count (its stop criterion); its optimisation counter is private and used by
+            # nothing of the run's (the stepper keeps the update count), so it restarts at 0 on a resume
+            "trainer": {"collected_frames": self.trainer.collected_frames},
             "epoch": self.state.epoch,
             # the float results depend on it (about 1e-5 relative from epoch 2 on CPU): recorded, checked on resume
             "threads": torch.get_num_threads(),
@@ -536,7 +543,6 @@ class CDDTrainingRun:
                 stacklevel=2,
             )
         self.trainer.collected_frames = s["trainer"]["collected_frames"]
-        self.trainer._optim_count = s["trainer"]["optim_count"]
         self.state.epoch = int(s["epoch"])
         self.results.truncate(self.state.epoch)
         restore_rng_state(s["rng"])
@@ -554,8 +560,11 @@ class CDDTrainingRun:
         Each call that has epochs left appends a row to ``launches.csv`` (time, host, pid, the epoch it starts
         from, the target, the torch thread count), the run folder's history of launches.
         """
-        if self.state.epoch < self.epochs:
+        if not self.complete:
             record_launch(self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs)
+        if self.evaluation.pending is not None:
+            # a stop interrupted this epoch's evaluation (rolled back): evaluate it, then log and checkpoint it
+            self.progress.run_after_epoch()
         if self.state.epoch == 0 and self.evaluation.test_every:
             self.statistics.add([self.evaluator.generalisation_test(0)])  # the reference also tests at epoch 0
         if self.state.epoch < self.epochs:
@@ -566,6 +575,11 @@ class CDDTrainingRun:
         else:
             self.close()
         return self.statistics.summary()
+
+    @property
+    def complete(self) -> bool:
+        """Whether the run has all its epochs, each evaluated (nothing is left for :meth:`train` to do)."""
+        return self.state.epoch >= self.epochs and self.evaluation.pending is None
 
     def close(self) -> None:
         """Shut the collector and the evaluation envs down, flush the logger and release the run folder."""

@@ -14,13 +14,22 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import json
+import logging
 import os
 import socket
+import sys
 from pathlib import Path
 
 import torch
 
-__all__ = ["RunFolderError", "RunFolderLock", "prepare_fresh_start", "record_launch", "RESULT_ENTRIES"]
+__all__ = [
+    "RunFolderError",
+    "RunFolderLock",
+    "RunLogFileHandler",
+    "prepare_fresh_start",
+    "record_launch",
+    "RESULT_ENTRIES",
+]
 
 #: What a run writes into its folder; a folder with any of them holds results.
 RESULT_ENTRIES: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "checkpoints", "config.yaml", "launches.csv")
@@ -41,6 +50,29 @@ def _process_alive(pid: int) -> bool:
     except PermissionError:  # exists, owned by someone else
         return True
     return True
+
+
+class RunLogFileHandler(logging.FileHandler):
+    """A :class:`logging.FileHandler` for the run's log file that names the run folder when it cannot be written.
+
+    ``examples/train_cdd.py`` logs to ``<run>/train_cdd.log`` through it (its Hydra ``job_logging`` config): the
+    file is the first thing a launch writes into the run folder, and the stock handler's failure reads only
+    ``Unable to configure handler 'file'``. Here the launch stops with exit code 2 and a message naming the folder
+    (a ``SystemExit``, which the logging configuration does not swallow into that message).
+    """
+
+    def __init__(self, filename: str | os.PathLike, mode: str = "a", encoding: str | None = None) -> None:
+        try:
+            super().__init__(filename, mode=mode, encoding=encoding)
+        except OSError as err:
+            folder = Path(filename).parent
+            print(
+                f"error: cannot write to the run folder {str(folder)!r} ({err.strerror or err}): make it writable, or "
+                "choose another folder (hydra.run.dir=... or experiment=...)",
+                file=sys.stderr,
+                flush=True,
+            )
+            raise SystemExit(2) from err
 
 
 class RunFolderLock:
