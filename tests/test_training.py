@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
 import signal
 import subprocess
@@ -120,6 +121,14 @@ def test_replay_checkpoint_keeps_only_stored_episodes_and_each_frame_once() -> N
     for key in episodes.keys(True, True):
         assert torch.equal(other[:].get(key), rb[:].get(key)), key
     assert torch.equal(other.sample()["obs"], rb.sample()["obs"])  # the sampler's generator is restored too
+    def saved_bytes(buffer) -> int:
+        out = io.BytesIO()
+        torch.save(buffer.state_dict(), out)
+        return out.getbuffer().nbytes
+
+    roomy = make_replay_buffer(capacity=256, max_steps=6, batch_size=2, seed=0)
+    roomy.extend(episodes)
+    assert saved_bytes(roomy) == saved_bytes(rb)  # the capacity's unused part is not saved
     small = make_replay_buffer(capacity=2, max_steps=6, batch_size=2)
     with pytest.raises(ValueError, match="capacity"):
         small.load_state_dict(state)

@@ -204,7 +204,8 @@ def compact_episodes(episodes: TensorDictBase) -> dict[str, Any]:
             ):
                 shifted.append(key)
                 at_end.set(key, end)
-    kept = episodes.exclude(*[("next", *key) for key in shifted])
+    # a copy: torch.save writes a view's whole underlying storage (here, the replay's full capacity)
+    kept = episodes.exclude(*[("next", *key) for key in shifted]).clone()
     return {
         "episodes": tensordict_to_plain(kept),
         "next_at_end": tensordict_to_plain(at_end),
