@@ -33,7 +33,7 @@ def state_digest(states: dict[str, dict[str, torch.Tensor]]) -> str:
         for name in sorted(states[owner]):
             tensor = states[owner][name].detach().cpu().contiguous()
             digest.update(f"{owner}.{name}:{tensor.dtype}:{tuple(tensor.shape)}".encode())
-            digest.update(tensor.view(torch.uint8).numpy().tobytes() if tensor.numel() else b"")
+            digest.update(tensor.reshape(-1).view(torch.uint8).numpy().tobytes() if tensor.numel() else b"")
     return digest.hexdigest()
 
 

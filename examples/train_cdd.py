@@ -33,7 +33,7 @@ import torch
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from torchrl_cdd.fidelity import FIDELITY_MODES
-from torchrl_cdd.language import VERBS, LanguageError
+from torchrl_cdd.language import VERBS, LanguageError, verb_index
 from torchrl_cdd.optimization import NonFiniteError
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.checkpoint import CheckpointError
@@ -73,13 +73,11 @@ def _boolean(v: Any) -> bool:
 
 
 def _verb(v: Any) -> int | None:
-    """The index of a verb given by name ("push forward", "push_forward", any case) or index, else None."""
-    if _is_int(v):
-        return v if 0 <= v < len(VERBS) else None
-    if isinstance(v, str):
-        name = " ".join(v.strip().lower().replace("_", " ").split())
-        return VERBS.index(name) if name in VERBS else None
-    return None
+    """The index of a verb given by name or index (:func:`torchrl_cdd.language.verb_index`), else None."""
+    try:
+        return verb_index(v)
+    except LanguageError:
+        return None
 
 
 def _verbs(v: Any) -> bool:

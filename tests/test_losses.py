@@ -231,14 +231,37 @@ def test_reference_bootstrap_via_set_keys() -> None:
     torch.manual_seed(0)
     loss = CuriositySACLoss(make_actor(), make_critic())
     data = sac_batch()
-    data["next", "total_reward"] = data["next", "reward"]
+    data["next", "intrinsic_reward"] = torch.zeros_like(data["next", "reward"])
     loss.set_keys(terminated="done")
     assert loss.value_estimator.tensor_keys.terminated == "done"
-    y = loss._compute_target_v2(data.clone())
+    y = loss.q_target(data.clone())
     r = data["next", "reward"].squeeze(-1)
     done = data["next", "done"].squeeze(-1)
     torch.testing.assert_close(y[done], r[done])  # no bootstrap at any episode end, truncated one included
     assert data["next", "truncated"].any()
+
+
+def test_q_target_is_eq4_with_torchrls_numerics() -> None:
+    """q_target assembles Eq. 4 itself: equal, bit for bit, to TorchRL's SAC v2 target on reward + curiosity."""
+    from torchrl.objectives import SACLoss
+
+    torch.manual_seed(0)
+    loss = CuriositySACLoss(make_actor(), make_critic())
+    data = sac_batch()
+    data["next", "intrinsic_reward"] = torch.rand_like(data["next", "reward"])
+    ours_in = data.clone()
+    torch.manual_seed(7)
+    ours = loss.q_target(ours_in)
+    torchrl_in = data.clone()
+    torchrl_in["next", "total_reward"] = data["next", "reward"] + data["next", "intrinsic_reward"]
+    torch.manual_seed(7)
+    stock = SACLoss._compute_target_v2(loss, torchrl_in)
+    assert torch.equal(ours, stock)
+    # the sum is written once, where a reader finds it
+    assert torch.equal(ours_in["next", "total_reward"], torchrl_in["next", "total_reward"])
+    # and without a curiosity entry the target names what is missing
+    with pytest.raises(KeyError, match="intrinsic_reward"):
+        loss.q_target(sac_batch())
 
 
 def test_action_prior_term() -> None:

@@ -121,6 +121,7 @@ def test_replay_checkpoint_keeps_only_stored_episodes_and_each_frame_once() -> N
     for key in episodes.keys(True, True):
         assert torch.equal(other[:].get(key), rb[:].get(key)), key
     assert torch.equal(other.sample()["obs"], rb.sample()["obs"])  # the sampler's generator is restored too
+
     def saved_bytes(buffer) -> int:
         out = io.BytesIO()
         torch.save(buffer.state_dict(), out)

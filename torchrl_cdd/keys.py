@@ -17,9 +17,14 @@ Time convention (one env step t):
 
 from __future__ import annotations
 
-from tensordict.utils import NestedKey
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey, unravel_key
 
 __all__ = [
+    "as_tuple",
+    "next_key",
+    "require",
     "VISION",
     "TOUCH",
     "PROPRIOCEPTION",
@@ -117,3 +122,28 @@ def embedding(modality: str) -> NestedKey:
 def prediction(modality: str) -> NestedKey:
     """``("prediction", modality)``: the decoder's prediction of o_{t+1} from (h_t, enc(a_t))."""
     return ("prediction", modality)
+
+
+# ---------------------------------------------------------------------------------------------- key helpers
+def as_tuple(key: NestedKey) -> tuple[str, ...]:
+    """A nested key as a flat tuple: ``"reward"`` -> ``("reward",)``, ``("next", ("kl", "vision"))`` ->
+    ``("next", "kl", "vision")``."""
+    key = unravel_key(key)
+    return (key,) if isinstance(key, str) else tuple(key)
+
+
+def next_key(key: NestedKey) -> NestedKey:
+    """The key under ``"next"``: ``"reward"`` -> ``("next", "reward")``."""
+    return ("next", *as_tuple(key))
+
+
+def require(tensordict: TensorDictBase, key: NestedKey, owner: str, what: str | None = None) -> torch.Tensor:
+    """``tensordict[key]``, or a :class:`KeyError` that names the owner, the key (and what it holds) and the
+    entries that are there."""
+    value = tensordict.get(key, default=None)
+    if value is None:
+        detail = f" ({what})" if what else ""
+        raise KeyError(
+            f"{owner}: the input tensordict has no entry {key!r}{detail} (keys: {list(tensordict.keys(True))})."
+        )
+    return value

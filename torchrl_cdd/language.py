@@ -19,7 +19,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
+import numpy as np
+
 __all__ = [
+    "verb_index",
     "VERBS",
     "COLOURS",
     "SHAPES",
@@ -86,6 +89,22 @@ Split = Literal["train", "test", "all"]
 
 class LanguageError(ValueError):
     """Raised for an unknown word, a wrong word order or an out-of-range index or token."""
+
+
+def verb_index(verb: int | str) -> int:
+    """The index of a verb given by name (any case, spaces or underscores: ``"push forward"``,
+    ``"PUSH_FORWARD"``) or by index; anything else raises a :class:`LanguageError` that lists the verbs."""
+    if isinstance(verb, bool):
+        raise LanguageError(f"unknown verb {verb!r}")
+    if isinstance(verb, (int, np.integer)):
+        if not 0 <= int(verb) < len(VERBS):
+            raise LanguageError(f"verb index {verb} is out of range; use 0..{len(VERBS) - 1} ({', '.join(VERBS)})")
+        return int(verb)
+    if isinstance(verb, str):
+        name = " ".join(verb.strip().lower().replace("_", " ").split())
+        if name in VERBS:
+            return VERBS.index(name)
+    raise LanguageError(f"unknown verb {verb!r}; use one of {', '.join(VERBS)} (or their indices)")
 
 
 @dataclass(frozen=True, order=True)

@@ -37,7 +37,7 @@ from typing import Literal
 
 import numpy as np
 
-from torchrl_cdd.language import COLOURS, SHAPES, VERBS
+from torchrl_cdd.language import COLOURS, SHAPES, VERBS, verb_index
 
 __all__ = [
     "EPISODE_COLUMNS",
@@ -334,16 +334,6 @@ def epoch_axis(last_epoch: int) -> np.ndarray:
     return np.arange(last_epoch + 1, dtype=np.int64)
 
 
-def _verb_index(verb: int | str) -> int:
-    if isinstance(verb, str):
-        if verb not in VERBS:
-            raise ValueError(f"unknown verb {verb!r}; verbs are {', '.join(VERBS)}")
-        return VERBS.index(verb)
-    if isinstance(verb, bool) or not isinstance(verb, int | np.integer) or not 0 <= int(verb) < len(VERBS):
-        raise ValueError(f"verb must be an index in [0, {len(VERBS)}) or a verb name, got {verb!r}")
-    return int(verb)
-
-
 def rolling_success(
     episodes: Episodes,
     *,
@@ -394,7 +384,7 @@ def rolling_success(
     elif subset == "exception":
         member = exc.copy()
     else:
-        member = (episodes.verb[in_phase][order] == _verb_index(subset)) & ~exc
+        member = (episodes.verb[in_phase][order] == verb_index(subset)) & ~exc
 
     # Rolling mean at each member episode.
     if window_over == "phase":
@@ -486,7 +476,7 @@ def success_curves(
     if len(episodes) == 0:
         raise ValueError(f"run {name!r} has no episodes")
     axis = epoch_axis(episodes.last_epoch) if epochs is None else np.asarray(epochs)
-    verb_ids = episodes.verbs() if verbs is None else tuple(_verb_index(v) for v in verbs)
+    verb_ids = episodes.verbs() if verbs is None else tuple(verb_index(v) for v in verbs)
     keys: list[Subset] = [*verb_ids, "all"]
     kwargs = {"window": window, "epochs": axis, "window_over": window_over}
     learned, unlearned, combined = {}, {}, {}

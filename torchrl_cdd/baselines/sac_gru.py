@@ -76,6 +76,7 @@ from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_bat
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
 from torchrl_cdd.optimization import make_adam
+from torchrl_cdd.tensor_ops import gather_valid, scatter_valid
 
 __all__ = [
     "HIDDEN_SIZE",
@@ -210,9 +211,9 @@ class RecurrentEncoder(TensorDictModuleBase):
         def frames(key: str) -> torch.Tensor:
             return torch.cat([td.get(key)[:, :1], td.get(("next", key))], dim=1)
 
-        observations = {m: _gather(frames(m), index) for m in keys.MODALITIES}
+        observations = {m: gather_valid(frames(m), index) for m in keys.MODALITIES}
         prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
-        features = _scatter(self.features(observations, _gather(prev_actions, index)), index, (b, t + 1))
+        features = scatter_valid(self.features(observations, gather_valid(prev_actions, index)), index, (b, t + 1))
         frame_init = torch.zeros(b, t + 1, 1, dtype=torch.bool, device=features.device)
         frame_init[:, 0] = True
         scratch = TensorDict({keys.RECURRENT_INPUT: features, keys.IS_INIT: frame_init}, [b, t + 1])
@@ -223,18 +224,6 @@ class RecurrentEncoder(TensorDictModuleBase):
         next_key = ("next", self.hidden_key) if isinstance(self.hidden_key, str) else ("next", *self.hidden_key)
         td.set(next_key, hidden[:, 1:].detach())
         return td
-
-
-def _gather(x: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
-    flat = x.reshape(-1, *x.shape[2:])
-    return flat if index is None else flat.index_select(0, index)
-
-
-def _scatter(values: torch.Tensor, index: torch.Tensor | None, shape: tuple[int, int]) -> torch.Tensor:
-    if index is None:
-        return values.reshape(*shape, *values.shape[1:])
-    full = values.new_zeros(shape[0] * shape[1], *values.shape[1:]).index_copy(0, index, values)
-    return full.view(*shape, *values.shape[1:])
 
 
 class RecurrentInput(TensorDictModuleBase):

@@ -33,6 +33,7 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from torchrl_cdd import keys
+from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl
 
 __all__ = [
     "ETA_PRESETS",
@@ -80,44 +81,6 @@ def resolve_eta(eta: str | Mapping[str, float]) -> dict[str, float]:
             raise ValueError(f"eta[{modality!r}] must be a finite non-negative number, got {weight}.")
         out[str(modality)] = weight
     return out
-
-
-def gaussian_kl(
-    posterior_loc: torch.Tensor,
-    posterior_scale: torch.Tensor,
-    prior_loc: torch.Tensor,
-    prior_scale: torch.Tensor,
-) -> torch.Tensor:
-    """KL(q || p) between diagonal Gaussians, **averaged** over the last (latent) dimension, keeping it as size 1.
-
-    Per dimension: 0.5·[(μ_p − μ_q)²/σ_p² + σ_q²/σ_p² − log(σ_q²/σ_p²) − 1] (fact sheet §3.2, §4.2). The average
-    over the latent dimensions (not the sum) is what the reference weights by β and η.
-
-    Returns:
-        A tensor of shape ``[..., 1]``.
-    """
-    var_ratio = (posterior_scale / prior_scale).pow(2)
-    mean_term = ((prior_loc - posterior_loc) / prior_scale).pow(2)
-    per_dim = 0.5 * (mean_term + var_ratio - var_ratio.log() - 1.0)
-    return per_dim.mean(-1, keepdim=True)
-
-
-def _as_key(key: NestedKey) -> NestedKey:
-    return unravel_key(key)
-
-
-def _get(tensordict: TensorDictBase, key: NestedKey, owner: str) -> torch.Tensor:
-    value = tensordict.get(key, default=None)
-    if value is None:
-        raise KeyError(f"{owner}: the input tensordict has no entry {key!r} (keys: {list(tensordict.keys(True))}).")
-    return value
-
-
-def _broadcast_mask(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-    mask = mask.bool()
-    while mask.ndim > like.ndim and mask.shape[-1] == 1:
-        mask = mask.squeeze(-1)
-    return mask.reshape(mask.shape + (1,) * (like.ndim - mask.ndim)).expand_as(like)
 
 
 class KLCuriosity(TensorDictModuleBase):
@@ -195,20 +158,21 @@ class KLCuriosity(TensorDictModuleBase):
             if unknown:
                 raise ValueError(f"{name} names modalities {sorted(unknown)} that are not in eta {modalities}.")
         self.kl_keys: dict[str, NestedKey] = {
-            m: _as_key((kl_keys or {}).get(m, ("next", *_tuple(keys.kl(m))))) for m in modalities
+            m: unravel_key((kl_keys or {}).get(m, keys.next_key(keys.kl(m)))) for m in modalities
         }
         self.posterior_keys: dict[str, tuple[NestedKey, NestedKey]] = {
-            m: tuple(_as_key(k) for k in (posterior_keys or {}).get(m, _default_gaussian("posterior", m)))
+            m: tuple(unravel_key(k) for k in (posterior_keys or {}).get(m, _default_gaussian("posterior", m)))
             for m in modalities
         }
         self.prior_keys: dict[str, tuple[NestedKey, NestedKey]] = {
-            m: tuple(_as_key(k) for k in (prior_keys or {}).get(m, _default_gaussian("prior", m))) for m in modalities
+            m: tuple(unravel_key(k) for k in (prior_keys or {}).get(m, _default_gaussian("prior", m)))
+            for m in modalities
         }
-        self.intrinsic_reward_key = _as_key(intrinsic_reward_key)
-        self.curiosity_key = None if curiosity_key is None else _as_key(curiosity_key)
-        self.reward_key = _as_key(reward_key)
-        self.total_reward_key = None if total_reward_key is None else _as_key(total_reward_key)
-        self.mask_key = None if mask_key is None else _as_key(mask_key)
+        self.intrinsic_reward_key = unravel_key(intrinsic_reward_key)
+        self.curiosity_key = None if curiosity_key is None else unravel_key(curiosity_key)
+        self.reward_key = unravel_key(reward_key)
+        self.total_reward_key = None if total_reward_key is None else unravel_key(total_reward_key)
+        self.mask_key = None if mask_key is None else unravel_key(mask_key)
         self._refresh_keys()
 
     def _refresh_keys(self) -> None:
@@ -237,14 +201,14 @@ class KLCuriosity(TensorDictModuleBase):
         owner = type(self).__name__
         if self.source == "kl":
             key = self.kl_keys[modality]
-            value = _get(tensordict, key, owner)
+            value = keys.require(tensordict, key, owner)
         else:
             (q_loc, q_scale), (p_loc, p_scale) = self.posterior_keys[modality], self.prior_keys[modality]
             value = gaussian_kl(
-                _get(tensordict, q_loc, owner),
-                _get(tensordict, q_scale, owner),
-                _get(tensordict, p_loc, owner),
-                _get(tensordict, p_scale, owner),
+                keys.require(tensordict, q_loc, owner),
+                keys.require(tensordict, q_scale, owner),
+                keys.require(tensordict, p_loc, owner),
+                keys.require(tensordict, p_scale, owner),
             )
             key = q_loc
         if not value.is_floating_point():
@@ -267,13 +231,13 @@ class KLCuriosity(TensorDictModuleBase):
             kl = self.kl(tensordict, modality).detach()
             term = weight * kl.clamp(0.0, self.dkl_max)
             if mask is not None:
-                term = torch.where(_broadcast_mask(mask, term), term, torch.zeros_like(term))
+                term = torch.where(broadcast_mask(mask, term), term, torch.zeros_like(term))
             if self.curiosity_key is not None:
                 tensordict.set(self.term_key(modality), term)
             total = term if total is None else total + term
         tensordict.set(self.intrinsic_reward_key, total)
         if self.total_reward_key is not None:
-            reward = _get(tensordict, self.reward_key, type(self).__name__)
+            reward = keys.require(tensordict, self.reward_key, type(self).__name__)
             if reward.shape != total.shape:
                 raise ValueError(
                     f"{type(self).__name__}: reward {self.reward_key!r} has shape {tuple(reward.shape)} but the "
@@ -286,17 +250,13 @@ class KLCuriosity(TensorDictModuleBase):
         return f"eta={self.eta}, dkl_max={self.dkl_max}, source={self.source!r}"
 
 
-def _tuple(key: NestedKey) -> tuple[str, ...]:
-    return (key,) if isinstance(key, str) else tuple(key)
-
-
 def _default_gaussian(kind: str, modality: str) -> tuple[NestedKey, NestedKey]:
     make = keys.posterior if kind == "posterior" else keys.prior
-    return ("next", *_tuple(make(modality, "loc"))), ("next", *_tuple(make(modality, "scale")))
+    return keys.next_key(make(modality, "loc")), keys.next_key(make(modality, "scale"))
 
 
 def _strip_next(key: NestedKey, what: str) -> NestedKey:
-    key = _tuple(unravel_key(key))
+    key = keys.as_tuple(unravel_key(key))
     if key[0] != "next" or len(key) < 2:
         raise ValueError(f"In an environment pipeline every {what} key must live under 'next', got {key!r}.")
     return unravel_key(key[1:])
@@ -350,7 +310,9 @@ class KLCuriosityTransform(Transform):
         else:
             curiosity = KLCuriosity(curiosity, **curiosity_kwargs)
         # The transform's keys are the env-facing ones: entries of a step's "next" tensordict.
-        env_keys = [_strip_next(k, "output") if _tuple(unravel_key(k))[0] == "next" else k for k in curiosity.out_keys]
+        env_keys = [
+            _strip_next(k, "output") if keys.as_tuple(unravel_key(k))[0] == "next" else k for k in curiosity.out_keys
+        ]
         super().__init__(in_keys=[], out_keys=env_keys)
         self.curiosity = curiosity
         self.world_model = world_model

@@ -239,13 +239,6 @@ class FreeEnergyLoss(LossModule):
                 return mask
         return torch.ones(tensordict.batch_size, dtype=torch.bool, device=tensordict.device)
 
-    @staticmethod
-    def _get(tensordict: TensorDictBase, key: NestedKey, what: str) -> torch.Tensor:
-        value = tensordict.get(key, default=None)
-        if value is None:
-            raise KeyError(f"FreeEnergyLoss: no entry {key!r} ({what}) in the tensordict.")
-        return value
-
     def _reduce(self, values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         values = torch.where(valid, values, torch.zeros_like(values))
         if self.reduction == "none":
@@ -297,8 +290,8 @@ class FreeEnergyLoss(LossModule):
         free_energy = torch.zeros((), device=mask.device)
         write_back: dict[NestedKey, torch.Tensor] = {}
         for m in self.modalities:
-            kl_root = self._get(work, self.kl_key(m), "KL of frames 0..T-1")
-            kl_next = self._get(work, self.kl_key(m, next=True), "KL of frames 1..T")
+            kl_root = keys.require(work, self.kl_key(m), "FreeEnergyLoss", "KL of frames 0..T-1")
+            kl_next = keys.require(work, self.kl_key(m, next=True), "FreeEnergyLoss", "KL of frames 1..T")
             for key, kl in ((self.kl_key(m), kl_root), (self.kl_key(m, next=True), kl_next)):
                 if kl.shape != (*tensordict.batch_size, 1):
                     raise ValueError(
@@ -309,9 +302,9 @@ class FreeEnergyLoss(LossModule):
             kl_frames = torch.cat([kl_root[..., :1, 0], kl_next[..., 0]], dim=-1)  # [B, T+1]
             complexity = self._reduce(kl_frames, frames_valid)
 
-            prediction = self._get(work, self.prediction_key(m), f"prediction of {m}")
+            prediction = keys.require(work, self.prediction_key(m), "FreeEnergyLoss", f"prediction of {m}")
             target_key = ("next", *_as_tuple(self.observation_key(m)))
-            target = self._get(tensordict, target_key, f"observation {m} at t+1")
+            target = keys.require(tensordict, target_key, "FreeEnergyLoss", f"observation {m} at t+1")
             nll = self._nll(m, prediction, target, batch_dims)
             accuracy = self._reduce(nll, mask)
 
@@ -327,8 +320,8 @@ class FreeEnergyLoss(LossModule):
 
         hidden_key = self.tensor_keys.hidden
         next_hidden_key = ("next", *_as_tuple(hidden_key))
-        write_back[hidden_key] = self._get(work, hidden_key, "h_t").detach()
-        write_back[next_hidden_key] = self._get(work, next_hidden_key, "h_{t+1}").detach()
+        write_back[hidden_key] = keys.require(work, hidden_key, "FreeEnergyLoss", "h_t").detach()
+        write_back[next_hidden_key] = keys.require(work, next_hidden_key, "FreeEnergyLoss", "h_{t+1}").detach()
         for key, value in write_back.items():
             tensordict.set(key, value)
         return TensorDict(out, batch_size=[])

@@ -202,7 +202,7 @@ class CuriositySACLoss(SACLoss):
     def _check_curiosity_keys(self) -> None:
         if self.curiosity is None:
             return
-        expected = _next(self.tensor_keys.intrinsic_reward)
+        expected = keys.next_key(self.tensor_keys.intrinsic_reward)
         if self.curiosity.intrinsic_reward_key != expected:
             raise ValueError(
                 f"The curiosity module writes {self.curiosity.intrinsic_reward_key!r} but the loss reads {expected!r};"
@@ -211,13 +211,13 @@ class CuriositySACLoss(SACLoss):
 
     def _set_in_keys(self) -> None:
         super()._set_in_keys()
-        extra = [_next(self.tensor_keys.extrinsic_reward)]
+        extra = [keys.next_key(self.tensor_keys.extrinsic_reward)]
         curiosity = getattr(self, "curiosity", None)
         if curiosity is None:
-            extra.append(_next(self.tensor_keys.intrinsic_reward))
+            extra.append(keys.next_key(self.tensor_keys.intrinsic_reward))
         else:
             extra += list(curiosity.in_keys)
-        total = _next(self.tensor_keys.reward)
+        total = keys.next_key(self.tensor_keys.reward)
         self._in_keys = list({*(k for k in self._in_keys if k != total), *extra})
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hyperparams):
@@ -228,35 +228,82 @@ class CuriositySACLoss(SACLoss):
 
     # --------------------------------------------------------------------------------------------------- forward
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Sum reward and curiosity into ``("next", reward)``, then compute TorchRL's SAC losses.
+        """TorchRL's SAC losses, the critics' target being :meth:`q_target` (paper Eq. 4).
 
         Besides the ``loss_*`` terms, the output holds detached diagnostics, each a mean over the valid steps:
         ``alpha``, ``entropy`` (−log π of fresh actions), ``intrinsic_reward`` and ``q_value``
         (min_i Q_i(h_t, a) for a ~ π(· | h_t), the quantity the actor maximises).
         """
-        intrinsic = self.write_total_reward(tensordict)
+        intrinsic = self.intrinsic_reward(tensordict)
         out = super().forward(tensordict)
         if self.reduction != "none":
             self._add_diagnostics(out, tensordict, intrinsic)
         return out
 
-    def write_total_reward(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """Run the curiosity module (if any) and write ``("next", reward)`` = extrinsic + intrinsic reward.
-
-        This is the r_t + r^int_t of the Q target (paper Eq. 4); returns the (detached) intrinsic reward.
-        """
+    def intrinsic_reward(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """r^int_t: run the curiosity module, if any (η-weighted, clamped KL, paper Eq. 3), and return the detached
+        ``("next", intrinsic_reward)``, checked against the extrinsic reward's shape."""
         if self.curiosity is not None:
             self.curiosity(tensordict)
-        extrinsic = _require(tensordict, _next(self.tensor_keys.extrinsic_reward))
-        intrinsic = _require(tensordict, _next(self.tensor_keys.intrinsic_reward)).detach()
+        extrinsic = keys.require(tensordict, keys.next_key(self.tensor_keys.extrinsic_reward), "CuriositySACLoss")
+        intrinsic = keys.require(tensordict, keys.next_key(self.tensor_keys.intrinsic_reward), "CuriositySACLoss")
         if intrinsic.shape != extrinsic.shape:
             raise ValueError(
-                f"CuriositySACLoss: intrinsic reward {_next(self.tensor_keys.intrinsic_reward)!r} has shape "
-                f"{tuple(intrinsic.shape)} but the reward {_next(self.tensor_keys.extrinsic_reward)!r} has shape "
-                f"{tuple(extrinsic.shape)}."
+                f"CuriositySACLoss: intrinsic reward {keys.next_key(self.tensor_keys.intrinsic_reward)!r} has shape "
+                f"{tuple(intrinsic.shape)} but the reward {keys.next_key(self.tensor_keys.extrinsic_reward)!r} has "
+                f"shape {tuple(extrinsic.shape)}."
             )
-        tensordict.set(_next(self.tensor_keys.reward), extrinsic + intrinsic)
-        return intrinsic
+        return intrinsic.detach()
+
+    @torch.no_grad()
+    def q_target(self, tensordict: TensorDictBase) -> torch.Tensor:
+        r"""The critics' target, paper Eq. 4 (one target for both critics):
+
+        .. math::
+
+            y_t = r_t + r^{int}_t + \gamma\,(1 - d_{t+1})
+                  \Big[\min_{i=1,2} \bar Q_i(h_{t+1}, a') - \alpha \log \pi(a' \mid h_{t+1})\Big],
+            \qquad a' \sim \pi(\cdot \mid h_{t+1})
+
+        * r_t + r^int_t: the extrinsic reward plus the curiosity that :meth:`intrinsic_reward` wrote (it runs first
+          in :meth:`forward` and :meth:`sequential_losses`), summed here and only here; the sum is written to
+          ``("next", reward)`` (``"total_reward"``), where a reader finds it.
+        * Q̄_i: the twin *target* critics (Polyak averages, :class:`~torchrl.objectives.SoftUpdate`); a' is a fresh
+          sample of the current actor; α·log π is the entropy bonus, α being :attr:`_alpha` (on the reference's
+          scale, see ``log_prob_scale``).
+        * d_{t+1}: ``("next", terminated)``; with ``fidelity="reference"`` the run points it at ``done``, so the
+          target also stops at the 30-step limit (:doc:`/differences`).
+
+        The numerics are TorchRL's (:class:`~torchrl.objectives.SACLoss`'s twin-Q evaluation and its TD(0)
+        estimator's γ and key names); the equation is assembled here. Returns ``y`` without its trailing feature
+        dimension, as TorchRL's SAC v2 target.
+        """
+        extrinsic = keys.require(tensordict, keys.next_key(self.tensor_keys.extrinsic_reward), "CuriositySACLoss")
+        curiosity = keys.require(tensordict, keys.next_key(self.tensor_keys.intrinsic_reward), "CuriositySACLoss")
+        reward = extrinsic + curiosity.detach()
+        tensordict.set(keys.next_key(self.tensor_keys.reward), reward)
+        next_state = tensordict.get("next").copy()
+        with (
+            set_exploration_type(ExplorationType.RANDOM),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
+            next_action, next_log_prob = compute_rsample_log_prob(self.actor_network.get_dist(next_state))
+        next_state.set(self.tensor_keys.action, next_action)
+        target_q = self._vmap_qnetworkN0(next_state, self.target_qvalue_network_params).get(
+            self.tensor_keys.state_action_value
+        )  # [2, ..., 1]: each target critic's Q̄_i(h_{t+1}, a')
+        if target_q.shape[-next_log_prob.dim() :] != next_log_prob.shape:
+            next_log_prob = next_log_prob.unsqueeze(-1)
+        soft_value = (target_q - self._alpha * next_log_prob).min(0)[0]  # min_i Q̄_i − α log π
+        estimator = self.value_estimator
+        done = tensordict.get(("next", estimator.tensor_keys.done))
+        terminated = tensordict.get(("next", estimator.tensor_keys.terminated), default=done)
+        not_terminated = (~terminated).int()
+        return (reward + estimator.gamma.to(reward.device) * not_terminated * soft_value).squeeze(-1)
+
+    def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """SACLoss's target hook: :meth:`q_target` (paper Eq. 4)."""
+        return self.q_target(tensordict)
 
     def _add_diagnostics(self, out: TensorDictBase, tensordict: TensorDictBase, intrinsic: torch.Tensor) -> None:
         mean_intrinsic = self._reduce_loss(intrinsic.squeeze(-1), tensordict=tensordict, reduction="mean")
@@ -274,7 +321,7 @@ class CuriositySACLoss(SACLoss):
         do that; this returns three callables that the training loop calls in that order, each after the previous
         term's optimiser step (:class:`~torchrl_cdd.trainers.CDDOptimizationStepper` with ``fidelity="reference"``).
         """
-        intrinsic = self.write_total_reward(tensordict)
+        intrinsic = self.intrinsic_reward(tensordict)
         return SequentialSACLosses(self, tensordict, intrinsic)
 
     def fresh_log_prob(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -381,14 +428,3 @@ class SequentialSACLosses:
 def _standard_normal_log_prob(action: torch.Tensor) -> torch.Tensor:
     """log N(a; 0, I) summed over the last dimension (the reference's 4-D policy prior, fact sheet §4.5)."""
     return -0.5 * action.pow(2).sum(-1) - 0.5 * action.shape[-1] * math.log(2 * math.pi)
-
-
-def _next(key: NestedKey) -> NestedKey:
-    return ("next", key) if isinstance(key, str) else ("next", *key)
-
-
-def _require(tensordict: TensorDictBase, key: NestedKey) -> torch.Tensor:
-    value = tensordict.get(key, default=None)
-    if value is None:
-        raise KeyError(f"CuriositySACLoss: the input tensordict has no entry {key!r}.")
-    return value

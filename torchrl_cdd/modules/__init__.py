@@ -27,7 +27,7 @@ from torchrl_cdd.modules.encoders import (
 )
 from torchrl_cdd.modules.params import agent_parameter_counts, count_parameters
 from torchrl_cdd.modules.policy import CDDActingPolicy, VRNNCell, make_acting_policy
-from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN, gaussian_kl, standard_normal_kl
+from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
 from torchrl_cdd.modules.world_model import CDDWorldModel
 
 __all__ = [
@@ -44,8 +44,6 @@ __all__ = [
     "VRNN",
     "SCALE_MIN",
     "SCALE_MAX",
-    "gaussian_kl",
-    "standard_normal_kl",
     "CDDWorldModel",
     "ActorNetwork",
     "QNetwork",

@@ -37,8 +37,9 @@ from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import check_features, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
+from torchrl_cdd.tensor_ops import gaussian_kl, standard_normal_kl
 
-__all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "gaussian_kl", "standard_normal_kl", "STATE_MODALITIES", "CORE_ORDER"]
+__all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "STATE_MODALITIES", "CORE_ORDER"]
 
 #: σ bounds of every Gaussian head (fact sheet §3, ``std_min`` / ``std_max``).
 SCALE_MIN = math.exp(-20.0)
@@ -48,25 +49,6 @@ SCALE_MAX = math.exp(2.0)
 STATE_MODALITIES: tuple[str, ...] = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.FEEDBACK)
 #: Order in which the samples are concatenated into the GRU core's input (fact sheet §3.2: 128 + 20 + 4 + 256 + 16).
 CORE_ORDER: tuple[str, ...] = STATE_MODALITIES + (keys.COMMAND,)
-
-
-def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:
-    """KL(N(q_loc, q_scale) ‖ N(p_loc, p_scale)) per dimension, averaged over the last one → ``[..., 1]``.
-
-    Fact sheet §3.2 (``calculate_dkl``): 0.5·[(μp − μq)²/σp² + σq²/σp² − log(σq²/σp²) − 1], then the mean over the
-    latent dimensions (§4.2). The reference maps NaN to 0; here σ is clamped away from 0, so no NaN arises.
-    """
-    var_ratio = (q_scale / p_scale).pow(2)
-    mahalanobis = ((q_loc - p_loc) / p_scale).pow(2)
-    kl = 0.5 * (var_ratio + mahalanobis - var_ratio.log() - 1.0)
-    return kl.mean(-1, keepdim=True)
-
-
-def standard_normal_kl(q_loc: torch.Tensor, q_scale: torch.Tensor) -> torch.Tensor:
-    """KL(N(q_loc, q_scale) ‖ N(0, I)) per dimension, averaged over the last one → ``[..., 1]`` (the command)."""
-    var = q_scale.pow(2)
-    kl = 0.5 * (var + q_loc.pow(2) - var.log() - 1.0)
-    return kl.mean(-1, keepdim=True)
 
 
 class VRNN(nn.Module):

@@ -38,6 +38,7 @@ from torchrl_cdd.modules._utils import check_episode_batch
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
+from torchrl_cdd.tensor_ops import gather_valid, scatter_valid
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES"]
 
@@ -196,19 +197,6 @@ class CDDWorldModel(TensorDictModuleBase):
             td, owner="CDDWorldModel", observation_shapes=self.observation_shapes, action_size=self.action_size
         )
 
-    @staticmethod
-    def _scatter(values: torch.Tensor, index: torch.Tensor | None, shape: tuple[int, int]) -> torch.Tensor:
-        """Place per-valid-frame ``values`` [N, ...] back at ``index`` of a zero [B, T, ...] tensor."""
-        if index is None:
-            return values.reshape(*shape, *values.shape[1:])
-        full = values.new_zeros(shape[0] * shape[1], *values.shape[1:]).index_copy(0, index, values)
-        return full.view(*shape, *values.shape[1:])
-
-    @staticmethod
-    def _gather(x: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
-        flat = x.reshape(-1, *x.shape[2:])
-        return flat if index is None else flat.index_select(0, index)
-
     def forward(self, tensordict: TensorDictBase, *, noise: Mapping[str, torch.Tensor] | None = None) -> TensorDictBase:
         """Run the forward model over the episodes in ``tensordict`` and write the outputs into it.
 
@@ -244,8 +232,8 @@ class CDDWorldModel(TensorDictModuleBase):
         embeddings = {}
         for m in keys.MODALITIES:
             frames = torch.cat([td.get(m)[:, :1], td.get(("next", m))], dim=1)
-            encoded = self.encoders[m](self._gather(frames, frame_index))
-            embeddings[m] = self._scatter(encoded, frame_index, (b, t + 1))
+            encoded = self.encoders[m](gather_valid(frames, frame_index))
+            embeddings[m] = scatter_valid(encoded, frame_index, (b, t + 1))
 
         prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
         out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
@@ -254,8 +242,8 @@ class CDDWorldModel(TensorDictModuleBase):
         every_step = self.fidelity == "reference" or bool(mask.all())
         step_index = None if every_step else mask.reshape(-1).nonzero().squeeze(1)
         dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
-        dec_in = self._gather(dec_in, step_index)
-        predictions = {m: self._scatter(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}
+        dec_in = gather_valid(dec_in, step_index)
+        predictions = {m: scatter_valid(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}
 
         # write: frames 0..T-1 at the root, frames 1..T under "next"; neutral values at padded frames
         valid = frame_valid.unsqueeze(-1)

@@ -19,7 +19,7 @@ from torchrl.objectives import SoftUpdate
 from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
-from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary
+from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary, verb_index
 from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
 from torchrl_cdd.optimization import make_adam
@@ -40,20 +40,6 @@ __all__ = [
 
 
 # ============================================================================================== environments
-def _verb_index(verb: int | str) -> int:
-    if isinstance(verb, bool):
-        raise LanguageError(f"unknown verb {verb!r}")
-    if isinstance(verb, int):
-        if not 0 <= verb < len(VERBS):
-            raise LanguageError(f"verb index {verb} is out of range; use 0..{len(VERBS) - 1} ({', '.join(VERBS)})")
-        return verb
-    if isinstance(verb, str):
-        name = " ".join(verb.strip().lower().replace("_", " ").split())
-        if name in VERBS:
-            return VERBS.index(name)
-    raise LanguageError(f"unknown verb {verb!r}; use one of {', '.join(VERBS)} (or their indices)")
-
-
 def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabulary:
     """``vocabulary`` restricted to ``verbs``: the same colours and shapes, its training goals of those verbs only,
     and every other combination of the kept verbs as test goals (so each kept verb keeps its train/test split).
@@ -72,7 +58,7 @@ def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabu
         raise LanguageError(f"verbs must be a list of verb names or indices, got {verbs!r}")
     if not verbs:
         raise LanguageError("verbs is empty; name at least one verb")
-    indices = [_verb_index(v) for v in verbs]
+    indices = [verb_index(v) for v in verbs]
     if len(set(indices)) != len(indices):
         raise LanguageError(f"verbs {list(verbs)!r} repeat a verb")
     absent = [VERBS[i] for i in indices if i not in vocabulary.verbs]
@@ -221,7 +207,8 @@ def make_losses(
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
     free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=reference)
-    kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max)
+    # the curiosity writes r^int only: CuriositySACLoss.q_target sums it with the reward, once (Eq. 4)
+    kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max, total_reward_key=None)
     action_size = agent.world_model.action_size
     sac = CuriositySACLoss(
         agent.actor,

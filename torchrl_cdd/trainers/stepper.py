@@ -24,8 +24,10 @@ from collections.abc import Mapping
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.optimization import DelayedActorStepper
+from torchrl_cdd.tensor_ops import masked_mean
 from torchrl_cdd.trainers.builders import CDDLosses
 
 __all__ = ["CDDOptimizationStepper", "DelayedActorStepper"]
@@ -86,8 +88,11 @@ class CDDOptimizationStepper(DelayedActorStepper):
 
         metrics = self.scalar_metrics(fe, sac)
         for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
-            metrics.set(f"curiosity_{m}", _masked_mean(v, batch))
-        metrics.set("intrinsic_reward", _masked_mean(batch.get(("next", "intrinsic_reward")), batch))
+            metrics.set(f"curiosity_{m}", masked_mean(v.detach(), batch.get(keys.MASK, None)))
+        metrics.set(
+            "intrinsic_reward",
+            masked_mean(batch.get(("next", keys.INTRINSIC_REWARD)).detach(), batch.get(keys.MASK, None)),
+        )
         metrics.set("actor_updated", torch.tensor(float(actor_step)))
         return metrics
 
@@ -123,12 +128,3 @@ class CDDOptimizationStepper(DelayedActorStepper):
             if name == "critic":
                 losses.target_updater.step()
         return terms.metrics()
-
-
-def _masked_mean(value: torch.Tensor, batch: TensorDictBase) -> torch.Tensor:
-    mask = batch.get(("collector", "mask"), None)
-    value = value.detach()
-    if mask is None:
-        return value.mean()
-    mask = mask.reshape(mask.shape + (1,) * (value.dim() - mask.dim())).expand_as(value)
-    return value[mask].mean() if mask.any() else value.new_zeros(())

@@ -1,0 +1,73 @@
+"""The package's tensor helpers, one home for each: Gaussian KLs, padding masks, and valid-frame gather/scatter.
+
+Every loss, module and trainer that needs one of these imports it from here (the ground floor: this module depends
+on torch alone), so that the formula that defines the curiosity and the free energy's complexity term exists once.
+"""
+
+from __future__ import annotations
+
+import torch
+
+__all__ = [
+    "gaussian_kl",
+    "standard_normal_kl",
+    "broadcast_mask",
+    "masked_mean",
+    "gather_valid",
+    "scatter_valid",
+]
+
+
+def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:
+    """KL(N(q_loc, q_scale) ‖ N(p_loc, p_scale)) between diagonal Gaussians, **averaged** over the last (latent)
+    dimension, kept as size 1 → ``[..., 1]``.
+
+    Per dimension 0.5·[(μp − μq)²/σp² + σq²/σp² − log(σq²/σp²) − 1]: the complexity term of the free energy (paper
+    Eq. 1) and, η-weighted, the curiosity (paper Eq. 3). The mean over the latent dimensions, not the sum, is what
+    the authors' code weights by β and η (:doc:`/differences`). σ is kept away from 0 by the heads, so no NaN
+    arises.
+    """
+    var_ratio = (q_scale / p_scale).pow(2)
+    mahalanobis = ((q_loc - p_loc) / p_scale).pow(2)
+    kl = 0.5 * (var_ratio + mahalanobis - var_ratio.log() - 1.0)
+    return kl.mean(-1, keepdim=True)
+
+
+def standard_normal_kl(q_loc: torch.Tensor, q_scale: torch.Tensor) -> torch.Tensor:
+    """KL(N(q_loc, q_scale) ‖ N(0, I)) per dimension, averaged over the last one → ``[..., 1]`` (the command's
+    latent, whose prior is the standard normal; paper Eq. 1)."""
+    var = q_scale.pow(2)
+    kl = 0.5 * (var + q_loc.pow(2) - var.log() - 1.0)
+    return kl.mean(-1, keepdim=True)
+
+
+def broadcast_mask(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """A boolean padding mask (``[B, T]`` or ``[B, T, 1]``) expanded to the shape of ``like`` (``[B, T, ...]``)."""
+    mask = mask.bool()
+    while mask.ndim > like.ndim and mask.shape[-1] == 1:
+        mask = mask.squeeze(-1)
+    return mask.reshape(mask.shape + (1,) * (like.ndim - mask.ndim)).expand_as(like)
+
+
+def masked_mean(value: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """The mean of ``value`` over the valid entries of ``mask`` (all of them without a mask; 0 when none is
+    valid)."""
+    if mask is None:
+        return value.mean()
+    valid = broadcast_mask(mask, value)
+    return value[valid].mean() if valid.any() else value.new_zeros(())
+
+
+def gather_valid(x: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
+    """The frames ``index`` of ``[B, T, ...]`` episodes flattened to ``[B·T, ...]`` (all of them for ``None``)."""
+    flat = x.reshape(-1, *x.shape[2:])
+    return flat if index is None else flat.index_select(0, index)
+
+
+def scatter_valid(values: torch.Tensor, index: torch.Tensor | None, shape: tuple[int, int]) -> torch.Tensor:
+    """The inverse of :func:`gather_valid`: ``values`` ``[N, ...]`` placed at ``index`` of a zero
+    ``[B, T, ...]`` tensor (``shape`` = ``(B, T)``)."""
+    if index is None:
+        return values.reshape(*shape, *values.shape[1:])
+    full = values.new_zeros(shape[0] * shape[1], *values.shape[1:]).index_copy(0, index, values)
+    return full.view(*shape, *values.shape[1:])
