@@ -245,7 +245,7 @@ def test_training_run_with_the_baseline_resumes_exactly(tmp_path: Path) -> None:
 def test_baseline_settings_are_checked(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="curiosity='none'"):
         CDDTrainingRun(tmp_path / "a", architecture="sac_gru", logger=None, progress_bar=False)
-    with pytest.raises(ValueError, match="architecture must be one of"):
+    with pytest.raises(ValueError, match="agent.architecture=.lstm. is invalid: expected cdd or sac_gru"):
         CDDTrainingRun(tmp_path / "b", architecture="lstm", logger=None, progress_bar=False)
     run = CDDTrainingRun(tmp_path / "c", epochs=2, seed=1, resume="never", **SMALL)
     assert run.fingerprint["architecture"] == "sac_gru" and run.fingerprint["hidden_size"] == 384

@@ -1,6 +1,8 @@
 # examples/train_cdd.py: the paper's run by default (all curiosity, full vocabulary, 60,000 epochs).
 # Every group below is a folder beside this file; `preset=<name>` applies one experiment's overrides.
 defaults:
+  # the typed schema (torchrl_cdd.trainers.config.TrainConfig, registered by train_cdd.py): types and keys
+  - schema
   - env: default
   - agent: default
   - loss: default

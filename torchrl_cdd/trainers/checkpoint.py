@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import pickle
 import random
+import shutil
 import tempfile
 import zipfile
 from collections.abc import Mapping
@@ -36,6 +37,7 @@ __all__ = [
     "VERSION",
     "tensordict_to_plain",
     "tensordict_from_plain",
+    "Checkpointer",
 ]
 
 FORMAT = "torchrl-cdd-checkpoint"
@@ -82,12 +84,19 @@ def save_checkpoint(
     return path
 
 
-def load_checkpoint(path: str | os.PathLike, *, fingerprint: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def load_checkpoint(
+    path: str | os.PathLike,
+    *,
+    fingerprint: Mapping[str, Any] | None = None,
+    defaults: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
     """Read and validate a checkpoint.
 
     Args:
         path: the checkpoint file.
         fingerprint: the settings of the run that wants to resume; every entry must equal the checkpoint's.
+        defaults: the value of a fingerprint entry that checkpoints written before it existed lack (e.g. every
+            checkpoint from before the baseline was the paper's ``architecture="cdd"``).
 
     Raises:
         CheckpointError: the file is missing, unreadable, truncated, of another format or version, or was written
@@ -115,7 +124,7 @@ def load_checkpoint(path: str | os.PathLike, *, fingerprint: Mapping[str, Any] |
         if field not in payload:
             raise CheckpointError(f"checkpoint {str(path)!r} lacks its {field!r} entry")
     if fingerprint is not None:
-        saved = payload["fingerprint"]
+        saved = {**dict(defaults or {}), **payload["fingerprint"]}
         diffs = [
             f"{k}: checkpoint has {saved.get(k, '<missing>')!r}, this run has {v!r}"
             for k, v in fingerprint.items()
@@ -170,3 +179,74 @@ def restore_rng_state(state: Mapping[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
+
+
+class Checkpointer:
+    """A run's checkpoints: finding and verifying the one to resume from, and writing them.
+
+    * ``last.pt``: every ``every`` epochs, on a stop request and at the end; the one it replaces is kept as
+      ``previous.pt`` (so a bad last write never leaves the run without a good state: the rotation is a hard link
+      and two atomic renames, and ``last.pt`` exists throughout);
+    * ``epoch_<N>.pt``: a copy every ``keep_every`` epochs (0: none).
+
+    Args:
+        directory: ``<run>/checkpoints``.
+        fingerprint: the settings a resume may not change; a checkpoint whose entries differ is refused, naming
+            them.
+        defaults: fingerprint values that older checkpoints lack (:func:`load_checkpoint`).
+    """
+
+    def __init__(
+        self,
+        directory: str | os.PathLike,
+        fingerprint: Mapping[str, Any],
+        *,
+        every: int = 1000,
+        keep_every: int = 0,
+        defaults: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.directory = Path(directory)
+        self.fingerprint = dict(fingerprint)
+        self.every = every
+        self.keep_every = keep_every
+        self.defaults = dict(defaults or {})
+
+    @property
+    def last_path(self) -> Path:
+        return self.directory / "last.pt"
+
+    @property
+    def previous_path(self) -> Path:
+        return self.directory / "previous.pt"
+
+    def find(self, resume: str | os.PathLike | None) -> dict[str, Any] | None:
+        """The verified checkpoint to resume from: ``"auto"`` takes ``last.pt`` when it exists, ``"never"`` (or
+        ``None``) none, anything else is a path that must hold a checkpoint of this run's settings."""
+        if resume in ("never", None, False):
+            return None
+        path = self.last_path if resume == "auto" else Path(resume)
+        if resume == "auto" and not path.exists():
+            return None
+        return load_checkpoint(path, fingerprint=self.fingerprint, defaults=self.defaults)
+
+    def due(self, epoch: int, *, epochs: int, stopping: bool) -> bool:
+        """Whether a checkpoint is written after ``epoch``: periodic, on a stop, or at the end."""
+        return bool((self.every and epoch % self.every == 0) or stopping or epoch >= epochs)
+
+    def save(self, epoch: int, state: Mapping[str, Any]) -> Path:
+        """Write ``last.pt`` (keeping the one it replaces as ``previous.pt``) and, every ``keep_every`` epochs,
+        ``epoch_<N>.pt``."""
+        if self.last_path.exists():
+            link = self.directory / ".previous.pt.link"
+            link.unlink(missing_ok=True)
+            try:
+                os.link(self.last_path, link)
+            except OSError:  # a file system without hard links
+                shutil.copy2(self.last_path, link)
+            os.replace(link, self.previous_path)
+        path = save_checkpoint(self.last_path, epoch=epoch, state=state, fingerprint=self.fingerprint)
+        if self.keep_every and epoch % self.keep_every == 0:
+            save_checkpoint(
+                self.directory / f"epoch_{epoch}.pt", epoch=epoch, state=state, fingerprint=self.fingerprint
+            )
+        return path

@@ -15,7 +15,7 @@ import copy
 import math
 import signal
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,7 @@ from torchrl.trainers import Trainer, TrainerHookBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import VERBS, ExceptionMap, Goal, Vocabulary
-from torchrl_cdd.trainers.checkpoint import capture_rng_state, restore_rng_state, save_checkpoint
+from torchrl_cdd.trainers.checkpoint import Checkpointer, capture_rng_state, restore_rng_state
 from torchrl_cdd.trainers.evaluation import EvaluationInterrupted, Evaluator
 from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter, RollingSuccess
 
@@ -65,6 +65,8 @@ class RunState:
     epoch_times: list[float] = field(default_factory=list)
     #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
     epoch_steps: list[int] = field(default_factory=list)
+    #: the epoch whose evaluation a stop interrupted (rolled back; evaluated first on resume), or None
+    evaluation_pending: int | None = None
 
 
 def episode_records(
@@ -250,6 +252,10 @@ class LossLogger(TrainerHookBase):
         self._sums, self._count = {}, 0
 
     def after_epoch(self) -> None:
+        """Flush every ``every`` epochs and at the last (not while the epoch's evaluation is pending: the resumed
+        run flushes it after evaluating)."""
+        if self.state.evaluation_pending is not None:
+            return
         if self.state.epoch % self.every == 0 or self.state.epoch == self.state.epochs:
             self.flush()
 
@@ -270,9 +276,9 @@ class EvaluationHook(TrainerHookBase):
 
     A stop request (:attr:`RunState.stop_requested`) during a sweep ends it at once: the evaluation's effects (its
     episodes' rows, the rolling rates, every random state it drew from) are rolled back to where the epoch's
-    evaluation began, :attr:`pending` records the epoch, and :class:`EvaluationInterrupted` tells
-    :class:`ProgressHook` to checkpoint without the epoch's remaining hooks. The resumed run evaluates that epoch
-    first (:meth:`run_pending` through :class:`ProgressHook`), so its results equal an uninterrupted run's.
+    evaluation began and :attr:`RunState.evaluation_pending` records the epoch, so that :class:`LossLogger` skips
+    it and :class:`CheckpointHook` writes the checkpoint at once. The resumed run evaluates that epoch first, so its
+    results equal an uninterrupted run's. Registered on the Trainer's ``post_steps`` stage.
     """
 
     def __init__(
@@ -295,8 +301,6 @@ class EvaluationHook(TrainerHookBase):
         self.sweep_max_goals = sweep_max_goals
         self.strip_every = strip_every
         self.strip_writer = strip_writer
-        #: the epoch whose evaluation a stop interrupted (run first on resume), or None
-        self.pending: int | None = None
 
     def _snapshot(self) -> dict[str, Any]:
         return {
@@ -311,6 +315,14 @@ class EvaluationHook(TrainerHookBase):
         self.evaluator.load_state_dict(snapshot["evaluator"])
         self.statistics.load_state_dict(snapshot["statistics"])
         self.statistics.results.truncate_to(snapshot["results"])
+
+    def __call__(self) -> None:
+        """Evaluate the epoch just trained (:attr:`RunState.epoch`)."""
+        epoch = self.state.epoch
+        try:
+            self.run(epoch)
+        except EvaluationInterrupted:
+            print(f"the evaluation of epoch {epoch} was interrupted: it runs first on resume", flush=True)
 
     def run(self, epoch: int) -> None:
         # strictly periodic (no extra sweep at the last epoch): a run that stops and resumes stays on the straight
@@ -327,64 +339,41 @@ class EvaluationHook(TrainerHookBase):
                 self.statistics.add(records)
         except EvaluationInterrupted:
             self._roll_back(snapshot)
-            self.pending = epoch
+            self.state.evaluation_pending = epoch
             raise
-        self.pending = None
+        self.state.evaluation_pending = None
         if self.strip_writer is not None and self.strip_every and epoch > 0 and epoch % self.strip_every == 0:
             self.strip_writer(epoch)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"evaluator": self.evaluator.state_dict(), "pending": self.pending}
+        return {"evaluator": self.evaluator.state_dict(), "pending": self.state.evaluation_pending}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.evaluator.load_state_dict(state_dict["evaluator"])
-        self.pending = state_dict.get("pending")
+        self.state.evaluation_pending = state_dict.get("pending")
 
     def register(self, trainer: Trainer, name: str = "evaluation") -> None:
         trainer.register_module(name, self)
 
 
 class CheckpointHook(TrainerHookBase):
-    """Atomic checkpoints every ``every`` epochs (``last.pt``, plus ``epoch_<N>.pt`` every ``keep_every``), on a
-    stop request (Ctrl-C) and at the end. ``gather`` returns the full state to save."""
+    """Writes the run's checkpoint after an epoch when the :class:`~torchrl_cdd.trainers.checkpoint.Checkpointer`
+    says one is due (periodic, on a stop request, at the end). ``gather`` returns the full state to save."""
 
-    def __init__(
-        self,
-        state: RunState,
-        directory: str | Path,
-        gather: Callable[[], dict[str, Any]],
-        fingerprint: Mapping[str, Any],
-        *,
-        every: int = 1000,
-        keep_every: int = 0,
-    ) -> None:
+    def __init__(self, state: RunState, checkpointer: Checkpointer, gather: Callable[[], dict[str, Any]]) -> None:
         self.state = state
-        self.directory = Path(directory)
+        self.checkpointer = checkpointer
         self.gather = gather
-        self.fingerprint = dict(fingerprint)
-        self.every = every
-        self.keep_every = keep_every
 
     @property
     def last_path(self) -> Path:
-        return self.directory / "last.pt"
+        return self.checkpointer.last_path
 
     def save(self) -> Path:
-        path = save_checkpoint(
-            self.last_path, epoch=self.state.epoch, state=self.gather(), fingerprint=self.fingerprint
-        )
-        if self.keep_every and self.state.epoch % self.keep_every == 0:
-            save_checkpoint(
-                self.directory / f"epoch_{self.state.epoch}.pt",
-                epoch=self.state.epoch,
-                state=self.gather(),
-                fingerprint=self.fingerprint,
-            )
-        return path
+        return self.checkpointer.save(self.state.epoch, self.gather())
 
-    def after_epoch(self) -> None:
-        e = self.state.epoch
-        if (self.every and e % self.every == 0) or self.state.stop_requested or e >= self.state.epochs:
+    def __call__(self) -> None:
+        if self.checkpointer.due(self.state.epoch, epochs=self.state.epochs, stopping=self.state.stop_requested):
             self.save()
 
     def state_dict(self) -> dict[str, Any]:
@@ -405,25 +394,28 @@ STOP_SIGNALS: tuple[int, ...] = tuple(
 
 
 class ProgressHook(TrainerHookBase):
-    """Counts epochs, runs the per-epoch hooks in order, shows a progress bar with ETA and success rates, stops the
-    trainer after the last epoch or on a stop signal (:data:`STOP_SIGNALS`: the first asks for a checkpoint after
-    the current epoch and a clean stop; a second Ctrl-C interrupts at once)."""
+    """The epoch schedule on the Trainer's ``post_steps`` stage: count the epoch, run the epoch-end hooks in order
+    (``epoch_end``: evaluation, logging, checkpoint), then update the progress bar (ETA, success rates) and ask the
+    Trainer to stop after the last epoch or on a stop signal (:data:`STOP_SIGNALS`: the first asks for a
+    checkpoint after the current epoch and a clean stop; a second Ctrl-C interrupts at once).
+
+    TorchRL's Trainer counts frames, not epochs; :meth:`torchrl.trainers.Trainer.request_stop` is its public way
+    to end the loop early, which this hook uses.
+    """
 
     def __init__(
         self,
         state: RunState,
         trainer: Trainer,
         statistics: EpisodeStatistics,
-        after_epoch: list[Callable[[], None]],
         *,
-        on_interrupted: Callable[[], Any] | None = None,
+        epoch_end: Sequence[Callable[[], None]] = (),
         progress_bar: bool = True,
     ) -> None:
         self.state = state
         self.trainer = trainer
         self.statistics = statistics
-        self.after_epoch = after_epoch
-        self.on_interrupted = on_interrupted
+        self.epoch_end = tuple(epoch_end)
         self.progress_bar = progress_bar
         self._bar = None
         self._last = time.monotonic()
@@ -460,13 +452,22 @@ class ProgressHook(TrainerHookBase):
         if self._bar is not None:
             self._bar.close()
 
-    def __call__(self) -> None:
+    def count_epoch(self) -> None:
+        """The epoch just trained: timing, and :attr:`RunState.epoch` + 1 (first of the epoch-end ops)."""
         now = time.monotonic()
         self.state.epoch_times.append(now - self._last)
         del self.state.epoch_times[:-TIMING_HISTORY]
         self._last = now
         self.state.epoch += 1
-        self.run_after_epoch()
+
+    def run_epoch_end(self) -> None:
+        """The epoch-end hooks of :attr:`RunState.epoch` (a resumed run calls this for an epoch whose evaluation a
+        stop interrupted)."""
+        for op in self.epoch_end:
+            op()
+
+    def end_epoch(self) -> None:
+        """The progress bar, and the stop request after the last epoch or a stop signal (last of the ops)."""
         if self._bar is not None:
             s = self.statistics.summary()
             post = {
@@ -477,22 +478,9 @@ class ProgressHook(TrainerHookBase):
             self._bar.set_postfix(post, refresh=False)
             self._bar.update(1)
         if self.state.epoch >= self.state.epochs or self.state.stop_requested:
-            # the Trainer counts frames; the schedule counts epochs, so the run tells it when to stop
             self.trainer.request_stop(
                 "epochs reached" if not self.state.stop_requested else signal.Signals(self.state.stop_signal).name
             )
-
-    def run_after_epoch(self) -> None:
-        """The per-epoch hooks of :attr:`RunState.epoch`, in order. An evaluation that a stop interrupted
-        (:class:`EvaluationInterrupted`, its effects rolled back) skips the rest and calls ``on_interrupted`` (the
-        checkpoint); a resumed run calls this first for that epoch."""
-        try:
-            for op in self.after_epoch:
-                op()
-        except EvaluationInterrupted:
-            print(f"the evaluation of epoch {self.state.epoch} was interrupted: it runs first on resume", flush=True)
-            if self.on_interrupted is not None:
-                self.on_interrupted()
 
     def state_dict(self) -> dict[str, Any]:
         return {}
@@ -502,6 +490,9 @@ class ProgressHook(TrainerHookBase):
 
     def register(self, trainer: Trainer, name: str = "progress") -> None:
         trainer.register_op("setup", self.setup)
-        trainer.register_op("post_steps", self)
+        trainer.register_op("post_steps", self.count_epoch)
+        for op in self.epoch_end:
+            trainer.register_op("post_steps", op)
+        trainer.register_op("post_steps", self.end_epoch)
         trainer.register_op("shutdown", self.shutdown)
         trainer.register_module(name, self)

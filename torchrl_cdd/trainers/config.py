@@ -1,0 +1,313 @@
+"""The training run's typed configuration: one dataclass per Hydra group, with every range check in one place.
+
+:class:`TrainConfig` mirrors ``examples/config`` (the groups ``env``, ``agent``, ``loss``, ``collector``,
+``replay``, ``optim``, ``logger``, ``eval``, ``checkpoint`` and the top-level keys); ``examples/train_cdd.py``
+registers it as Hydra's structured config, so a misspelt key or a wrong type fails at composition, and
+:meth:`TrainConfig.validate` rejects a bad value with a message that names its key::
+
+    config value optim.lr=-1 is invalid: expected a positive finite number
+
+The defaults are the paper's run (all curiosity, the full vocabulary, 60,000 epochs; paper Supplementary Tables
+S1-S9 and :doc:`/differences`). In Python, :meth:`TrainConfig.replace` takes the same values by their short names
+(``epochs=4, batch_size=2, checkpoint_every=0``; :meth:`TrainConfig.short_names` lists them), which is what
+:class:`~torchrl_cdd.trainers.CDDTrainingRun` accepts as keywords.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from torchrl_cdd.fidelity import FIDELITY_MODES
+from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Vocabulary, verb_index
+
+__all__ = [
+    "ConfigError",
+    "EnvConfig",
+    "AgentConfig",
+    "LossConfig",
+    "CollectorConfig",
+    "ReplayConfig",
+    "OptimConfig",
+    "LoggerConfig",
+    "EvalConfig",
+    "CheckpointConfig",
+    "TrainConfig",
+    "ARCHITECTURES",
+]
+
+#: The agents a run can train: the paper's model and its SAC-GRU baseline (paper Supplementary "Experiment 1").
+ARCHITECTURES: tuple[str, ...] = ("cdd", "sac_gru")
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the key."""
+
+
+# ------------------------------------------------------------------------------------------------ value checks
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _verbs(v: Any) -> bool:
+    if v is None:
+        return True
+    if not isinstance(v, (list, tuple)) or len(v) == 0:
+        return False
+    try:
+        indices = [verb_index(x) for x in v]
+    except LanguageError:
+        return False
+    return len(set(indices)) == len(indices)
+
+
+POSITIVE_INT = (lambda v: _is_int(v) and v > 0, "a positive integer")
+NON_NEGATIVE_INT = (lambda v: _is_int(v) and v >= 0, "a non-negative integer")
+POSITIVE_FLOAT = (lambda v: _finite(v) and v > 0, "a positive finite number")
+NON_NEGATIVE_FLOAT = (lambda v: _finite(v) and v >= 0, "a non-negative finite number")
+BOOLEAN = (lambda v: isinstance(v, bool), "true or false")
+
+
+def _one_of(*choices: Any) -> tuple[Callable[[Any], bool], str]:
+    return (lambda v: v in choices, " or ".join(str(c) for c in choices))
+
+
+def _optional(check: tuple[Callable[[Any], bool], str], null_means: str) -> tuple[Callable[[Any], bool], str]:
+    ok, expected = check
+    return (lambda v: v is None or ok(v), f"null ({null_means}) or {expected}")
+
+
+def _value(default: Any, check: tuple[Callable[[Any], bool], str], short: str | None = None) -> Any:
+    """A config field: its default, its check (predicate, what a valid value is) and its short name in Python."""
+    kwargs: dict[str, Any] = {"default_factory": lambda: list(default)} if isinstance(default, list) else {}
+    if not kwargs:
+        kwargs["default"] = default
+    return field(metadata={"check": check, "short": short}, **kwargs)
+
+
+# ----------------------------------------------------------------------------------------------------- groups
+@dataclass
+class EnvConfig:
+    """The arena and its task (:func:`~torchrl_cdd.trainers.make_env`; paper "Methods", Table S1)."""
+
+    vocabulary: Any = _value(
+        3,
+        (lambda v: isinstance(v, Vocabulary) or v in (1, 2, 3, "set1", "set2", "set3"), "1, 2 or 3 (or a Vocabulary)"),
+    )
+    verbs: Any = _value(None, (_verbs, "null or a non-empty list of distinct verbs (" + ", ".join(VERBS) + ")"))
+    exceptions: Any = _value(
+        "none",
+        (
+            lambda v: v is None or isinstance(v, ExceptionMap) or v in ("none", "exceptions", "pseudo_exceptions"),
+            "none, exceptions or pseudo_exceptions",
+        ),
+    )
+    max_steps: int = _value(30, POSITIVE_INT)
+    num_envs: int = _value(1, POSITIVE_INT)
+    clip_actions: bool = _value(False, BOOLEAN)
+    reference_control_feedback: Any = _value(None, (lambda v: v is None or isinstance(v, bool), "null, true or false"))
+
+
+@dataclass
+class AgentConfig:
+    """Which agent, and its recurrent state size (paper Fig. 2; Supplementary "Experiment 1" for the baseline)."""
+
+    architecture: str = _value("cdd", _one_of(*ARCHITECTURES))
+    hidden_size: Any = _value(None, _optional(POSITIVE_INT, "the architecture's"))
+    agent_voice: bool = _value(False, BOOLEAN)
+
+
+@dataclass
+class LossConfig:
+    """Free energy, curiosity and SAC (paper Eq. 1-4, Table S9)."""
+
+    curiosity: str = _value("all", _one_of("none", "sensory_motor", "all"))
+    dkl_max: float = _value(1.0, POSITIVE_FLOAT)
+    gamma: float = _value(0.9, (lambda v: _finite(v) and 0 <= v <= 1, "a number in [0, 1]"))
+    tau: float = _value(0.1, (lambda v: _finite(v) and 0 < v <= 1, "a number in (0, 1]"))
+    actor_delay: int = _value(2, POSITIVE_INT)
+    target_entropy_per_dim: float = _value(-1.5, (_finite, "a finite number"))
+    alpha_init: Any = _value(None, _optional(POSITIVE_FLOAT, "1 / action size"))
+    action_prior_coef: float = _value(0.05, NON_NEGATIVE_FLOAT)
+
+
+@dataclass
+class CollectorConfig:
+    updates_per_epoch: int = _value(1, POSITIVE_INT)
+
+
+@dataclass
+class ReplayConfig:
+    """The episode replay (paper Supplementary: the last 256 episodes, batches of 32)."""
+
+    capacity: int = _value(256, POSITIVE_INT, short="replay_capacity")
+    batch_size: int = _value(32, POSITIVE_INT)
+
+
+@dataclass
+class OptimConfig:
+    lr: float = _value(3e-4, POSITIVE_FLOAT)
+    weight_decay: float = _value(1e-5, NON_NEGATIVE_FLOAT)
+
+
+@dataclass
+class LoggerConfig:
+    backend: Any = _value(
+        "tensorboard", (lambda v: v in ("tensorboard", "none", None), "tensorboard or none"), short="logger"
+    )
+    scalar_every: int = _value(10, NON_NEGATIVE_INT)
+    strip_every: int = _value(2000, NON_NEGATIVE_INT)
+    progress_bar: bool = _value(True, BOOLEAN)
+
+
+@dataclass
+class EvalConfig:
+    test_every: int = _value(50, NON_NEGATIVE_INT)
+    rolling_window: int = _value(500, POSITIVE_INT)
+    sweep_every: int = _value(5000, NON_NEGATIVE_INT)
+    sweep_max_goals: Any = _value(None, _optional(POSITIVE_INT, "all"))
+
+
+@dataclass
+class CheckpointConfig:
+    every: int = _value(1000, NON_NEGATIVE_INT, short="checkpoint_every")
+    keep_every: int = _value(10_000, NON_NEGATIVE_INT)
+    resume: Any = _value(
+        "auto",
+        (
+            lambda v: (
+                isinstance(v, os.PathLike) or (isinstance(v, str) and (v in ("auto", "never") or v.endswith(".pt")))
+            ),
+            "auto, never or a path to a .pt file",
+        ),
+    )
+    overwrite: bool = _value(False, BOOLEAN)
+
+
+GROUPS: dict[str, type] = {
+    "env": EnvConfig,
+    "agent": AgentConfig,
+    "loss": LossConfig,
+    "collector": CollectorConfig,
+    "replay": ReplayConfig,
+    "optim": OptimConfig,
+    "logger": LoggerConfig,
+    "eval": EvalConfig,
+    "checkpoint": CheckpointConfig,
+}
+
+
+def _device(v: Any) -> bool:
+    return isinstance(v, str) and (v == "cpu" or v == "cuda" or (v.startswith("cuda:") and v[5:].isdigit()))
+
+
+@dataclass
+class TrainConfig:
+    """One training run: the top-level keys and one :mod:`dataclasses` instance per group."""
+
+    epochs: int = _value(60_000, POSITIVE_INT)
+    seed: int = _value(0, NON_NEGATIVE_INT)
+    fidelity: str = _value("reference", _one_of(*FIDELITY_MODES))
+    device: str = _value("cpu", (_device, "'cpu' or 'cuda[:N]'"))
+    threads: Any = _value(None, _optional(POSITIVE_INT, "torch's default"))
+    experiment: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
+    preset_name: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
+    env: EnvConfig = field(default_factory=EnvConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+
+    # ------------------------------------------------------------------------------------------ building
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> TrainConfig:
+        """A validated config from nested plain values (a resolved Hydra config's ``OmegaConf.to_container``);
+        keys outside the schema (``hydra``) are ignored, a missing key keeps its default."""
+        top = {f.name: values[f.name] for f in dataclasses.fields(cls) if f.name not in GROUPS and f.name in values}
+        groups = {name: group(**dict(values.get(name) or {})) for name, group in GROUPS.items()}
+        config = cls(**top, **groups)
+        config.validate()
+        return config
+
+    @classmethod
+    def short_names(cls) -> dict[str, tuple[str, ...]]:
+        """Each value's short name (as :meth:`replace` takes it) and its path, e.g. ``checkpoint_every`` ->
+        ``("checkpoint", "every")``."""
+        out: dict[str, tuple[str, ...]] = {}
+        for f in dataclasses.fields(cls):
+            if f.name in GROUPS:
+                for g in dataclasses.fields(GROUPS[f.name]):
+                    out[g.metadata.get("short") or g.name] = (f.name, g.name)
+            else:
+                out[f.name] = (f.name,)
+        return out
+
+    def replace(self, **values: Any) -> TrainConfig:
+        """A validated copy with ``values`` given by their short names (:meth:`short_names`)."""
+        names = self.short_names()
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise TypeError(f"unknown setting(s) {', '.join(unknown)}; the settings are {', '.join(sorted(names))}")
+        config = dataclasses.replace(self, **{g: dataclasses.replace(getattr(self, g)) for g in GROUPS})
+        for name, value in values.items():
+            path = names[name]
+            owner = config if len(path) == 1 else getattr(config, path[0])
+            setattr(owner, path[-1], value)
+        config.validate()
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain values (what ``config.yaml`` shows)."""
+        return dataclasses.asdict(self)
+
+    def flat(self) -> dict[str, Any]:
+        """``{"optim.lr": 3e-4, ...}``: every value by its dotted key (hyperparameters, fingerprints)."""
+        return {".".join(path): self.get(path) for path in self.short_names().values()}
+
+    def get(self, path: tuple[str, ...]) -> Any:
+        return getattr(self if len(path) == 1 else getattr(self, path[0]), path[-1])
+
+    # ------------------------------------------------------------------------------------------ checking
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first invalid key; then the checks that span keys."""
+        for path in self.short_names().values():
+            owner = self if len(path) == 1 else getattr(self, path[0])
+            ok, expected = next(f for f in dataclasses.fields(owner) if f.name == path[-1]).metadata["check"]
+            value = self.get(path)
+            if not ok(value):
+                raise ConfigError(f"config value {'.'.join(path)}={value!r} is invalid: expected {expected}")
+        if self.replay.batch_size > self.replay.capacity:
+            raise ConfigError(
+                f"config value replay.batch_size={self.replay.batch_size} is invalid: batch_size="
+                f"{self.replay.batch_size} exceeds replay_capacity={self.replay.capacity} (a batch samples distinct "
+                "episodes)"
+            )
+        every, keep = self.checkpoint.every, self.checkpoint.keep_every
+        if keep and every and keep % every:
+            raise ConfigError(
+                f"config value checkpoint.keep_every={keep} is invalid: keep_every={keep} must be a multiple of "
+                f"checkpoint_every={every} (the kept checkpoints are copies of the periodic ones)"
+            )
+        if self.agent.architecture == "sac_gru":
+            if self.loss.curiosity != "none":
+                raise ConfigError(
+                    f"config value loss.curiosity={self.loss.curiosity!r} is invalid: architecture 'sac_gru' has no "
+                    "world model and no curiosity: pass curiosity='none' (loss.curiosity=none; preset=baseline_sac_gru "
+                    "sets it)"
+                )
+            if self.agent.agent_voice:
+                raise ConfigError(
+                    "config value agent.agent_voice=True is invalid: architecture 'sac_gru' has no agent voice"
+                )
