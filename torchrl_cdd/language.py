@@ -22,6 +22,7 @@ from typing import Literal
 import numpy as np
 
 __all__ = [
+    "restrict_verbs",
     "verb_index",
     "VERBS",
     "COLOURS",
@@ -397,6 +398,44 @@ def vocabulary(scale: int | str = 3) -> Vocabulary:
     if key not in _SCALES:
         raise LanguageError(f"unknown vocabulary scale {scale!r}; use 1, 2 or 3 ('set1', 'set2', 'set3')")
     return _SCALES[key]()
+
+
+def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabulary:
+    """``vocabulary`` restricted to ``verbs``: the same colours and shapes, its training goals of those verbs only,
+    and every other combination of the kept verbs as test goals (so each kept verb keeps its train/test split).
+
+    This gives the reference's ``three_tasks`` condition of the SAC-GRU baseline: watch, be near and push forward
+    on Set 3 (30 training and 60 test goals; fact sheet §6, paper Supplementary "Experiment 1").
+
+    Args:
+        vocabulary: the vocabulary to restrict (e.g. ``vocabulary(3)``).
+        verbs: verb indices or names (``"push forward"`` or ``"push_forward"``, any case); order does not matter.
+
+    Raises:
+        LanguageError: no verb, an unknown or repeated verb, or a verb the vocabulary does not have.
+    """
+    if isinstance(verbs, (str, int)) or not isinstance(verbs, Sequence):
+        raise LanguageError(f"verbs must be a list of verb names or indices, got {verbs!r}")
+    if not verbs:
+        raise LanguageError("verbs is empty; name at least one verb")
+    indices = [verb_index(v) for v in verbs]
+    if len(set(indices)) != len(indices):
+        raise LanguageError(f"verbs {list(verbs)!r} repeat a verb")
+    absent = [VERBS[i] for i in indices if i not in vocabulary.verbs]
+    if absent:
+        raise LanguageError(
+            f"vocabulary {vocabulary.name!r} has no verb {', '.join(absent)}; its verbs are "
+            f"{', '.join(VERBS[i] for i in vocabulary.verbs)}"
+        )
+    kept = tuple(sorted(indices))
+    name = f"{vocabulary.name}:" + "+".join(VERBS[i].replace(" ", "_") for i in kept)
+    return Vocabulary(
+        name,
+        kept,
+        vocabulary.colours,
+        vocabulary.shapes,
+        frozenset(g for g in vocabulary.train if g.verb in kept),
+    )
 
 
 @dataclass(frozen=True)

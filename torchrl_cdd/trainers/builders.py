@@ -6,20 +6,23 @@ Each factory takes explicit keyword arguments whose defaults are the paper's (or
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import torch
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ParallelEnv
 from torchrl.objectives import SoftUpdate
+from torchrl.trainers import Trainer
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
-from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Split, Vocabulary, verb_index
+from torchrl_cdd.language import ExceptionMap, Split, Vocabulary, restrict_verbs
 from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
 from torchrl_cdd.optimization import make_adam
@@ -40,44 +43,6 @@ __all__ = [
 
 
 # ============================================================================================== environments
-def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabulary:
-    """``vocabulary`` restricted to ``verbs``: the same colours and shapes, its training goals of those verbs only,
-    and every other combination of the kept verbs as test goals (so each kept verb keeps its train/test split).
-
-    This gives the reference's ``three_tasks`` condition of the SAC-GRU baseline: watch, be near and push forward
-    on Set 3 (30 training and 60 test goals; fact sheet §6, paper Supplementary "Experiment 1").
-
-    Args:
-        vocabulary: the vocabulary to restrict (e.g. ``vocabulary(3)``).
-        verbs: verb indices or names (``"push forward"`` or ``"push_forward"``, any case); order does not matter.
-
-    Raises:
-        LanguageError: no verb, an unknown or repeated verb, or a verb the vocabulary does not have.
-    """
-    if isinstance(verbs, (str, int)) or not isinstance(verbs, Sequence):
-        raise LanguageError(f"verbs must be a list of verb names or indices, got {verbs!r}")
-    if not verbs:
-        raise LanguageError("verbs is empty; name at least one verb")
-    indices = [verb_index(v) for v in verbs]
-    if len(set(indices)) != len(indices):
-        raise LanguageError(f"verbs {list(verbs)!r} repeat a verb")
-    absent = [VERBS[i] for i in indices if i not in vocabulary.verbs]
-    if absent:
-        raise LanguageError(
-            f"vocabulary {vocabulary.name!r} has no verb {', '.join(absent)}; its verbs are "
-            f"{', '.join(VERBS[i] for i in vocabulary.verbs)}"
-        )
-    kept = tuple(sorted(indices))
-    name = f"{vocabulary.name}:" + "+".join(VERBS[i].replace(" ", "_") for i in kept)
-    return Vocabulary(
-        name,
-        kept,
-        vocabulary.colours,
-        vocabulary.shapes,
-        frozenset(g for g in vocabulary.train if g.verb in kept),
-    )
-
-
 def make_env(
     *,
     vocabulary: int | str | Vocabulary = 3,
@@ -279,4 +244,31 @@ def make_collector(
     )
 
 
-__all__ += ["EpisodeReplayBuffer"]
+def make_trainer(
+    collector: Collector,
+    loss_module: nn.Module,
+    stepper: Any,
+    *,
+    epochs: int,
+    frames_per_epoch: int,
+    updates_per_epoch: int = 1,
+) -> Trainer:
+    """TorchRL's :class:`~torchrl.trainers.Trainer` for ``epochs`` epochs of ``frames_per_epoch`` frames, each with
+    ``updates_per_epoch`` updates by ``stepper``; no logging of its own (the run's hooks log, and the Trainer's
+    ``auto_log_optim_steps`` would keep every epoch's losses in memory for ever) and no checkpoints of its own."""
+    return Trainer(
+        collector=collector,
+        total_frames=(epochs + 1) * frames_per_epoch,
+        frame_skip=1,
+        optim_steps_per_batch=updates_per_epoch,
+        loss_module=loss_module,
+        optimization_stepper=stepper,
+        logger=None,
+        progress_bar=False,
+        save_trainer_interval=math.inf,
+        log_interval=math.inf,
+        auto_log_optim_steps=False,
+    )
+
+
+__all__ += ["EpisodeReplayBuffer", "make_trainer"]

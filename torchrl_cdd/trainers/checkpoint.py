@@ -18,6 +18,7 @@ import pickle
 import random
 import shutil
 import tempfile
+import warnings
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -38,6 +39,7 @@ __all__ = [
     "tensordict_to_plain",
     "tensordict_from_plain",
     "Checkpointer",
+    "warn_if_other_threads",
 ]
 
 FORMAT = "torchrl-cdd-checkpoint"
@@ -179,6 +181,18 @@ def restore_rng_state(state: Mapping[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def warn_if_other_threads(saved_threads: int | None) -> None:
+    """Warn when a run written with another torch thread count resumes: its float results depend on it (about
+    1e-5 relative from epoch 2 on CPU), so the resumed run goes on correctly but no longer equals an uninterrupted
+    one."""
+    if saved_threads is not None and saved_threads != torch.get_num_threads():
+        warnings.warn(
+            f"resuming a run written with {saved_threads} torch threads on {torch.get_num_threads()}: the run "
+            "goes on correctly, but its numbers will not equal an uninterrupted run's (set threads= to match)",
+            stacklevel=4,
+        )
 
 
 class Checkpointer:

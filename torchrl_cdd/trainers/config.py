@@ -23,7 +23,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from torchrl_cdd.fidelity import FIDELITY_MODES
-from torchrl_cdd.language import VERBS, ExceptionMap, LanguageError, Vocabulary, verb_index
+from torchrl_cdd.language import (
+    VERBS,
+    ExceptionMap,
+    LanguageError,
+    Vocabulary,
+    exception_map,
+    restrict_verbs,
+    verb_index,
+)
+from torchrl_cdd.language import vocabulary as make_vocabulary
 
 __all__ = [
     "ConfigError",
@@ -38,10 +47,23 @@ __all__ = [
     "CheckpointConfig",
     "TrainConfig",
     "ARCHITECTURES",
+    "RESUME_FIXED",
 ]
 
 #: The agents a run can train: the paper's model and its SAC-GRU baseline (paper Supplementary "Experiment 1").
 ARCHITECTURES: tuple[str, ...] = ("cdd", "sac_gru")
+
+
+#: The settings a resume cannot change (the restored optimisers, α and statistics' windows would keep the old
+#: value without a word): a checkpoint that differs in any of them is refused, naming them
+#: (:meth:`TrainConfig.fingerprint`). The epochs and the logging, evaluation and checkpoint intervals can change.
+RESUME_FIXED: tuple[str, ...] = (
+    *("seed", "env.max_steps", "env.num_envs", "agent.agent_voice", "loss.curiosity", "replay.batch_size"),
+    *("agent.architecture", "fidelity", "env.clip_actions", "env.reference_control_feedback", "loss.dkl_max"),
+    *("loss.gamma", "loss.tau", "loss.actor_delay", "loss.target_entropy_per_dim", "loss.alpha_init"),
+    *("loss.action_prior_coef", "collector.updates_per_epoch", "optim.lr", "optim.weight_decay"),
+    "eval.rolling_window",
+)
 
 
 class ConfigError(ValueError):
@@ -278,6 +300,42 @@ class TrainConfig:
 
     def get(self, path: tuple[str, ...]) -> Any:
         return getattr(self if len(path) == 1 else getattr(self, path[0]), path[-1])
+
+    def task(self) -> tuple[Vocabulary, ExceptionMap]:
+        """The vocabulary (restricted to ``env.verbs``, if given) and the exception map of ``env``."""
+        vocabulary = self.env.vocabulary
+        if not isinstance(vocabulary, Vocabulary):
+            vocabulary = make_vocabulary(vocabulary)
+        if self.env.verbs is not None:
+            vocabulary = restrict_verbs(vocabulary, list(self.env.verbs))
+        return vocabulary, exception_map(self.env.exceptions)
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """:func:`~torchrl_cdd.trainers.make_env`'s keywords (every one but ``split``, ``seed`` and ``device``)."""
+        vocabulary, exceptions = self.task()
+        env = self.env
+        return dict(
+            vocabulary=vocabulary,
+            exceptions=exceptions,
+            max_steps=env.max_steps,
+            clip_actions=env.clip_actions,
+            reference_control_feedback=env.reference_control_feedback,
+            fidelity=self.fidelity,
+        )
+
+    def fingerprint(self, *, hidden_size: int) -> dict[str, Any]:
+        """What a checkpoint records and a resume must match: :data:`RESUME_FIXED` by their last names, the
+        task by name, the replay capacity and the recurrent state size."""
+        vocabulary, exceptions = self.task()
+        out = {key.split(".")[-1]: self.get(tuple(key.split("."))) for key in RESUME_FIXED}
+        out.update(
+            vocabulary=vocabulary.name,
+            exceptions=exceptions.name,
+            hidden_size=hidden_size,
+            verbs=None if self.env.verbs is None else sorted(str(v) for v in self.env.verbs),
+            replay_capacity=self.replay.capacity,
+        )
+        return out
 
     # ------------------------------------------------------------------------------------------ checking
     def validate(self) -> None:

@@ -12,7 +12,7 @@ optimisation stepper (:meth:`Recipe.build`), names the weights a checkpoint hold
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -45,6 +45,10 @@ class BuiltAgent:
     losses: Any
     optimizers: dict[str, torch.optim.Optimizer]
     stepper: Any
+
+    def __iter__(self) -> Iterator[Any]:
+        """``agent, losses, optimizers, stepper = recipe.build(...)``."""
+        return iter((self.agent, self.losses, self.optimizers, self.stepper))
 
 
 class Recipe:
