@@ -56,7 +56,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any, Literal
 
 import numpy as np
@@ -85,6 +85,9 @@ _PYBULLET_DEFAULT_LIGHT: dict[str, Any] = dict(
     lightDirection=[-50.0, 30.0, 100.0], lightAmbientCoeff=0.6, lightDiffuseCoeff=0.35, lightSpecularCoeff=0.05
 )
 #: Near plane of the agent's camera per fidelity (fact sheet §1.7: the reference's 0.91).
+#: The wheels' radius (the URDF's) and the motor force that spins them: the spin is cosmetic, the base is kinematic.
+WHEEL_RADIUS = 0.4
+WHEEL_SPIN_FORCE = 50.0
 _REFERENCE_CAMERA_NEAR = 0.91
 _IMPROVED_CAMERA_NEAR = 0.92
 
@@ -113,6 +116,31 @@ def gaussian_prefilter(image: np.ndarray, sigma: float) -> np.ndarray:
 def _touch_squash(x: np.ndarray) -> np.ndarray:
     """The reference's ``tanh_touch`` squash (fact sheet §1.8): (tanh(10·(x − 0.5)) + 1)/2."""
     return (np.tanh(10.0 * (x - 0.5)) + 1.0) / 2.0
+
+
+def joint_speed_targets(
+    angles: Sequence[float],
+    planned: Sequence[float],
+    limits: Sequence[tuple[float, float]],
+    *,
+    vmax: float,
+    dt: float,
+    stop_at_limits: bool,
+) -> list[float]:
+    """The arm joints' speed targets for one substep: the planned speed within ±``vmax``; past a joint limit at
+    least the restoring speed back into range; with ``stop_at_limits`` never a speed that would cross a limit within
+    the substep (``dt``). See :doc:`/arena` for the joint limits and :doc:`/differences` for ``stop_at_limits``."""
+    targets = []
+    for angle, plan, (lo, hi) in zip(angles, planned, limits, strict=True):
+        target = min(max(plan, -vmax), vmax)
+        if angle > hi:
+            target = min(target, (hi - angle) * vmax)
+        elif angle < lo:
+            target = max(target, (lo - angle) * vmax)
+        elif stop_at_limits:
+            target = min(max(target, (lo - angle) / dt), (hi - angle) / dt)
+        targets.append(target)
+    return targets
 
 
 class Arena:
@@ -424,13 +452,15 @@ class Arena:
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
         if np.any(np.abs(a) > 1.0 + 1e-6):
             raise ValueError(f"action must lie in [-1, 1], got {a.tolist()}")
-        cid, robot = self._client, self._robot
-        prof = self.profile
-        t0 = self.profile_clock() if prof else 0.0
-        t_contacts = 0.0
+        with self._phase("physics"):
+            start_pose, start_objects = self.robot_pose(), [self._object_xy(b) for b in self._bodies]
+            self._counts = self._run_substeps(a)
+        self._vision = None
+        return self._measure(start_pose, start_objects)
 
-        start_pose = self.robot_pose()
-        start_objects = [self._object_xy(b) for b in self._bodies]
+    def _run_substeps(self, a: np.ndarray) -> np.ndarray:
+        """The ``n_substeps`` physics substeps of one agent step; returns the step's contact counts."""
+        cid, robot = self._client, self._robot
         left0, right0 = self._wheel_speeds()
         left1, right1 = float(a[0]) * self.max_wheel_speed, float(a[1]) * self.max_wheel_speed
         joint_states = p.getJointStates(robot, self._arm_joints, physicsClientId=cid)
@@ -440,8 +470,8 @@ class Arena:
             robot,
             self._wheel_joints,
             p.VELOCITY_CONTROL,
-            targetVelocities=[left1 / 0.4, right1 / 0.4],  # cosmetic rolling spin (wheel radius 0.4)
-            forces=[50.0, 50.0],
+            targetVelocities=[left1 / WHEEL_RADIUS, right1 / WHEEL_RADIUS],  # cosmetic rolling spin
+            forces=[WHEEL_SPIN_FORCE, WHEEL_SPIN_FORCE],
             physicsClientId=cid,
         )
         limits = (urdf.YAW_LIMITS, urdf.PITCH_LIMITS)
@@ -465,18 +495,14 @@ class Arena:
             )
             if k > 1:
                 joint_states = p.getJointStates(robot, self._arm_joints, physicsClientId=cid)
-            targets = []
-            for j in range(2):
-                angle = joint_states[j][0]
-                target = min(max(qd0[j] + (qd1[j] - qd0[j]) * f, -vmax), vmax)
-                lo, hi = limits[j]
-                if angle > hi:  # past a limit: at least the restoring speed back into range (fact sheet §1.4)
-                    target = min(target, (hi - angle) * vmax)
-                elif angle < lo:
-                    target = max(target, (lo - angle) * vmax)
-                elif self.stop_at_limits:  # do not plan to cross a limit within this substep
-                    target = min(max(target, (lo - angle) / dt), (hi - angle) / dt)
-                targets.append(target)
+            targets = joint_speed_targets(
+                [joint_states[j][0] for j in range(2)],
+                [qd0[j] + (qd1[j] - qd0[j]) * f for j in range(2)],
+                limits,
+                vmax=vmax,
+                dt=dt,
+                stop_at_limits=self.stop_at_limits,
+            )
             p.setJointMotorControlArray(
                 robot,
                 self._arm_joints,
@@ -486,30 +512,37 @@ class Arena:
                 physicsClientId=cid,
             )
             p.stepSimulation(physicsClientId=cid)
-            tc = self.profile_clock() if prof else 0.0
-            frames_read = False
-            for i, body in enumerate(self._bodies):
-                points = p.getContactPoints(robot, body, physicsClientId=cid)
-                if points:
-                    if not frames_read:  # the frames of the two links that carry slabs, after this substep
-                        frames.append(p.getBasePositionAndOrientation(robot, physicsClientId=cid))
-                        frames.append(p.getLinkState(robot, self._pitch_joint, physicsClientId=cid)[4:6])
-                        frames_read = True
-                    frame = len(frames) - 2
-                    for pt in points:
-                        contacts.append((i, k, pt[3], frame, *pt[5]))
-            if prof:
-                t_contacts += self.profile_clock() - tc
-        tc = self.profile_clock() if prof else 0.0
-        counts = self._bucket_contacts(contacts, frames, len(self._bodies))
-        if prof:
-            t_contacts += self.profile_clock() - tc
-        self._counts = counts
-        self._vision = None
-        if prof:
-            self.timings["contacts"] += t_contacts
-            self.timings["physics"] += self.profile_clock() - t0 - t_contacts
-        return self._measure(start_pose, start_objects)
+            with self._phase("contacts"):
+                frames_read = False
+                for i, body in enumerate(self._bodies):
+                    points = p.getContactPoints(robot, body, physicsClientId=cid)
+                    if points:
+                        if not frames_read:  # the frames of the two links that carry slabs, after this substep
+                            frames.append(p.getBasePositionAndOrientation(robot, physicsClientId=cid))
+                            frames.append(p.getLinkState(robot, self._pitch_joint, physicsClientId=cid)[4:6])
+                            frames_read = True
+                        frame = len(frames) - 2
+                        for pt in points:
+                            contacts.append((i, k, pt[3], frame, *pt[5]))
+        with self._phase("contacts"):
+            return self._bucket_contacts(contacts, frames, len(self._bodies))
+
+    @contextlib.contextmanager
+    def _phase(self, name: str) -> Iterator[None]:
+        """Add the seconds spent inside to ``timings[name]`` when :attr:`profile` is on, less the time of the
+        phases nested inside it (so ``physics`` excludes ``contacts``); a no-op otherwise."""
+        if not self.profile:
+            yield
+            return
+        start, self._nested = self.profile_clock(), [*getattr(self, "_nested", []), 0.0]
+        try:
+            yield
+        finally:
+            elapsed = self.profile_clock() - start
+            inner = self._nested.pop()
+            self.timings[name] += elapsed - inner
+            if self._nested:
+                self._nested[-1] += elapsed
 
     def _bucket_contacts(self, contacts: list[tuple], frames: list[tuple], n_objects: int) -> np.ndarray:
         """Substeps in contact per (object, slab) this step: int (n_objects, 16), from the step's contact points.
@@ -615,7 +648,11 @@ class Arena:
         self._check_open()
         if self._vision is not None:
             return self._vision.copy()
-        t0 = self.profile_clock() if self.profile else 0.0
+        with self._phase("camera"):
+            self._vision = self._render_vision()
+        return self._vision.copy()
+
+    def _render_vision(self) -> np.ndarray:
         view, _, _ = self._camera_matrices()
         k, n = self.camera_supersample, self.image_size
         rgba, zbuf = self._render(n * k, n * k, view, self._projection)
@@ -632,11 +669,7 @@ class Arena:
             if self.fidelity == "reference":
                 image = gaussian_prefilter(image, sigma=(k - 1) / 2)
             image = image.reshape(n, k, n, k, IMAGE_CHANNELS).mean(axis=(1, 3))
-        out = np.ascontiguousarray(np.clip(image, 0.0, 1.0).transpose(2, 0, 1), dtype=np.float32)
-        self._vision = out
-        if self.profile:
-            self.timings["camera"] += self.profile_clock() - t0
-        return out.copy()
+        return np.ascontiguousarray(np.clip(image, 0.0, 1.0).transpose(2, 0, 1), dtype=np.float32)
 
     def touch(self) -> np.ndarray:
         """float32 (16,) in [0, 1]: per-sensor contact fraction of the last step, summed over objects (§1.8)."""

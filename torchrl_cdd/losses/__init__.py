@@ -6,6 +6,7 @@
 * :class:`CuriositySACLoss` is TorchRL's ``SACLoss`` on the world model's latents with reward + curiosity.
 """
 
+from torchrl_cdd.losses.bundle import CDDLosses
 from torchrl_cdd.losses.curiosity import (
     DKL_MAX,
     ETA_PRESETS,
@@ -18,6 +19,7 @@ from torchrl_cdd.losses.free_energy import BETA, LIKELIHOODS, UPSILON, FreeEnerg
 from torchrl_cdd.losses.sac import ACTION_PRIOR_COEF, GAMMA, QVALUE_LOSS_COEF, TARGET_ENTROPY, CuriositySACLoss
 
 __all__ = [
+    "CDDLosses",
     "FreeEnergyLoss",
     "BETA",
     "UPSILON",

@@ -16,6 +16,7 @@ See ``docs/agent.rst`` ("The agent") for the data flow of one step and the key n
 """
 
 from torchrl_cdd.modules.actor_critic import ActorNetwork, QNetwork, make_actor, make_critic
+from torchrl_cdd.modules.agent import CDDAgent
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import (
     ActionEncoder,
@@ -31,6 +32,7 @@ from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
 from torchrl_cdd.modules.world_model import CDDWorldModel
 
 __all__ = [
+    "CDDAgent",
     "make_observation_encoders",
     "VisionEncoder",
     "TouchEncoder",

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
@@ -23,8 +22,8 @@ from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import ExceptionMap, Split, Vocabulary, restrict_verbs
-from torchrl_cdd.losses import CuriositySACLoss, FreeEnergyLoss, KLCuriosity
-from torchrl_cdd.modules import CDDWorldModel, make_acting_policy, make_actor, make_critic
+from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
+from torchrl_cdd.modules import CDDAgent, CDDWorldModel, make_acting_policy, make_actor, make_critic
 from torchrl_cdd.optimization import make_adam
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 
@@ -83,26 +82,6 @@ def make_env_factory(**env_kwargs) -> Callable[[], CDDEnv]:
 
 
 # ============================================================================================== agent
-@dataclass
-class CDDAgent:
-    """The world model, the actor, the critic template and the acting policy that shares their weights."""
-
-    world_model: CDDWorldModel
-    actor: nn.Module
-    critics: tuple[nn.Module, ...]
-    policy: nn.Module
-
-    @property
-    def critic(self) -> nn.Module:
-        """The first critic (the functional template of the twin critics in the SAC loss)."""
-        return self.critics[0]
-
-    def to(self, device: torch.device | str) -> CDDAgent:
-        for m in (self.world_model, self.actor, *self.critics, self.policy):
-            m.to(device)
-        return self
-
-
 def make_agent(
     *,
     hidden_size: int = 256,
@@ -129,16 +108,6 @@ def make_agent(
 
 
 # ============================================================================================== losses
-@dataclass
-class CDDLosses:
-    """The three loss modules of one update and the critics' target updater."""
-
-    free_energy: FreeEnergyLoss
-    curiosity: KLCuriosity
-    sac: CuriositySACLoss
-    target_updater: SoftUpdate
-
-
 def make_losses(
     agent: CDDAgent,
     *,

@@ -17,30 +17,22 @@ from torchrl.envs import EnvBase, ParallelEnv
 
 from torchrl_cdd.trainers.builders import make_env, make_env_factory
 from torchrl_cdd.trainers.checkpoint import CheckpointError
+from torchrl_cdd.trainers.config import TrainConfig
 
 __all__ = ["TrainingEnvs"]
 
 
 class TrainingEnvs:
-    """The training environment(s): ``env`` (what the collector steps) and its checkpoint entries.
+    """The training environment(s) of ``config`` (``env.num_envs`` of them, seeded by ``seed``): ``env`` (what the
+    collector steps) and its checkpoint entries.
 
-    Args:
-        num_envs: 1 (the paper's one episode per epoch) or more (a ``ParallelEnv``, each worker with its own
-            generator, seeded apart by ``ParallelEnv.set_seed`` on a fresh start).
-        seed: the environments' seed.
-        saved: the checkpoint's state on a resume (its ``train_env`` or ``train_envs`` entry is restored), else None.
-        device, env_kwargs: :func:`~torchrl_cdd.trainers.make_env`'s.
+    With one environment it is a :class:`~torchrl_cdd.envs.CDDEnv`; with more, a ``ParallelEnv`` whose workers each
+    have their own generator, seeded apart by ``ParallelEnv.set_seed`` on a fresh start. ``saved`` is the
+    checkpoint's state on a resume (its ``train_env`` or ``train_envs`` entry is restored), else None.
     """
 
-    def __init__(
-        self,
-        *,
-        num_envs: int,
-        seed: int,
-        saved: Mapping[str, Any] | None,
-        device: torch.device,
-        **env_kwargs: Any,
-    ) -> None:
+    def __init__(self, config: TrainConfig, *, saved: Mapping[str, Any] | None, device: torch.device) -> None:
+        num_envs, seed, env_kwargs = config.env.num_envs, config.seed, config.env_kwargs()
         self.num_envs = num_envs
         if num_envs == 1:
             self.env: EnvBase = make_env(split="train", seed=seed, device=device, **env_kwargs)

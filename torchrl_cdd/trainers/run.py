@@ -107,9 +107,9 @@ class CDDTrainingRun:
 
     def _build_collection(self, checkpoint: Mapping[str, Any] | None) -> None:
         """The training environment(s), rewound on a resume, and the collector; the evaluation environments."""
-        seed, num_envs, kwargs = self.config.seed, self.config.env.num_envs, self.config.env_kwargs()
         saved = None if checkpoint is None else checkpoint["state"]
-        self.training_envs = TrainingEnvs(num_envs=num_envs, seed=seed, saved=saved, device=self.device, **kwargs)
+        self.training_envs = TrainingEnvs(self.config, saved=saved, device=self.device)
+        num_envs = self.config.env.num_envs
         self.train_env = self.training_envs.env
         self.collector = make_collector(
             self.train_env, self.agent.policy, num_envs=num_envs, max_steps=self.max_steps, device=self.device
