@@ -1,4 +1,5 @@
-"""Training: builders, episode replay, the optimisation stepper, hooks, evaluation and checkpoints."""
+"""Training: the typed config, recipes, builders, episode replay, the optimisation stepper, the epoch schedule,
+evaluation and checkpoints."""
 
 from torchrl_cdd.trainers.builders import (
     CDDAgent,
@@ -10,14 +11,23 @@ from torchrl_cdd.trainers.builders import (
     make_losses,
     make_optimizers,
 )
-from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_cdd.trainers.checkpoint import Checkpointer, CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_cdd.trainers.config import ConfigError, TrainConfig
 from torchrl_cdd.trainers.evaluation import Evaluator, run_episode
+from torchrl_cdd.trainers.recipes import RECIPES, CDDRecipe, Recipe, SACGRURecipe
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeSampler, make_replay_buffer
 from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter
 from torchrl_cdd.trainers.run import CDDTrainingRun, seed_everything
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 
 __all__ = [
+    "TrainConfig",
+    "ConfigError",
+    "Checkpointer",
+    "Recipe",
+    "CDDRecipe",
+    "SACGRURecipe",
+    "RECIPES",
     "CDDAgent",
     "CDDLosses",
     "CDDOptimizationStepper",
