@@ -63,6 +63,7 @@ import numpy as np
 import pybullet as p
 
 from torchrl_cdd.envs import urdf
+from torchrl_cdd.envs.actions import validate_action
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
@@ -445,13 +446,7 @@ class Arena:
             action: float array (4,) in [-1, 1]: [left wheel, right wheel, yaw speed, pitch speed].
         """
         self._check_open()
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (4,):
-            raise ValueError(f"action must have shape (4,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
-        if np.any(np.abs(a) > 1.0 + 1e-6):
-            raise ValueError(f"action must lie in [-1, 1], got {a.tolist()}")
+        a = validate_action(np.asarray(action, dtype=np.float64), tolerance=1e-6, dtype=np.float64)
         with self._phase("physics"):
             start_pose, start_objects = self.robot_pose(), [self._object_xy(b) for b in self._bodies]
             self._counts = self._run_substeps(a)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from torchrl_cdd import keys
+from torchrl_cdd.envs.actions import ACTION_SIZE, validate_action
 from torchrl_cdd.envs.arena import Arena
 from torchrl_cdd.envs.rules import RuleThresholds, RuleTracker, StepOutcome, win_reward
 from torchrl_cdd.envs.task import EpisodeTask, sample_task
@@ -34,34 +35,8 @@ from torchrl_cdd.language import (
 
 __all__ = ["ACTION_SIZE", "TOUCH_SIZE", "PROPRIOCEPTION_SIZE", "CDDCore", "StepResult", "validate_action", "as_goal"]
 
-ACTION_SIZE = 4  # [left wheel, right wheel, arm yaw speed, arm pitch speed] (fact sheet §1.4)
 TOUCH_SIZE = 16  # body 6, arm 4, hand 6 (fact sheet §1.8)
 PROPRIOCEPTION_SIZE = 4  # [yaw, pitch, yaw speed, pitch speed], normalised (fact sheet §1.9)
-
-
-def validate_action(action: Any, *, clip: bool = False) -> np.ndarray:
-    """Check an action and return it as float32 ``(4,)``.
-
-    Raises:
-        ValueError: the action is not a real floating-point array of shape (4,), holds NaN or inf, or (unless
-            ``clip``) lies outside [-1, 1]. With ``clip=True`` out-of-range values are clipped to [-1, 1].
-    """
-    if hasattr(action, "detach"):  # a torch tensor, possibly on an accelerator
-        action = action.detach().cpu().numpy()
-    a = np.asarray(action)
-    if a.dtype.kind != "f":
-        raise ValueError(f"action must be a floating-point array, got dtype {a.dtype}")
-    if a.shape != (ACTION_SIZE,):
-        raise ValueError(f"action must have shape ({ACTION_SIZE},), got {tuple(a.shape)}")
-    bad = ~np.isfinite(a)
-    if bad.any():
-        raise ValueError(f"action holds non-finite values at indices {np.flatnonzero(bad).tolist()}: {a.tolist()}")
-    if not clip and (np.abs(a) > 1.0).any():
-        raise ValueError(
-            f"action {a.tolist()} is outside [-1, 1] (indices {np.flatnonzero(np.abs(a) > 1.0).tolist()}); "
-            "pass clip_actions=True to clip instead"
-        )
-    return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
 def as_goal(value: Goal | str | Sequence[int] | np.ndarray) -> Goal:
