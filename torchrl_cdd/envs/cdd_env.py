@@ -31,8 +31,7 @@ Bad input: a NaN/inf action, a non-float dtype or a shape other than (4,) raises
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -42,10 +41,13 @@ from torchrl.envs import EnvBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.arena import Arena
-from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore
-from torchrl_cdd.envs.rules import RuleThresholds, StepOutcome
+from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
+from torchrl_cdd.envs.rules import StepOutcome
 from torchrl_cdd.envs.task import EpisodeTask
 from torchrl_cdd.language import COLOURS, NUM_TOKENS, SHAPES, VERBS, VOICE_LENGTH, ExceptionMap, Goal, Split, Vocabulary
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack  # PEP 692 (typing.Unpack from Python 3.11)
 
 __all__ = ["CDDEnv"]
 
@@ -89,38 +91,10 @@ class CDDEnv(EnvBase):
     """
 
     def __init__(
-        self,
-        *,
-        vocabulary: int | str | Vocabulary = 3,
-        split: Split = "train",
-        exceptions: str | ExceptionMap | None = None,
-        max_steps: int = 30,
-        seed: int | None = None,
-        device: torch.device | str = "cpu",
-        clip_actions: bool = False,
-        reference_control_feedback: bool = False,
-        arena_kwargs: Mapping[str, Any] | None = None,
-        rule_thresholds: RuleThresholds | None = None,
-        win_reward_value: float = 10.0,
-        step_discount: float = 0.99,
-        min_object_distance: float = 4.0,
-        max_object_distance: float = 8.0,
+        self, *, seed: int | None = None, device: torch.device | str = "cpu", **options: Unpack[CoreOptions]
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
-        self._core = CDDCore(
-            vocabulary=vocabulary,
-            split=split,
-            exceptions=exceptions,
-            max_steps=max_steps,
-            clip_actions=clip_actions,
-            reference_control_feedback=reference_control_feedback,
-            rule_thresholds=rule_thresholds,
-            win_reward_value=win_reward_value,
-            step_discount=step_discount,
-            min_object_distance=min_object_distance,
-            max_object_distance=max_object_distance,
-            arena_kwargs=arena_kwargs,
-        )
+        self._core = CDDCore(**options)
         self._rng = np.random.default_rng(seed)
         self._last_outcome: StepOutcome | None = None
         self._make_specs()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -33,10 +33,38 @@ from torchrl_cdd.language import (
     vocabulary,
 )
 
-__all__ = ["ACTION_SIZE", "TOUCH_SIZE", "PROPRIOCEPTION_SIZE", "CDDCore", "StepResult", "validate_action", "as_goal"]
+__all__ = [
+    "CoreOptions",
+    "ACTION_SIZE",
+    "TOUCH_SIZE",
+    "PROPRIOCEPTION_SIZE",
+    "CDDCore",
+    "StepResult",
+    "validate_action",
+    "as_goal",
+]
 
 TOUCH_SIZE = 16  # body 6, arm 4, hand 6 (fact sheet §1.8)
 PROPRIOCEPTION_SIZE = 4  # [yaw, pitch, yaw speed, pitch speed], normalised (fact sheet §1.9)
+
+
+class CoreOptions(TypedDict, total=False):
+    """The episode engine's keywords (:class:`CDDCore`, which documents them and holds their defaults), taken as
+    they are by both front ends (:class:`~torchrl_cdd.envs.cdd_env.CDDEnv`, :class:`~torchrl_cdd.envs.gym.CDDGymEnv`).
+    """
+
+    vocabulary: int | str | Vocabulary
+    split: Split
+    exceptions: str | ExceptionMap | None
+    max_steps: int
+    clip_actions: bool
+    reference_control_feedback: bool
+    rule_thresholds: RuleThresholds | None
+    win_reward_value: float
+    step_discount: float
+    min_object_distance: float
+    max_object_distance: float
+    arena_kwargs: Mapping[str, Any] | None
 
 
 def as_goal(value: Goal | str | Sequence[int] | np.ndarray) -> Goal:

@@ -15,17 +15,18 @@ itself, so the registration adds no ``TimeLimit``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
 from torchrl_cdd import keys
-from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore
-from torchrl_cdd.envs.rules import RuleThresholds
-from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, ExceptionMap, Goal, Split, Vocabulary, tokens_to_text
+from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
+from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, Goal, tokens_to_text
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack  # PEP 692 (typing.Unpack from Python 3.11)
 
 __all__ = ["CDDGymEnv", "GYM_ID", "register_gym_env"]
 
@@ -57,41 +58,17 @@ class CDDGymEnv(gymnasium.Env):
     def __init__(
         self,
         *,
-        vocabulary: int | str | Vocabulary = 3,
-        split: Split = "train",
-        exceptions: str | ExceptionMap | None = None,
-        max_steps: int = 30,
-        clip_actions: bool = False,
-        reference_control_feedback: bool = False,
-        arena_kwargs: Mapping[str, Any] | None = None,
-        rule_thresholds: RuleThresholds | None = None,
-        win_reward_value: float = 10.0,
-        step_discount: float = 0.99,
-        min_object_distance: float = 4.0,
-        max_object_distance: float = 8.0,
         render_mode: str | None = None,
         render_view: str = "shoulder",
         render_size: int = 256,
+        **options: Unpack[CoreOptions],
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.render_view = render_view
         self.render_size = int(render_size)
-        self._core = CDDCore(
-            vocabulary=vocabulary,
-            split=split,
-            exceptions=exceptions,
-            max_steps=max_steps,
-            clip_actions=clip_actions,
-            reference_control_feedback=reference_control_feedback,
-            rule_thresholds=rule_thresholds,
-            win_reward_value=win_reward_value,
-            step_discount=step_discount,
-            min_object_distance=min_object_distance,
-            max_object_distance=max_object_distance,
-            arena_kwargs=arena_kwargs,
-        )
+        self._core = CDDCore(**options)
         size = self._core.image_size
         self.observation_space = spaces.Dict(
             {
