@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/env_speed.py`` (``--steps N`` per measurement, ``--repeats R``; the best repeat is kept,
 since a shared machine only ever makes a run slower). Random actions, uniform in [-1, 1], held for 5 steps so
-that the robot actually travels; a new episode (two objects 4-8 away on opposite sides, fact sheet §1.6) every 30
+that the robot actually travels; a new episode (two objects 4-8 away on opposite sides, reference_code.rst §1.6) every 30
 steps. The issue's target is 225 env steps/s for one process, 3x the reference implementation's ~75.
 """
 

@@ -5,10 +5,10 @@ On one replay batch of 32 episodes sampled from the checkpoint's replay buffer, 
 * the critics' min-Q on the winning transitions against the other valid ones;
 * how much Q varies over 64 uniformly random actions in the same state (the signal the actor can follow);
 * the norms of the gradients of Q and of α·log π on the actor's parameters, for reparameterised actions
-  a ~ π(· | h_t) (the two terms of the actor loss, fact sheet §4.5), and the cosine between them (positive: they
+  a ~ π(· | h_t) (the two terms of the actor loss, reference_code.rst §4.5), and the cosine between them (positive: they
   pull against each other in the loss α·log π − Q);
 * what the robot did in the replay's episodes (the last 256 training episodes): the fraction of steps on which a
-  touch sensor fired, and of steps whose feedback voice names each verb in progress (fact sheet §1.11) or is
+  touch sensor fired, and of steps whose feedback voice names each verb in progress (reference_code.rst §1.11) or is
   silent, and the fraction of episodes on which the *goal* object was touched.
 
 The run directory is copied first, so the probe never writes to it. Pass the settings the run was trained with:

@@ -6,7 +6,7 @@ Prints:
   with a realistic padding mix;
 * the acting-step latency at batch 1 (encoders + VRNN cell + actor, inference mode, eval mode);
 * the peak memory (resident set size) of the process;
-* the ratios to the reference implementation's figures on a machine like this one (fact sheet / issue 3: one whole
+* the ratios to the reference implementation's figures on a machine like this one (reference_code.rst §6: one whole
   update 0.88 s, one acting step 12 ms).
 
 Options: ``--bf16`` runs the world model under ``torch.autocast(dtype=torch.bfloat16)`` (bf16 matmuls and convs,
@@ -43,7 +43,7 @@ REFERENCE_ACT_S = 0.012  # the reference's batch-1 acting step (actor and two cr
 
 
 def episode_batch(batch: int, steps: int, *, lengths: torch.Tensor | None = None, device: str = "cpu") -> TensorDict:
-    """A synthetic ``[batch, steps]`` padded episode batch shaped like the collector's output (INTERFACES §2-3)."""
+    """A synthetic ``[batch, steps]`` padded episode batch shaped like the collector's output (docs/keys.rst-3)."""
     g = torch.Generator().manual_seed(0)
 
     def obs() -> dict[str, torch.Tensor]:
@@ -154,7 +154,7 @@ def main() -> None:
 
     print(f"load average before: {load_before[0]:.2f} (1 min), {load_before[1]:.2f} (5 min) on {os.cpu_count()} CPUs")
 
-    # 32 episodes of 30 steps = 31 frames each (the reference's batch, fact sheet §4.1)
+    # 32 episodes of 30 steps = 31 frames each (the reference's batch, reference_code.rst §4.1)
     full = episode_batch(32, 30, device=args.device)
     t_full, c_full = time_world_model(wm, full, args.repeats, bf16=args.bf16)
     # a padding mix: lengths spread over 1..30 steps (a batch with many early successes)

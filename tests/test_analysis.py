@@ -54,7 +54,7 @@ def _episodes(rows: list[dict]) -> Episodes:
 
 
 def _reference_rolling(entries: list[int | None], window: int) -> np.ndarray:
-    """The reference's list semantics, written out literally (fact sheet §4.8): None repeats the previous value,
+    """The reference's list semantics, written out literally (reference_code.rst §4.8): None repeats the previous value,
     otherwise the mean of the non-None entries among the last ``window``; the first None is 0."""
     out = [0.0 if entries[0] is None else float(entries[0])]
     for i in range(1, len(entries)):

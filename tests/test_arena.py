@@ -1,4 +1,4 @@
-"""The PyBullet arena (fact sheet §1): sensors, touch slabs, actuation, limits, camera, determinism, independence."""
+"""The PyBullet arena (reference_code.rst §1): sensors, touch slabs, actuation, limits, camera, determinism, independence."""
 
 from __future__ import annotations
 
@@ -73,7 +73,7 @@ def test_visual_meshes_are_closed_low_poly_surfaces():
 def test_geometry_of_the_robot_and_shapes():
     assert len(urdf.SENSOR_NAMES) == 16 and urdf.SENSOR_NAMES[:6] == urdf.BODY_SENSORS
     assert urdf.SENSOR_NAMES[6:10] == urdf.ARM_SENSORS and urdf.SENSOR_NAMES[10:] == urdf.HAND_SENSORS
-    assert abs(urdf.OBJECT_HEIGHT - 2.625) < 1e-9  # fact sheet §1.5
+    assert abs(urdf.OBJECT_HEIGHT - 2.625) < 1e-9  # reference_code.rst §1.5
     assert urdf.shape_max_radius(PILLAR) == pytest.approx(1.5)
     assert urdf.shape_max_radius(POLE, 0.2, 2.6) == pytest.approx(0.5)
     assert urdf.shape_max_radius(CONE, 2.5, 2.625) == pytest.approx((0.6 - 10 / 18) * 2.5)
@@ -100,11 +100,11 @@ def test_reset_pose_and_proprioception(arena):
     arena.reset([(RED, PILLAR)], [(5.0, 0.0)])
     x, y, yaw = arena.robot_pose()
     assert (x, y, yaw) == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)
-    assert arena.arm_angles() == pytest.approx((0.0, -math.pi / 4))  # mid-range, fact sheet §1.3
+    assert arena.arm_angles() == pytest.approx((0.0, -math.pi / 4))  # mid-range, reference_code.rst §1.3
     np.testing.assert_allclose(arena.proprioception(), [0.5, 0.5, 0.5, 0.5], atol=1e-6)
     assert arena.object_poses()[0][:2] == pytest.approx((5.0, 0.0), abs=1e-9)
     assert arena.objects == ((RED, PILLAR),)
-    # fresh touch record: the squash of zero (fact sheet §1.8: about 4.5e-5)
+    # fresh touch record: the squash of zero (reference_code.rst §1.8: about 4.5e-5)
     np.testing.assert_allclose(arena.touch(), (np.tanh(-5.0) + 1) / 2, rtol=1e-5)
 
 
@@ -147,7 +147,7 @@ def test_touch_hand_side_when_sweeping_the_yaw_joint(arena):
     frac = arena.touch_fractions()
     assert frac[0, SLOT["hand_sensor_0_left"]] == 1.0
     assert frac[0, SLOT["hand_sensor_0_right"]] == 0 and frac[0, SLOT["hand_sensor_0_start"]] == 0
-    assert max(lefts) > 0.2  # pushed to the robot's left by the arm (fact sheet §1.10 push left)
+    assert max(lefts) > 0.2  # pushed to the robot's left by the arm (reference_code.rst §1.10 push left)
     assert m.objects[0].touching and not m.objects[0].touching_body
 
 
@@ -263,7 +263,7 @@ def test_reference_and_improved_robot_models():
     assert radius == pytest.approx(0.4) and front == pytest.approx(1.0 + urdf.SLAB_THICKNESS / 2 + 0.02)
     with pytest.raises(ValueError, match="fidelity"):
         urdf.robot_urdf("paper")
-    # the reference's floor and dark parts: a white plane, pure black links (fact sheet §1.2, §1.3)
+    # the reference's floor and dark parts: a white plane, pure black links (reference_code.rst §1.2, §1.3)
     assert '<color rgba="1 1 1 1"/>' in urdf.floor_urdf(fidelity="reference")
     assert '<color rgba="1 1 1 1"/>' not in urdf.floor_urdf()
     assert '<material name="black">\n    <color rgba="0 0 0 1"/>' in urdf.robot_urdf("reference")

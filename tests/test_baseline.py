@@ -73,7 +73,7 @@ def test_updates_change_each_network_on_the_paper_schedule() -> None:
     after = {name: _snapshot(params) for name, params in groups.items()}
     assert _changed(before["critic"], after["critic"])
     assert not _changed(before["actor"], after["actor"])  # the actor waits for every 2nd update
-    assert _changed(before["alpha"], after["alpha"])  # α steps on every update (fact sheet §4.6)
+    assert _changed(before["alpha"], after["alpha"])  # α steps on every update (reference_code.rst §4.6)
     assert _changed(target_before, _snapshot(list(losses.sac.target_qvalue_network_params.values(True, True))))
 
     metrics = stepper.update(batch.clone())

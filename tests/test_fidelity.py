@@ -51,7 +51,7 @@ def test_alpha_steps_on_every_update_and_the_actor_on_every_second(fidelity: str
     # the actor steps on even epochs (the reference's epochs % 2 == 0); with the reference's timing the first
     # update is epoch 2's, with the improved timing epoch 1's
     assert moved == ([True, False, True, False] if fidelity == "reference" else [False, True, False, True])
-    # the entropy is far above the target, so log α falls by about Adam's lr per update (fact sheet §4.9)
+    # the entropy is far above the target, so log α falls by about Adam's lr per update (reference_code.rst §4.9)
     assert alphas[-1] == pytest.approx(alphas[0] - 4 * 3e-4, abs=2e-5)
 
 

@@ -1,4 +1,4 @@
-"""Words, tokens, goals, the three vocabulary scales and the exception maps (paper Tables 2 and S8; fact sheet §2)."""
+"""Words, tokens, goals, the three vocabulary scales and the exception maps (paper Tables 2 and S8; reference_code.rst §2)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from torchrl_cdd.language import (
     vocabulary_set_3,
 )
 
-# Fact sheet §2.3: Set 3's training objects per verb, enumerated from the cyclic rule.
+# reference_code.rst §2.3: Set 3's training objects per verb, enumerated from the cyclic rule.
 SET3_TABLE = {
     "watch": "pillar: magenta yellow; pole: red yellow; dumbbell: red green; cone: green blue; hourglass: blue cyan",
     "be near": "pillar: red yellow; pole: red green; dumbbell: green blue; cone: blue cyan; hourglass: cyan magenta",
@@ -144,7 +144,7 @@ def test_set1_and_set2_words():
     assert [VERBS[i] for i in s2.verbs] == ["watch", "be near", "push forward", "push left", "push right"]
     assert [COLOURS[i] for i in s2.colours] == ["red", "green", "blue", "cyan", "magenta"]
     assert [SHAPES[i] for i in s1.shapes] == [SHAPES[i] for i in s2.shapes] == ["pillar", "pole", "dumbbell"]
-    # Spot checks against fact sheet §2.3.
+    # Spot checks against reference_code.rst §2.3.
     assert Goal.parse("watch red pole") in s1.train and Goal.parse("watch red pillar") not in s1.train
     assert Goal.parse("be near magenta pillar") in s2.train and Goal.parse("push left magenta dumbbell") in s2.train
     with pytest.raises(LanguageError, match="outside vocabulary"):

@@ -386,7 +386,7 @@ def test_sac_missing_keys_are_named() -> None:
 
 # --------------------------------------------------------------------------------------- FreeEnergyLoss
 class ToyWorldModel(TensorDictModuleBase):
-    """A small causal world model writing the FreeEnergyLoss contract (INTERFACES.md §3) with real parameters.
+    """A small causal world model writing the FreeEnergyLoss contract (docs/keys.rst) with real parameters.
 
     Frames: frame 0 = root obs at t=0, frame t+1 = ("next", m) at t. h_k = tanh(W · running mean of the frame
     features up to k): causal, so appended padded frames change no valid frame.

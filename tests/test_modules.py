@@ -69,7 +69,7 @@ def _obs(b: int, t: int, g: torch.Generator) -> dict[str, torch.Tensor]:
 
 
 def episode_batch(b: int = B, t: int = T, *, lengths: list[int] | None = None, seed: int = 0) -> TensorDict:
-    """A [b, t] padded episode batch shaped like the collector's output (INTERFACES §2-3)."""
+    """A [b, t] padded episode batch shaped like the collector's output (docs/keys.rst-3)."""
     g = torch.Generator().manual_seed(seed)
     td = TensorDict(_obs(b, t, g), [b, t])
     td["next"] = TensorDict(_obs(b, t, g), [b, t])
@@ -87,7 +87,7 @@ def episode_batch(b: int = B, t: int = T, *, lengths: list[int] | None = None, s
 
 
 def free_energy_like(td: TensorDict) -> torch.Tensor:
-    """Σ_m KL + accuracy (BCE vision, MSE touch/proprioception, CE voices), masked (paper Eq. S3; fact sheet §4.2)."""
+    """Σ_m KL + accuracy (BCE vision, MSE touch/proprioception, CE voices), masked (paper Eq. S3; reference_code.rst §4.2)."""
     mask = td[keys.MASK].float()
     total = 0.0
     for m in keys.MODALITIES:
@@ -153,7 +153,7 @@ def test_decoder_shapes_and_ranges():
 @pytest.mark.parametrize(("fidelity", "silent_voice"), [("reference", 256), ("improved", 0)])
 def test_heads_reading_the_silent_voice_start_as_the_reference(fidelity: str, silent_voice: int):
     """Without agent voice, "reference" draws the prior/posterior heads and the critics' first layer as if their
-    input still held the 256-wide silent voice encoding (fact sheet §3.2, §3.5); "improved" on their own fan-in."""
+    input still held the 256-wide silent voice encoding (reference_code.rst §3.2, §3.5); "improved" on their own fan-in."""
     torch.manual_seed(0)
     v = CDDWorldModel(fidelity=fidelity).vrnn
     d = v.latent_sizes
@@ -171,7 +171,7 @@ def test_heads_reading_the_silent_voice_start_as_the_reference(fidelity: str, si
 
 
 def test_reference_initialisation():
-    """Xavier-normal per original layer, zero biases; GRU/BatchNorm/PReLU defaults (fact sheet §3)."""
+    """Xavier-normal per original layer, zero biases; GRU/BatchNorm/PReLU defaults (reference_code.rst §3)."""
     torch.manual_seed(0)
     wm = CDDWorldModel(fidelity="improved")
     lin = wm.decoders[keys.VISION].linear
@@ -466,12 +466,12 @@ def test_critic_shapes_and_own_action_encoder():
 
 
 # ------------------------------------------------------------------------------------------------------------------
-# parameter counts (fact sheet §3.6)
+# parameter counts (reference_code.rst §3.6)
 # ------------------------------------------------------------------------------------------------------------------
 def test_parameter_counts_reproduce_reference_layer_shapes_with_agent_voice():
     wm = CDDWorldModel(agent_voice=True)
     counts = agent_parameter_counts(wm, make_actor(), [make_critic(agent_voice=True)] * 2)
-    # encoders (fact sheet §3.6: Vision_IN 131,201; Touch_IN 381; Prop_IN 29; Voice_IN 42,323; Wheels_Joints_IN 41)
+    # encoders (reference_code.rst §3.6: Vision_IN 131,201; Touch_IN 381; Prop_IN 29; Voice_IN 42,323; Wheels_Joints_IN 41)
     assert counts["world_model.encoders.vision"] == 131_201
     assert counts["world_model.encoders.touch"] == 381
     assert counts["world_model.encoders.proprioception"] == 29
@@ -530,7 +530,7 @@ def test_world_model_on_cuda():
 
 
 def test_sparse_dropout_matches_dropout_statistics():
-    """SparseDropout drops i.i.d. with probability p and rescales survivors, like nn.Dropout (fact sheet §3)."""
+    """SparseDropout drops i.i.d. with probability p and rescales survivors, like nn.Dropout (reference_code.rst §3)."""
     from torchrl_cdd.modules._utils import SparseDropout
 
     torch.manual_seed(0)

@@ -27,7 +27,7 @@ def _threads():
 
 
 class ToyCDDEnv(EnvBase):
-    """A synthetic env with the CDD specs (INTERFACES §2) and episodes of 2 to ``max_steps`` steps."""
+    """A synthetic env with the CDD specs (docs/keys.rst) and episodes of 2 to ``max_steps`` steps."""
 
     def __init__(self, *, max_steps: int = 6, seed: int = 0) -> None:
         super().__init__(device="cpu", batch_size=torch.Size([]))
@@ -268,7 +268,7 @@ def test_collection_is_seeded(agent):
 
 
 def test_collector_with_the_cdd_env(agent):
-    """The real environment (INTERFACES §2), two short episodes in one batch."""
+    """The real environment (docs/keys.rst), two short episodes in one batch."""
     cdd_env = pytest.importorskip("torchrl_cdd.envs.cdd_env")
     wm, _, policy = agent
     env = cdd_env.CDDEnv(max_steps=3, seed=0)

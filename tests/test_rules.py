@@ -1,4 +1,4 @@
-"""The success rules (fact sheet §1.10-§1.12, §2.4), driven by hand-built measurements: no PyBullet."""
+"""The success rules (reference_code.rst §1.10-§1.12, §2.4), driven by hand-built measurements: no PyBullet."""
 
 from __future__ import annotations
 

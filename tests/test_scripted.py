@@ -29,7 +29,7 @@ def test_oracle_wins_each_verb(env, verb):
         result = run_oracle_episode(env, goal, seed=100 + 10 * verb + k)
         assert result.success, f"oracle failed {goal} (seed {100 + 10 * verb + k}) after {result.steps} steps"
         assert result.goal == goal and 1 <= result.steps <= 30
-        assert result.reward == pytest.approx(10 * 0.99 ** (result.steps - 1))  # fact sheet §1.12
+        assert result.reward == pytest.approx(10 * 0.99 ** (result.steps - 1))  # reference_code.rst §1.12
 
 
 def test_oracle_follows_the_real_goal_of_an_exception():

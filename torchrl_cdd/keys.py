@@ -110,7 +110,7 @@ def latent(modality: str) -> NestedKey:
 
 
 def kl(modality: str) -> NestedKey:
-    """``("kl", modality)``: KL(q || p) of step t, averaged over the latent dimensions (fact sheet §4.2)."""
+    """``("kl", modality)``: KL(q || p) of step t, averaged over the latent dimensions (reference_code.rst §4.2)."""
     return ("kl", modality)
 
 

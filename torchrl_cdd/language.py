@@ -328,7 +328,7 @@ def _from_table(
 
 
 def vocabulary_set_1() -> Vocabulary:
-    """Set 1, the smallest scale: 4 verbs x 4 colours x 3 shapes = 48 goals, 16 trained (fact sheet §2.3)."""
+    """Set 1, the smallest scale: 4 verbs x 4 colours x 3 shapes = 48 goals, 16 trained (reference_code.rst §2.3)."""
     return _from_table(
         "set1",
         verbs=(0, 3, 4, 5),
@@ -344,7 +344,7 @@ def vocabulary_set_1() -> Vocabulary:
 
 
 def vocabulary_set_2() -> Vocabulary:
-    """Set 2: 5 verbs x 5 colours x 3 shapes = 75 goals, 25 trained (fact sheet §2.3)."""
+    """Set 2: 5 verbs x 5 colours x 3 shapes = 75 goals, 25 trained (reference_code.rst §2.3)."""
     return _from_table(
         "set2",
         verbs=(0, 1, 3, 4, 5),
@@ -360,7 +360,7 @@ def vocabulary_set_2() -> Vocabulary:
     )
 
 
-#: Offset sets A_t of the cyclic rule, per verb index (fact sheet §2.3, ``get_matrix_pattern``).
+#: Offset sets A_t of the cyclic rule, per verb index (reference_code.rst §2.3, ``get_matrix_pattern``).
 CYCLIC_EXCLUDED_OFFSETS: tuple[tuple[int, ...], ...] = (
     (0, 1, 2, 3),
     (1, 2, 3, 4),
@@ -372,7 +372,7 @@ CYCLIC_EXCLUDED_OFFSETS: tuple[tuple[int, ...], ...] = (
 
 
 def vocabulary_set_3() -> Vocabulary:
-    """Set 3, the full vocabulary: 180 goals, 60 trained by the cyclic rule (fact sheet §2.3).
+    """Set 3, the full vocabulary: 180 goals, 60 trained by the cyclic rule (reference_code.rst §2.3).
 
     For verb t the pair (shape s, colour c) is held out for testing when c = s + a (mod 6) for some a in A_t.
     """
@@ -405,7 +405,7 @@ def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabu
     and every other combination of the kept verbs as test goals (so each kept verb keeps its train/test split).
 
     This gives the reference's ``three_tasks`` condition of the SAC-GRU baseline: watch, be near and push forward
-    on Set 3 (30 training and 60 test goals; fact sheet §6, paper Supplementary "Experiment 1").
+    on Set 3 (30 training and 60 test goals; reference_code.rst §6, paper Supplementary "Experiment 1").
 
     Args:
         vocabulary: the vocabulary to restrict (e.g. ``vocabulary(3)``).
@@ -440,7 +440,7 @@ def restrict_verbs(vocabulary: Vocabulary, verbs: Sequence[int | str]) -> Vocabu
 
 @dataclass(frozen=True)
 class ExceptionMap:
-    """Commanded goal -> real goal (paper Experiment 3; fact sheet §2.4).
+    """Commanded goal -> real goal (paper Experiment 3; reference_code.rst §2.4).
 
     For a goal in the map the command voice still carries the commanded words, but the scene, the reward and the
     win use the real goal. Performing the real goal is reported in the feedback with the commanded words, and

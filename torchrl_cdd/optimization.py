@@ -21,7 +21,7 @@ class NonFiniteError(FloatingPointError):
 
 
 def make_adam(params: Iterable[torch.Tensor], *, lr: float = 3e-4, weight_decay: float = 1e-5) -> torch.optim.Adam:
-    """Adam with L2 weight decay (fact sheet §4.7: lr 3e-4, weight decay 1e-5 for every optimiser).
+    """Adam with L2 weight decay (reference_code.rst §4.7: lr 3e-4, weight decay 1e-5 for every optimiser).
 
     It uses PyTorch's fused kernel (CPU and CUDA): the same update as the default per-tensor loop up to float
     rounding, about 3x faster on CPU for the world model's ~100 parameter tensors.
@@ -41,7 +41,7 @@ def make_adam(params: Iterable[torch.Tensor], *, lr: float = 3e-4, weight_decay:
 
 class DelayedActorStepper(OptimizationStepper):
     """What the model's and the baseline's steppers share: named Adam optimisers, the update counter that drives
-    the actor's delay (fact sheet §4.5: the actor steps every 2nd update; α steps on every update, §4.6), TorchRL's stepper entry point and
+    the actor's delay (reference_code.rst §4.5: the actor steps every 2nd update; α steps on every update, §4.6), TorchRL's stepper entry point and
     the checkpoint state. Subclasses implement :meth:`update`.
 
     Args:
@@ -49,7 +49,7 @@ class DelayedActorStepper(OptimizationStepper):
         actor_delay: the actor steps on every ``actor_delay``-th update (α on every update).
         first_update_epoch: the epoch of the first update (1 when every epoch updates; 2 with the reference's
             timing, where epoch 1 has no update). The actor steps on the epochs divisible by ``actor_delay``, as the
-            reference's ``epochs % d == 0`` (fact sheet §4.5), so with the reference's timing the first update
+            reference's ``epochs % d == 0`` (reference_code.rst §4.5), so with the reference's timing the first update
             steps the actor.
     """
 

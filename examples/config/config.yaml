@@ -16,7 +16,7 @@ defaults:
   # last, so that a preset's values (epochs, preset_name, ...) override this file's
   - preset: paper
 
-# One epoch = one training episode + one update (fact sheet §0).
+# One epoch = one training episode + one update (reference_code.rst §0).
 epochs: 60000
 seed: 0
 # reference: follow the authors' code in everything that changes what the agent sees, does or learns (every

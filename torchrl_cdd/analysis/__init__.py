@@ -1,9 +1,9 @@
 """Analyses of training runs: success curves, the U-shape score and Welch test, command-latent PCA, and figures.
 
 * :mod:`~torchrl_cdd.analysis.curves` - ``episodes.csv`` loading and rolling success curves (per verb, learned
-  vs unlearned, exception goals; median and 99% band across robots; the combined curve). Fact sheet §4.8.
-* :mod:`~torchrl_cdd.analysis.u_shape` - the U-shape score and the one-tailed Welch t-test. Fact sheet §5.1.
-* :mod:`~torchrl_cdd.analysis.pca` - PCA of the command latents and the TensorBoard embedding. Fact sheet §5.2.
+  vs unlearned, exception goals; median and 99% band across robots; the combined curve). reference_code.rst §4.8.
+* :mod:`~torchrl_cdd.analysis.u_shape` - the U-shape score and the one-tailed Welch t-test. reference_code.rst §5.1.
+* :mod:`~torchrl_cdd.analysis.pca` - PCA of the command latents and the TensorBoard embedding. reference_code.rst §5.2.
 * :mod:`~torchrl_cdd.analysis.figures` - the paper's figures, headless (PNG / SVG).
 * :mod:`~torchrl_cdd.analysis.cli` - ``python -m torchrl_cdd.analysis figures | u-shape | pca | planning``.
 """

@@ -4,7 +4,7 @@ Why not ``TransformedEnv(env, policy primers).rollout(...)``: TorchRL's ``Transf
 base environment only the reset keys and the state-spec keys of the input tensordict, so a ``goal`` entry never
 reaches :class:`~torchrl_cdd.envs.CDDEnv` and the episode runs a *sampled* goal instead (TorchRL 0.14.1). The
 loop here resets the base environment itself and does what the primers and ``InitTracker`` do: ``belief``
-(h_{-1}) and ``prev_action`` (a_{-1}) start at zero and ``is_init`` is set at step 0 only (INTERFACES §3).
+(h_{-1}) and ``prev_action`` (a_{-1}) start at zero and ``is_init`` is set at step 0 only (docs/keys.rst).
 
 :func:`initial_state` and :func:`next_state` are the two halves of that loop; :func:`play_episode` puts them
 together and returns the episode in the layout of ``env.rollout`` (``[T]``, root = step t, ``"next"`` = step t + 1),

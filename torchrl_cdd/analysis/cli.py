@@ -12,14 +12,14 @@ Commands:
     ``command_latents*.npz`` under FOLDER gives a PCA figure (Figs. 5, 8) and every ``mental_planning*.npz`` a
     planning strip (Fig. 6).
 ``u-shape --exceptions FOLDER --control FOLDER``
-    Prints every robot's U-shape score (fact sheet §5.1; window 10,000) and the one-tailed Welch t-test.
+    Prints every robot's U-shape score (reference_code.rst §5.1; window 10,000) and the one-tailed Welch t-test.
 ``pca --latents FILE.npz --out DIR``
     The three PCA panels of saved command latents; ``--tensorboard LOGDIR`` also writes the projector files.
 ``planning --arrays FILE.npz --out DIR``
     The mental-planning strip of a saved rollout and its per-step imagined-vs-real vision error.
 ``collect-latents --checkpoint RUN/checkpoints/last.pt --out FILE.npz``
     Runs the trained agent on every goal of its vocabulary (``--episodes-per-goal`` 5, two distinct objects, a
-    fresh belief per episode) and saves the command latents for ``pca`` (fact sheet §5.2).
+    fresh belief per episode) and saves the command latents for ``pca`` (reference_code.rst §5.2).
 ``plan --checkpoint RUN/checkpoints/last.pt --goal "touch the top yellow pillar" --out DIR``
     Mental planning from a checkpoint (paper Fig. 6): writes ``DIR/mental_planning.npz`` and the strip, and
     prints the per-step imagined-vs-real vision error.
@@ -66,7 +66,7 @@ def _slug(text: str) -> str:
 
 
 def score_runs(runs: Sequence[Run], *, window: int = 10_000) -> tuple[list[np.ndarray], list[UShapeResult]]:
-    """Each run's exception curve (rolling window ``window``) and its U-shape score (fact sheet §5.1)."""
+    """Each run's exception curve (rolling window ``window``) and its U-shape score (reference_code.rst §5.1)."""
     _, curves = exception_curves(runs, window=window)
     return curves, [u_shape_score(c) for c in curves]
 
@@ -109,7 +109,7 @@ def _cmd_u_shape(args: argparse.Namespace) -> int:
     report, exc_curves, exc_results, ctrl_curves, ctrl_results, welch = _u_shape_report(
         exc_runs, ctrl_runs, args.window, labels
     )
-    print(f"U-shape scores (fact sheet §5.1), exception curves rolled over {args.window} episodes")
+    print(f"U-shape scores (reference_code.rst §5.1), exception curves rolled over {args.window} episodes")
     print(_score_table(f"exceptions: {args.exceptions}", exc_runs, exc_results))
     print(_score_table(f"control: {args.control}", ctrl_runs, ctrl_results))
     if welch is None:

@@ -1,6 +1,6 @@
 """Composition data: the command latents of a trained agent over every goal, the input of the PCA (paper Figs. 5, 8).
 
-Fact sheet §5.2, with two of the reference's quirks fixed (quirk #5):
+reference_code.rst §5.2, with two of the reference's quirks fixed (quirk #5):
 
 * **Two distinct objects.** The reference built one single-colour, single-shape processor per goal, so both
   objects in the scene were identical. Here every episode is an ordinary episode of the run's environment with
@@ -110,7 +110,7 @@ def collect_command_latents(
     max_steps: int | None = None,
     progress: Callable[[int, int, Goal], None] | None = None,
 ) -> CompositionData:
-    """Play ``episodes_per_goal`` episodes per goal and collect the command latent at every frame (fact sheet §5.2).
+    """Play ``episodes_per_goal`` episodes per goal and collect the command latent at every frame (reference_code.rst §5.2).
 
     Args:
         loaded: the agent and its run's settings (:func:`~torchrl_cdd.analysis.checkpoints.load_agent`).

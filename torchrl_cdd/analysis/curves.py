@@ -2,7 +2,7 @@
 
 The input is a run directory's ``episodes.csv`` (one row per episode; header
 ``epoch,phase,verb,colour,shape,split,is_exception,success,reward,steps``). The curves follow the reference's
-logging and plotting (fact sheet §4.8):
+logging and plotting (reference_code.rst §4.8):
 
 * **Learned goals** are the training episodes (``phase == "train"``), **unlearned goals** the generalisation
   tests (``phase == "test"``, one every 50 epochs). Per verb, the exception goals are left out (the reference
@@ -14,7 +14,7 @@ logging and plotting (fact sheet §4.8):
   (about 25,000 epochs). :func:`rolling_success` does exactly that and then reads the curve on a common epoch
   axis, holding the last value (``window_over="subset"`` instead counts only the subset's own episodes).
 * **Windows.** 500 for the success curves, 3,000 for the exception curves of the figures, 10,000 for the
-  exception curves fed to the U-shape score (fact sheet §4.8, §5.1).
+  exception curves fed to the U-shape score (reference_code.rst §4.8, §5.1).
 * **Across seeds**, the median and a 99% band: the 0.5% and 99.5% quantiles over robots, NaN-aware
   (``np.nanquantile``), as the reference's ``get_quantiles`` with ``levels=[99]``.
 * **Combined curve** = (1 x learned + 2 x unlearned) / 3, because the test set is twice the training set. By
@@ -62,7 +62,7 @@ __all__ = [
     "exception_curves",
 ]
 
-#: Columns of ``episodes.csv`` (INTERFACES §5).
+#: Columns of ``episodes.csv`` (docs/training.rst).
 EPISODE_COLUMNS: tuple[str, ...] = (
     "epoch",
     "phase",
@@ -85,7 +85,7 @@ Group = Literal["learned", "unlearned", "combined", "exception"]
 
 @dataclass(frozen=True)
 class Episodes:
-    """The columns of an ``episodes.csv`` as numpy arrays of one length (INTERFACES §5).
+    """The columns of an ``episodes.csv`` as numpy arrays of one length (docs/training.rst).
 
     ``verb``, ``colour``, ``shape`` are the commanded goal's indices; ``is_exception`` and ``success`` are bool.
     Build one with :meth:`from_columns` (which checks every column) or :func:`read_episodes`.
@@ -191,7 +191,7 @@ def _parse_flag(value: str) -> int:
 
 
 def read_episodes(path: str | Path) -> Episodes:
-    """Read an ``episodes.csv`` (INTERFACES §5). Column order is free; every column must be there.
+    """Read an ``episodes.csv`` (docs/training.rst). Column order is free; every column must be there.
 
     Raises:
         FileNotFoundError: if the file does not exist.
@@ -240,7 +240,7 @@ def read_episodes(path: str | Path) -> Episodes:
 
 
 def write_episodes(path: str | Path, episodes: Episodes) -> None:
-    """Write ``episodes`` as an ``episodes.csv`` (INTERFACES §5), e.g. for tests and examples."""
+    """Write ``episodes`` as an ``episodes.csv`` (docs/training.rst), e.g. for tests and examples."""
     with Path(path).open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(EPISODE_COLUMNS)
@@ -344,7 +344,7 @@ def rolling_success(
     window_over: Literal["phase", "subset"] = "phase",
     initial: float = 0.0,
 ) -> np.ndarray:
-    """One rolling success curve on an epoch axis (fact sheet §4.8, ``save_dicts``; see the module docstring).
+    """One rolling success curve on an epoch axis (reference_code.rst §4.8, ``save_dicts``; see the module docstring).
 
     Args:
         episodes: the run's episodes.
@@ -423,7 +423,7 @@ def rolling_success(
 def combine_train_test(
     train: np.ndarray | float, test: np.ndarray | float, *, train_weight: float = 1.0, test_weight: float = 2.0
 ) -> np.ndarray:
-    """The combined success curve (1 x learned + 2 x unlearned) / 3 (fact sheet §4.8: the test set is twice as
+    """The combined success curve (1 x learned + 2 x unlearned) / 3 (reference_code.rst §4.8: the test set is twice as
     large as the training set)."""
     if train_weight < 0 or test_weight < 0 or train_weight + test_weight <= 0:
         raise ValueError(f"weights must be >= 0 with a positive sum, got {train_weight}, {test_weight}")
@@ -467,7 +467,7 @@ def success_curves(
     verbs: Sequence[int] | None = None,
 ) -> SuccessCurves:
     """Every curve of one run: per verb and "all", learned (phase train) and unlearned (phase test), their
-    combination, and the exception goals (fact sheet §4.8; windows 500 and 3,000).
+    combination, and the exception goals (reference_code.rst §4.8; windows 500 and 3,000).
 
     ``verbs`` defaults to the verbs commanded in the run's train and test episodes.
     """
@@ -495,7 +495,7 @@ def success_curves(
 
 @dataclass(frozen=True)
 class Band:
-    """Median and a central quantile band of curves across robots (fact sheet §4.8: 99%, i.e. the 0.5% and
+    """Median and a central quantile band of curves across robots (reference_code.rst §4.8: 99%, i.e. the 0.5% and
     99.5% quantiles)."""
 
     epochs: np.ndarray
@@ -633,7 +633,7 @@ def condition_curves(
 def exception_curves(
     runs: Sequence[Run], *, window: int = 10_000, window_over: Literal["phase", "subset"] = "phase"
 ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Each robot's exception-goal success curve, the U-shape score's input (fact sheet §5.1: window 10,000).
+    """Each robot's exception-goal success curve, the U-shape score's input (reference_code.rst §5.1: window 10,000).
 
     Every curve runs from epoch 0 to that run's own last epoch (no NaN padding), so it can go straight into
     :func:`torchrl_cdd.analysis.u_shape.u_shape_score`; the first return value is the longest axis.

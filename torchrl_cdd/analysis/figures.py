@@ -313,7 +313,7 @@ def _pca_panel(ax, result: CommandLatentPCA, pair: tuple[str, str], highlight: S
 
 
 def plot_command_pca(result: CommandLatentPCA, *, title: str = "", highlight: Sequence[Goal] = ()) -> Figure:
-    """The three PCA panels of the command latents (paper Figs. 5 and 8; fact sheet §5.2): verb x colour,
+    """The three PCA panels of the command latents (paper Figs. 5 and 8; reference_code.rst §5.2): verb x colour,
     verb x shape and colour x shape, each marker the centroid of all points sharing that pair, plus a legend.
 
     Verbs are letters (W watch, N be near, T touch the top, F push forward, L push left, R push right), colours

@@ -1,6 +1,6 @@
 """PCA of the command latents: do verbs, colours and shapes get their own directions? (paper Figs. 5 and 8)
 
-Fact sheet §5.2. The points are the 16-D posterior samples of the command latent (mu + sigma * eps), one per valid
+reference_code.rst §5.2. The points are the 16-D posterior samples of the command latent (mu + sigma * eps), one per valid
 step, labelled with the commanded goal's verb, colour and shape. The analysis:
 
 1. :class:`sklearn.preprocessing.StandardScaler` on all points, then ``PCA(n_components=2, random_state=42)``
@@ -43,7 +43,7 @@ __all__ = [
 
 #: The three labels of a command latent, in goal order.
 ATTRIBUTES: tuple[str, ...] = ("verb", "colour", "shape")
-#: The three panels of Figs. 5 and 8 (fact sheet §5.2).
+#: The three panels of Figs. 5 and 8 (reference_code.rst §5.2).
 ATTRIBUTE_PAIRS: tuple[tuple[str, str], ...] = (("verb", "colour"), ("verb", "shape"), ("colour", "shape"))
 _SIZES = {"verb": len(VERBS), "colour": len(COLOURS), "shape": len(SHAPES)}
 _NAMES = {"verb": VERBS, "colour": COLOURS, "shape": SHAPES}
@@ -113,7 +113,7 @@ class CommandLatents:
 
 @dataclass(frozen=True)
 class CommandLatentPCA:
-    """The 2-D projection of the command latents and what produced it (fact sheet §5.2).
+    """The 2-D projection of the command latents and what produced it (reference_code.rst §5.2).
 
     Attributes:
         latents: the input points and labels.
@@ -155,7 +155,7 @@ class CommandLatentPCA:
 
 
 def command_latent_pca(latents: CommandLatents, *, random_state: int = 42, unit_norm: bool = True) -> CommandLatentPCA:
-    """StandardScaler, then ``PCA(n_components=2, random_state=random_state)`` on all points (fact sheet §5.2).
+    """StandardScaler, then ``PCA(n_components=2, random_state=random_state)`` on all points (reference_code.rst §5.2).
 
     Args:
         latents: the points and labels.

@@ -10,7 +10,7 @@ afterwards it takes its own predictions as if they were its observations, and ac
 2. the acting policy runs on x_t as it would on a real observation: the encoders, the VRNN **posterior** on those
    inputs (the paper's "views its predicted sensory observations as if they are true inputs"; the prior is not
    used), h_t, and the actor's action a_t;
-3. the decoders predict ô_{t+1} from (h_t, enc(a_t)) (fact sheet §3.3);
+3. the decoders predict ô_{t+1} from (h_t, enc(a_t)) (reference_code.rst §3.3);
 4. a_t is executed in the real environment, which gives the true o_{t+1} and the over-the-shoulder view. The
    "truth" rows of Fig. 6 are therefore what the robot's imagined plan really does in the world.
 
@@ -52,7 +52,7 @@ Feed = Literal["imagined", "real"]
 def predict_next_observation(
     world_model: CDDWorldModel, hidden: torch.Tensor, action: torch.Tensor, command: torch.Tensor
 ) -> dict[str, torch.Tensor]:
-    """ô_{t+1} from (h_t, enc(a_t)) as an observation the agent can take in (fact sheet §3.3).
+    """ô_{t+1} from (h_t, enc(a_t)) as an observation the agent can take in (reference_code.rst §3.3).
 
     Args:
         world_model: the world model (in eval mode).

@@ -1,11 +1,11 @@
 """U-shape score of a success curve and the one-tailed Welch t-test between two groups of robots.
 
 This is the paper's Supplementary "Statistical Analysis of U-Shaped Patterns", done exactly as the reference's
-``test_u_shape.py`` does it (fact sheet §5.1). The input is one robot's rolling success rate on the exception goals
+``test_u_shape.py`` does it (reference_code.rst §5.1). The input is one robot's rolling success rate on the exception goals
 (window 10,000 episodes, see :func:`torchrl_cdd.analysis.curves.rolling_success`); the score says how well a
 "good, then worse, then good again" two-phase model explains it, compared with the best monotone one.
 
-Steps of :func:`u_shape_score` (numbers are the defaults, fact sheet §5.1):
+Steps of :func:`u_shape_score` (numbers are the defaults, reference_code.rst §5.1):
 
 1. n < 40 gives 0. The first 10% is dropped as burn-in (only when that leaves more than 10 points); if fewer than
    40 points remain, the score is 0.
@@ -53,7 +53,7 @@ __all__ = ["UShapeResult", "WelchResult", "u_shape_score", "welch_test", "smooth
 
 @dataclass(frozen=True)
 class UShapeResult:
-    """The U-shape score of one curve and its parts (fact sheet §5.1).
+    """The U-shape score of one curve and its parts (reference_code.rst §5.1).
 
     Attributes:
         score: the composite score in [0, 1]; 0 when the curve is too short, exactly monotone, or fails a gate.
@@ -122,7 +122,7 @@ def _as_curve(y: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 def smooth_and_normalise(y: np.ndarray, *, smooth_frac: float = 0.03, polyorder: int = 2) -> np.ndarray:
-    """Savitzky-Golay smoothing and the robust P5/P95 normalisation to [0, 1] (fact sheet §5.1, steps 2-3).
+    """Savitzky-Golay smoothing and the robust P5/P95 normalisation to [0, 1] (reference_code.rst §5.1, steps 2-3).
 
     The window is max(7, floor(smooth_frac * n)), made odd, and kept below n.
     """
@@ -160,7 +160,7 @@ def u_shape_score(
     min_length: int = 40,
 ) -> UShapeResult:
     """Score how U-shaped a success curve is (paper Supplementary "Statistical Analysis of U-Shaped Patterns";
-    fact sheet §5.1). The steps are listed in the module docstring; the defaults are the reference's.
+    reference_code.rst §5.1). The steps are listed in the module docstring; the defaults are the reference's.
 
     Args:
         y: one robot's rolling success rate, one value per epoch (a fraction in [0, 1] or a percentage: the
@@ -268,7 +268,7 @@ def u_shape_score(
 
 @dataclass(frozen=True)
 class WelchResult:
-    """A one-tailed Welch t-test of "group a scores higher than group b" (paper Supplementary; fact sheet §5.1).
+    """A one-tailed Welch t-test of "group a scores higher than group b" (paper Supplementary; reference_code.rst §5.1).
 
     Attributes:
         t: Welch's t statistic (mean_a - mean_b) / sqrt(s_a^2 / n_a + s_b^2 / n_b).
@@ -304,7 +304,7 @@ class WelchResult:
 
 def welch_test(group_a: Sequence[float] | np.ndarray, group_b: Sequence[float] | np.ndarray) -> WelchResult:
     """One-tailed Welch t-test that ``group_a`` (e.g. the exception robots' U-shape scores) has the larger mean
-    than ``group_b`` (the pseudo-exception controls). Fact sheet §5.1.
+    than ``group_b`` (the pseudo-exception controls). reference_code.rst §5.1.
 
     If both groups have zero variance, t and the p-values are NaN (the test is undefined), as scipy reports them.
 

@@ -1,4 +1,4 @@
-"""Baselines the paper compares against: the SAC-GRU agent (paper Supplementary "Experiment 1"; fact sheet §3.6).
+"""Baselines the paper compares against: the SAC-GRU agent (paper Supplementary "Experiment 1"; reference_code.rst §3.6).
 
 * :mod:`~torchrl_cdd.baselines.sac_gru`: :class:`RecurrentEncoder`, the acting policy, the agent, TorchRL's stock
   ``SACLoss`` on its keys, optimisers and parameter counts.

@@ -3,7 +3,7 @@
 Paper Supplementary "Experiment 1" (baseline paragraphs): "a conventional baseline architecture based on the Soft
 Actor-Critic (SAC) algorithm, in which both the actor and critic networks are equipped with GRU recurrent layers",
 with 2,874,013 learning parameters at its best setting, trained with the proposed model's entropy settings and no
-curiosity. Fact sheet §3.6 (last bullet): the reference's ``--lstm`` agent has a recurrent actor and critics with
+curiosity. reference_code.rst §3.6 (last bullet): the reference's ``--lstm`` agent has a recurrent actor and critics with
 their own encoders and a GRU-style core over [vision 128, touch 20, proprioception 4, voices 256 each, action 8],
 ``pvrnn_mtrnn_size 384``, and neither a forward model nor curiosity.
 
@@ -33,7 +33,7 @@ Design, and how it differs from the reference (both documented in ``docs/reprodu
   reference gives every network its own encoders and core. With one encoder per critic the count at the reference's
   384 would be 4.4 M, far from the paper's 2.87 M; the shared critic encoder at 384 lands at 2.96 M.
 * The encoders run outside the loss, once per update over every episode of the batch from a zero state (recurrent
-  mode over each row from t = 0, the whole episode being replayed; fact sheet §4.1), and write ``hidden`` /
+  mode over each row from t = 0, the whole episode being replayed; reference_code.rst §4.1), and write ``hidden`` /
   ``critic_hidden`` with gradients and ``("next", "hidden")`` / ``("next", "critic_hidden")`` detached (the TD
   target is not differentiated). :class:`~torchrl_cdd.baselines.SACGRUOptimizationStepper` then back-propagates
   the critic loss into the critic encoder and heads only, and the actor and α losses into the actor encoder, the
@@ -91,7 +91,7 @@ __all__ = [
     "sac_gru_parameter_counts",
 ]
 
-#: The GRU width: the reference's ``pvrnn_mtrnn_size 384`` for its baseline (fact sheet §3.6).
+#: The GRU width: the reference's ``pvrnn_mtrnn_size 384`` for its baseline (reference_code.rst §3.6).
 HIDDEN_SIZE = 384
 
 
@@ -111,7 +111,7 @@ class RecurrentEncoder(TensorDictModuleBase):
         hidden_size: the GRU width (384).
         vision_shape, touch_size, proprioception_size, action_size: observation and action sizes.
         vision_embedding, touch_embedding, proprioception_embedding, voice_embedding, action_embedding: encoder
-            output sizes (128, 20, 4, 256, 8: the world model's, fact sheet §3.1).
+            output sizes (128, 20, 4, 256, 8: the world model's, reference_code.rst §3.1).
         voice_hidden, token_embedding: the voice encoders' widths (64, 8).
         dropout: dropout probability of the vision and voice encoders (0.001).
         hidden_key: where h_t goes (``"hidden"`` for the actor, ``"critic_hidden"`` for the critics).
@@ -305,7 +305,7 @@ def make_sac_gru_agent(
     fidelity: Fidelity = "reference",
     device: torch.device | str = "cpu",
 ) -> SACGRUAgent:
-    """The SAC-GRU baseline (paper Supplementary "Experiment 1"; fact sheet §3.6) at its default sizes.
+    """The SAC-GRU baseline (paper Supplementary "Experiment 1"; reference_code.rst §3.6) at its default sizes.
 
     Args:
         hidden_size: the GRU width of both recurrent encoders (384, the reference's).
@@ -349,11 +349,11 @@ def make_sac_gru_losses(
 
     The entropy settings are the proposed model's (paper: "We applied the same hyperparameters for entropy"): α
     starts at 1 and is learned towards a target entropy of ``action_dim * target_entropy_per_dim`` = −6 for the
-    summed log-prob (the reference's −1.5 for a per-dimension mean, fact sheet §4.6, quirk #2); γ = 0.9 and τ = 0.1
-    (fact sheet §4.4).
+    summed log-prob (the reference's −1.5 for a per-dimension mean, reference_code.rst §4.6, quirk #2); γ = 0.9 and τ = 0.1
+    (reference_code.rst §4.4).
 
     ``fidelity="reference"`` multiplies the critic target by (1 − done), stopping at the 30-step limit too, as the
-    reference does (fact sheet §4.4); ``"improved"`` bootstraps through the time limit (``truncated``).
+    reference does (reference_code.rst §4.4); ``"improved"`` bootstraps through the time limit (``truncated``).
     """
     fidelity = check_fidelity(fidelity)
     if not 0.0 < tau <= 1.0:
@@ -380,7 +380,7 @@ def make_sac_gru_losses(
 def make_sac_gru_optimizers(
     agent: SACGRUAgent, losses: SACGRULosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
 ) -> dict[str, torch.optim.Optimizer]:
-    """Adam (lr 3e-4, weight decay 1e-5; fact sheet §4.7) for the critics (their recurrent encoder and the twin Q
+    """Adam (lr 3e-4, weight decay 1e-5; reference_code.rst §4.7) for the critics (their recurrent encoder and the twin Q
     heads), the actor (its recurrent encoder and head) and α (:func:`~torchrl_cdd.optimization.make_adam`)."""
     groups = parameter_groups(agent, losses)
     return {name: make_adam(params, lr=lr, weight_decay=weight_decay) for name, params in groups.items()}

@@ -1,17 +1,17 @@
 """One update of the SAC-GRU baseline as a TorchRL :class:`~torchrl.trainers.OptimizationStepper`.
 
-On a batch of sampled whole episodes (the same ``[B, T]`` replay as the proposed model's, fact sheet §4.1):
+On a batch of sampled whole episodes (the same ``[B, T]`` replay as the proposed model's, reference_code.rst §4.1):
 
 1. the actor's and the critics' recurrent encoders run over every episode from a zero state (training mode, so
    BatchNorm uses the batch statistics of the valid frames) and write ``hidden`` / ``critic_hidden`` and their
    detached ``"next"`` counterparts;
 2. TorchRL's stock :class:`~torchrl.objectives.SACLoss` computes ``loss_qvalue``, ``loss_actor`` and ``loss_alpha``;
 3. the critic loss is back-propagated into the critic encoder and the Q heads only, the α loss (every update, as
-   in the reference, fact sheet §4.6) into α only, and (every ``actor_delay``-th update, 2 as in the reference,
-   fact sheet §4.5) the actor loss into the actor encoder and the actor head only (``Tensor.backward(inputs=...)``): in the actor loss the Q heads see the critic encoder's output, and
+   in the reference, reference_code.rst §4.6) into α only, and (every ``actor_delay``-th update, 2 as in the reference,
+   reference_code.rst §4.5) the actor loss into the actor encoder and the actor head only (``Tensor.backward(inputs=...)``): in the actor loss the Q heads see the critic encoder's output, and
    without this the actor loss would also train the critic encoder;
-4. each optimiser steps (Adam, lr 3e-4, weight decay 1e-5, fact sheet §4.7) and the target Q heads follow with
-   τ = 0.1 after every critic step (fact sheet §4.4).
+4. each optimiser steps (Adam, lr 3e-4, weight decay 1e-5, reference_code.rst §4.7) and the target Q heads follow with
+   τ = 0.1 after every critic step (reference_code.rst §4.4).
 
 The metrics are the stock loss's scalars (``loss_qvalue``, ``loss_actor``, ``loss_alpha``, ``alpha``, ``entropy``;
 its ``entropy`` is the plain mean of −log π over the ``[B, T]`` batch, padded steps included) and ``actor_updated``.

@@ -1,10 +1,10 @@
-"""The PyBullet world of the paper: a truck-crane robot, five shapes in six colours, a floor (fact sheet §1).
+"""The PyBullet world of the paper: a truck-crane robot, five shapes in six colours, a floor (reference_code.rst §1).
 
 :class:`Arena` owns one PyBullet client (``p.DIRECT`` unless ``gui=True``), so several arenas live side by side in
 one process or in worker processes. It has no randomness of its own: the environment decides what goes where.
 It imports neither torch nor torchrl.
 
-One agent step (:meth:`Arena.step`, fact sheet §1.4) runs ``n_substeps`` = 20 physics substeps of ``time_step`` =
+One agent step (:meth:`Arena.step`, reference_code.rst §1.4) runs ``n_substeps`` = 20 physics substeps of ``time_step`` =
 0.005 s. The base is kinematic: at each substep its velocity is reset from wheel speeds interpolated linearly from
 the measured ones to the commanded ones. The two arm joints run under velocity control, their targets interpolated
 the same way, clamped to ±8 rad/s and, when a joint is past a software limit, to a restoring speed. That clamp runs
@@ -14,7 +14,7 @@ keeps the overshoot below about 0.02 rad instead of the reference's 0.04.
 
 Sensors (read them after :meth:`reset` or :meth:`step`):
 
-* :meth:`Arena.vision`: float32 (4, 16, 16), R, G, B and depth in [0, 1] (fact sheet §1.7): the eye sits 0.1 ahead
+* :meth:`Arena.vision`: float32 (4, 16, 16), R, G, B and depth in [0, 1] (reference_code.rst §1.7): the eye sits 0.1 ahead
   of the body centre, inside the body, looking along the heading with a 90° × 90° field of view; near plane 0.92
   (1.02 ahead of the centre), far plane 9. Every part of the robot's own front lies behind the near plane, and the
   camera lens is drawn *on* the front face, so nothing opaque sits in front of the eye: the reference's possible
@@ -31,7 +31,7 @@ Sensors (read them after :meth:`reset` or :meth:`step`):
   and within ~1e-4 of it). The robot is built so that none of its faces comes near that plane, whatever the arm
   does; an object's flat facet could only get there while it stands beside the body, aligned to ~1e-4 in both
   angle and distance, which is the same (negligible) risk the reference ran.
-* :meth:`Arena.touch`: float32 (16,), body 6, arm 4, hand 6 (fact sheet §1.8). Per sensor, the fraction of the step's
+* :meth:`Arena.touch`: float32 (16,), body 6, arm 4, hand 6 (reference_code.rst §1.8). Per sensor, the fraction of the step's
   substeps in contact with each task object is summed over the objects, then squashed by
   (tanh(10·(x − 0.5)) + 1)/2 (``touch_squash=True``, the reference's ``tanh_touch``). With ``touch_squash=False``
   the sum is clipped to 1 (only reachable when both objects touch the same slab).
@@ -39,16 +39,16 @@ Sensors (read them after :meth:`reset` or :meth:`step`):
   merged into the links that move them (see :mod:`torchrl_cdd.envs.urdf`), so the slabs are collision boxes of
   the body and of the pitch link rather than links of their own; all of a step's contact points are bucketed at
   once (NumPy) by the slab box that holds them, in their link's frame at their substep.
-* :meth:`Arena.proprioception`: float32 (4,), [yaw, pitch, yaw speed, pitch speed] (fact sheet §1.9): angles
+* :meth:`Arena.proprioception`: float32 (4,), [yaw, pitch, yaw speed, pitch speed] (reference_code.rst §1.9): angles
   normalised by the software limits, (angle - min)/(max - min), speeds as (speed + 8)/16. Not clipped.
 
 :meth:`Arena.step` returns :class:`~torchrl_cdd.envs.measurements.StepMeasurements`, the inputs of the success rules
-(fact sheet §1.10).
+(reference_code.rst §1.10).
 
-World: a static 200 × 200 × 1 floor slab with its top at z = 1 and no walls (fact sheet §1.2); gravity -9.8, one
+World: a static 200 × 200 × 1 floor slab with its top at z = 1 and no walls (reference_code.rst §1.2); gravity -9.8, one
 solver iteration, PyBullet's default friction (§1.1). Objects: two copies of each shape are preloaded. Idle copies are parked far away, static (mass 0) and invisible
 (alpha 0), so they cost neither physics nor rendering time. :meth:`Arena.reset` teleports the two task objects
-into place, gives them their mass back and colours them (fast resets, fact sheet §1.2).
+into place, gives them their mass back and colours them (fast resets, reference_code.rst §1.2).
 """
 
 from __future__ import annotations
@@ -80,12 +80,12 @@ _PARK_Z = -100.0
 #: A contact point counts for a slab when it lies within this distance of the slab's box (world units).
 _SLAB_TOLERANCE = 0.02
 #: The light of a fresh PyBullet client's tiny renderer (z up), which the reference's camera used by passing no light
-#: settings (fact sheet §1.7). Given explicitly, because PyBullet keeps the last light a call set (e.g. a figure's)
+#: settings (reference_code.rst §1.7). Given explicitly, because PyBullet keeps the last light a call set (e.g. a figure's)
 #: for later calls without settings; these values reproduce a fresh client's image bit for bit (tested).
 _PYBULLET_DEFAULT_LIGHT: dict[str, Any] = dict(
     lightDirection=[-50.0, 30.0, 100.0], lightAmbientCoeff=0.6, lightDiffuseCoeff=0.35, lightSpecularCoeff=0.05
 )
-#: Near plane of the agent's camera per fidelity (fact sheet §1.7: the reference's 0.91).
+#: Near plane of the agent's camera per fidelity (reference_code.rst §1.7: the reference's 0.91).
 #: The wheels' radius (the URDF's) and the motor force that spins them: the spin is cosmetic, the base is kinematic.
 WHEEL_RADIUS = 0.4
 WHEEL_SPIN_FORCE = 50.0
@@ -98,7 +98,7 @@ def gaussian_prefilter(image: np.ndarray, sigma: float) -> np.ndarray:
 
     This is the anti-aliasing step of ``skimage.transform.resize`` when it shrinks an image by an integer factor
     k (σ = (k − 1)/2, kernel truncated at 4σ, its "reflect" edge mode); its bilinear sampling then averages each
-    k×k block for k = 2 (fact sheet §1.7: the reference resizes its 32 × 32 × 4 render to 16 × 16 × 4 that way).
+    k×k block for k = 2 (reference_code.rst §1.7: the reference resizes its 32 × 32 × 4 render to 16 × 16 × 4 that way).
     """
     if sigma <= 0:
         return image
@@ -115,7 +115,7 @@ def gaussian_prefilter(image: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def _touch_squash(x: np.ndarray) -> np.ndarray:
-    """The reference's ``tanh_touch`` squash (fact sheet §1.8): (tanh(10·(x − 0.5)) + 1)/2."""
+    """The reference's ``tanh_touch`` squash (reference_code.rst §1.8): (tanh(10·(x − 0.5)) + 1)/2."""
     return (np.tanh(10.0 * (x - 0.5)) + 1.0) / 2.0
 
 
@@ -145,24 +145,24 @@ def joint_speed_targets(
 
 
 class Arena:
-    """The paper's world: one robot, two task objects, a floor, in one PyBullet client (fact sheet §1).
+    """The paper's world: one robot, two task objects, a floor, in one PyBullet client (reference_code.rst §1).
 
     Args:
         n_substeps: physics substeps per agent step (reference ``steps_per_step = 20``). Not called ``frame_skip``
             on purpose (TorchRL would wrap an env carrying that name, torchrl notes §1.1).
-        time_step: physics time step in seconds (0.005, fact sheet §1.1).
-        image_size: side of the agent's square camera image (16, fact sheet §1.7).
+        time_step: physics time step in seconds (0.005, reference_code.rst §1.1).
+        image_size: side of the agent's square camera image (16, reference_code.rst §1.7).
         gui: open a PyBullet GUI window instead of a DIRECT client.
-        solver_iterations: ``numSolverIterations`` (1, fact sheet §1.1).
+        solver_iterations: ``numSolverIterations`` (1, reference_code.rst §1.1).
         gravity: gravity along z (-9.8).
-        floor_height: z of the floor's top surface (1.0, fact sheet §1.2).
-        object_linear_damping, object_angular_damping: object damping (1 and 100, fact sheet §1.1).
-        max_wheel_speed: wheel speed at action ±1 (10, fact sheet §1.4); top speed is 1 unit per agent step.
-        angular_scaler: yaw rate = (right − left)·``angular_scaler`` (0.4, fact sheet §1.4).
-        max_joint_speed: arm joint speed at action ±1 and the speed clamp (8 rad/s, fact sheet §1.4).
-        joint_force: velocity-motor force of the arm joints (30000, fact sheet §1.4).
-        camera_fov: vertical and horizontal field of view in degrees (90, fact sheet §1.7).
-        camera_eye_offset: the eye's distance ahead of the body centre along the heading (0.1, fact sheet §1.7).
+        floor_height: z of the floor's top surface (1.0, reference_code.rst §1.2).
+        object_linear_damping, object_angular_damping: object damping (1 and 100, reference_code.rst §1.1).
+        max_wheel_speed: wheel speed at action ±1 (10, reference_code.rst §1.4); top speed is 1 unit per agent step.
+        angular_scaler: yaw rate = (right − left)·``angular_scaler`` (0.4, reference_code.rst §1.4).
+        max_joint_speed: arm joint speed at action ±1 and the speed clamp (8 rad/s, reference_code.rst §1.4).
+        joint_force: velocity-motor force of the arm joints (30000, reference_code.rst §1.4).
+        camera_fov: vertical and horizontal field of view in degrees (90, reference_code.rst §1.7).
+        camera_eye_offset: the eye's distance ahead of the body centre along the heading (0.1, reference_code.rst §1.7).
         fidelity: ``"reference"`` (default) or ``"improved"``; sets the robot model and the camera's defaults below
             (:doc:`/differences`). ``"reference"``: the authors' robot (colliding wheels and camera discs,
             :func:`~torchrl_cdd.envs.urdf.robot_urdf`), near plane 0.91, PyBullet's default lighting, the
@@ -173,12 +173,12 @@ class Arena:
         camera_near: near plane from the eye; ``None``: the fidelity's (reference 0.91; improved 0.92, so that the
             near plane, 1.02 ahead of the body centre, lies beyond every part of the robot's own front, cosmetic
             edge outlines included, yet before the front touch slab's face at 1.03 where a touching object starts).
-        camera_far: far plane from the eye (9, fact sheet §1.7); it also normalises linear depth.
+        camera_far: far plane from the eye (9, reference_code.rst §1.7); it also normalises linear depth.
         camera_supersample: render at ``image_size·camera_supersample`` and average blocks (2, as the reference
             rendered 32×32 and resized to 16×16).
         depth: ``"linear"`` (metric depth / far) or ``"reference"`` (per-image min-max of the raw z-buffer);
             ``None``: the fidelity's.
-        touch_squash: apply the reference's tanh squash to touch (True, fact sheet §1.8).
+        touch_squash: apply the reference's tanh squash to touch (True, reference_code.rst §1.8).
         stop_at_limits: also cap each substep's joint speed target so that it would not carry the joint past a
             software limit within the substep; ``None``: the fidelity's (improved ``True``, reference ``False``).
             The reference only restored a joint once it was past a limit, so its joints overshot by up to about
@@ -364,7 +364,7 @@ class Arena:
         p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
 
     def reset(self, objects: Sequence[tuple[int, int]], positions: Sequence[tuple[float, float]]) -> None:
-        """Start an episode (fact sheet §1.3, §1.6).
+        """Start an episode (reference_code.rst §1.3, §1.6).
 
         Args:
             objects: ``[(colour, shape), ...]``, at most two per shape (normally two objects in all).
@@ -434,13 +434,13 @@ class Arena:
         return lin[0] * math.cos(yaw) + lin[1] * math.sin(yaw), ang[2], yaw
 
     def _wheel_speeds(self) -> tuple[float, float]:
-        """Wheel speeds recovered from the base velocity (fact sheet §1.4): v ∓ (ω/angular_scaler)/2."""
+        """Wheel speeds recovered from the base velocity (reference_code.rst §1.4): v ∓ (ω/angular_scaler)/2."""
         v, w, _ = self._base_velocity()
         d = w / self.angular_scaler / 2.0
         return v - d, v + d
 
     def step(self, action: np.ndarray) -> StepMeasurements:
-        """Run one agent step of ``n_substeps`` physics substeps (fact sheet §1.4) and measure it (§1.10).
+        """Run one agent step of ``n_substeps`` physics substeps (reference_code.rst §1.4) and measure it (§1.10).
 
         Args:
             action: float array (4,) in [-1, 1]: [left wheel, right wheel, yaw speed, pitch speed].
@@ -568,7 +568,7 @@ class Arena:
     def _measure(
         self, start_pose: tuple[float, float, float], start_objects: list[tuple[float, float]]
     ) -> StepMeasurements:
-        """The rules' inputs for the step just run (fact sheet §1.10)."""
+        """The rules' inputs for the step just run (reference_code.rst §1.10)."""
         cid = self._client
         x, y, yaw = self.robot_pose()
         c0, s0 = math.cos(start_pose[2]), math.sin(start_pose[2])
@@ -656,7 +656,7 @@ class Arena:
         if self.depth == "linear":
             near, far = self.camera_near, self.camera_far
             depth = (far * near / (far - (far - near) * zbuf)) / far
-        else:  # reference: raw z-buffer, per-image min-max (fact sheet §1.7)
+        else:  # reference: raw z-buffer, per-image min-max (reference_code.rst §1.7)
             lo, hi = float(zbuf.min()), float(zbuf.max())
             depth = (zbuf - lo) / (hi - lo) if hi > lo else zbuf
         image = np.concatenate([rgb, depth[..., None].astype(np.float32)], axis=-1)  # (nk, nk, 4)
@@ -678,7 +678,7 @@ class Arena:
         return self._counts / float(self.n_substeps)
 
     def proprioception(self) -> np.ndarray:
-        """float32 (4,): [yaw, pitch, yaw speed, pitch speed], normalised as in fact sheet §1.9 (not clipped)."""
+        """float32 (4,): [yaw, pitch, yaw speed, pitch speed], normalised as in reference_code.rst §1.9 (not clipped)."""
         self._check_open()
         states = p.getJointStates(self._robot, self._arm_joints, physicsClientId=self._client)
         (ylo, yhi), (plo, phi) = urdf.YAW_LIMITS, urdf.PITCH_LIMITS
@@ -792,7 +792,7 @@ class Arena:
         return v, w
 
     def wheel_speeds(self) -> tuple[float, float]:
-        """(left, right) wheel speeds recovered from the base velocity, in the action's units (fact sheet §1.4)."""
+        """(left, right) wheel speeds recovered from the base velocity, in the action's units (reference_code.rst §1.4)."""
         return self._wheel_speeds()
 
     def arm_speeds(self) -> tuple[float, float]:
@@ -801,7 +801,7 @@ class Arena:
         return states[0][1], states[1][1]
 
     def hand_height(self) -> float:
-        """World z of the hand's rear touch slab centre (the rules' hand height, fact sheet §1.10)."""
+        """World z of the hand's rear touch slab centre (the rules' hand height, reference_code.rst §1.10)."""
         state = p.getLinkState(self._robot, self._pitch_joint, computeForwardKinematics=1, physicsClientId=self._client)
         rot = p.getMatrixFromQuaternion(state[5])
         off = self._hand_rear_offset

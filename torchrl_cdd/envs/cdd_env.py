@@ -1,7 +1,7 @@
 """The paper's task as a TorchRL environment: :class:`CDDEnv`.
 
 A truck-crane robot, two objects, a command voice naming one of them and a verb, and a tutor's feedback voice
-(paper "Results"; fact sheet §1-§2). The world is :class:`~torchrl_cdd.envs.arena.Arena`; the rules are
+(paper "Results"; reference_code.rst §1-§2). The world is :class:`~torchrl_cdd.envs.arena.Arena`; the rules are
 :mod:`torchrl_cdd.envs.rules`; episode sampling is :mod:`torchrl_cdd.envs.task`; :class:`~torchrl_cdd.envs.core.CDDCore`
 ties them together and is shared with the gymnasium env.
 
@@ -66,7 +66,7 @@ class CDDEnv(EnvBase):
         device: where the tensordicts live ("cpu" default; the physics always runs on the CPU).
         clip_actions: clip out-of-range actions to [-1, 1] instead of raising ``ValueError`` (default: raise).
         reference_control_feedback: in the pseudo-exception control, report performing the goal as silence as the
-            reference does (quirk #6, fact sheet §2.4); default ``False`` reports its normal name.
+            reference does (quirk #6, reference_code.rst §2.4); default ``False`` reports its normal name.
         arena_kwargs: keyword arguments for :class:`~torchrl_cdd.envs.arena.Arena` (physics, camera).
         rule_thresholds: the verbs' thresholds (default: the reference's values, see
             :class:`~torchrl_cdd.envs.rules.RuleThresholds`).

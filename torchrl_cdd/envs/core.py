@@ -4,7 +4,7 @@
 Both front ends own a :class:`CDDCore` and only translate its NumPy observations into their own containers, so
 the goal sampling, the rules, the feedback timing and the input checks exist once.
 
-Time convention (fact sheet §1.11, §1.12): the observation returned by :meth:`CDDCore.step` for step t (1-based
+Time convention (reference_code.rst §1.11, §1.12): the observation returned by :meth:`CDDCore.step` for step t (1-based
 k = t + 1) is o_{t+1}; its feedback voice names what was in progress during step t. At reset the feedback is
 silence. The episode terminates on a win and is truncated after ``max_steps`` steps without one.
 """
@@ -44,8 +44,8 @@ __all__ = [
     "as_goal",
 ]
 
-TOUCH_SIZE = 16  # body 6, arm 4, hand 6 (fact sheet §1.8)
-PROPRIOCEPTION_SIZE = 4  # [yaw, pitch, yaw speed, pitch speed], normalised (fact sheet §1.9)
+TOUCH_SIZE = 16  # body 6, arm 4, hand 6 (reference_code.rst §1.8)
+PROPRIOCEPTION_SIZE = 4  # [yaw, pitch, yaw speed, pitch speed], normalised (reference_code.rst §1.9)
 
 
 class CoreOptions(TypedDict, total=False):
@@ -102,8 +102,8 @@ class CDDCore:
         vocabulary: a scale (1, 2, 3 or "set1"...) or a :class:`~torchrl_cdd.language.Vocabulary`.
         split: where goals are sampled from: "train", "test" or "all".
         exceptions: ``None``/"none", "exceptions", "pseudo_exceptions" or an
-            :class:`~torchrl_cdd.language.ExceptionMap` (fact sheet §2.4).
-        max_steps: steps before truncation (30, fact sheet §1.12).
+            :class:`~torchrl_cdd.language.ExceptionMap` (reference_code.rst §2.4).
+        max_steps: steps before truncation (30, reference_code.rst §1.12).
         clip_actions: clip out-of-range actions to [-1, 1] instead of raising (default: raise).
         reference_control_feedback: in the pseudo-exception control, report performing the goal as silence, like
             the reference (quirk #6), instead of its name.

@@ -1,7 +1,7 @@
 """What the arena measures after each agent step: the inputs of the success rules.
 
 These are plain frozen dataclasses so that :mod:`torchrl_cdd.envs.rules` stays a set of pure functions that tests
-can drive by hand, without PyBullet (fact sheet §1.10 lists every quantity).
+can drive by hand, without PyBullet (reference_code.rst §1.10 lists every quantity).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ __all__ = ["ObjectMeasurement", "RobotMeasurement", "StepMeasurements"]
 
 @dataclass(frozen=True)
 class ObjectMeasurement:
-    """One object's relation to the robot over one agent step (fact sheet §1.10).
+    """One object's relation to the robot over one agent step (reference_code.rst §1.10).
 
     Attributes:
         colour, shape: the object's identity (indices into ``language.COLOURS`` / ``language.SHAPES``).
@@ -39,7 +39,7 @@ class ObjectMeasurement:
 
 @dataclass(frozen=True)
 class RobotMeasurement:
-    """The robot's own state at the end of a step (fact sheet §1.10).
+    """The robot's own state at the end of a step (reference_code.rst §1.10).
 
     Attributes:
         hand_height: world z of the centre of the hand's rear touch slab (the hand-centre height).

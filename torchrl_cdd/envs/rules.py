@@ -2,19 +2,19 @@
 
 Pure Python, no PyBullet: every function takes the :class:`~torchrl_cdd.envs.measurements.StepMeasurements` the
 arena reports after an agent step, so tests can build any situation by hand. The numbers and the order of the
-rules follow the reference implementation's ``Arena.rewards`` (fact sheet §1.10-§1.12, §2.4); the paper's
+rules follow the reference implementation's ``Arena.rewards`` (reference_code.rst §1.10-§1.12, §2.4); the paper's
 "Definitions of actions" and "Constraints in Performing Actions" (Supplementary Materials) state the intent.
 
 One step of the rules:
 
-1. :func:`verb_conditions` evaluates each verb's condition for one object (table of fact sheet §1.10).
+1. :func:`verb_conditions` evaluates each verb's condition for one object (table of reference_code.rst §1.10).
 2. :func:`prioritise` applies the three constraint rules in order: the largest push among push forward / left /
    right; be near cancels watch; touch the top cancels the pushes.
 3. :func:`update_durations` counts consecutive steps per object and verb (+1, or back to 0); a verb is
    *completed* while its counter is at least the verb's duration (counters are not reset after completion).
 4. :func:`merge_objects` merges identical (colour, shape) objects with OR, as the reference keys objects by name.
-5. :func:`judge` runs the win test on the *real* goal (fact sheet §1.10 "Win test").
-6. :func:`feedback_goal` names what is in progress (fact sheet §1.11) and :func:`rewrite_feedback` applies the
+5. :func:`judge` runs the win test on the *real* goal (reference_code.rst §1.10 "Win test").
+6. :func:`feedback_goal` names what is in progress (reference_code.rst §1.11) and :func:`rewrite_feedback` applies the
    exception rules (§2.4).
 7. :func:`win_reward` is 10 * 0.99^(k-1) at the 1-based step k of a win (§1.12).
 
@@ -72,7 +72,7 @@ _ZERO_COUNTERS: VerbCounters = (0,) * NUM_VERBS  # type: ignore[assignment]
 
 @dataclass(frozen=True)
 class RuleThresholds:
-    """Thresholds of the six verbs (fact sheet §1.10; reference ``utils.py`` defaults).
+    """Thresholds of the six verbs (reference_code.rst §1.10; reference ``utils.py`` defaults).
 
     Angles are in radians and compared as ``|angle| <= max``; distances and heights in world units; movements in
     world units per agent step; wheel speeds in the action's units (abs(speed) <= 10); the yaw speed in rad/s. All
@@ -170,7 +170,7 @@ class StepOutcome:
 
     Attributes:
         objects: one :class:`ObjectStatus` per distinct (colour, shape), in the order the objects first appear.
-        win: the real goal was completed this step (fact sheet §1.10 "Win test").
+        win: the real goal was completed this step (reference_code.rst §1.10 "Win test").
         wrong_object: some object other than the real goal's completed exactly one verb (forces ``win=False``).
         feedback: the goal the feedback voice names after this step (``None`` for silence), exceptions applied.
     """
@@ -189,7 +189,7 @@ class StepOutcome:
 def verb_conditions(
     obj: ObjectMeasurement, robot: RobotMeasurement, thresholds: RuleThresholds = RuleThresholds()
 ) -> VerbFlags:
-    """Each verb's condition for one object this step, *before* prioritisation (fact sheet §1.10 table)."""
+    """Each verb's condition for one object this step, *before* prioritisation (reference_code.rst §1.10 table)."""
     th = thresholds
     angle = abs(obj.angle)
     touching = bool(obj.touching)
@@ -211,7 +211,7 @@ def verb_conditions(
 
 
 def prioritise(flags: Sequence[bool], obj: ObjectMeasurement) -> VerbFlags:
-    """Apply the constraint rules, in the reference's order (fact sheet §1.10 "Prioritisation"):
+    """Apply the constraint rules, in the reference's order (reference_code.rst §1.10 "Prioritisation"):
 
     1. If more than one of push forward / push left / push right holds, keep only the one with the largest
        movement (forward displacement for push forward, abs(leftward displacement) for left and right). On an exact
@@ -264,7 +264,7 @@ def completed_verbs(counters: Sequence[int], thresholds: RuleThresholds = RuleTh
 def merge_objects(statuses: Sequence[ObjectStatus]) -> tuple[ObjectStatus, ...]:
     """Merge statuses of identical (colour, shape) objects with OR, keeping first-appearance order.
 
-    The reference keys objects by their names, so two identical objects act as one (fact sheet §1.10).
+    The reference keys objects by their names, so two identical objects act as one (reference_code.rst §1.10).
     """
     merged: dict[tuple[int, int], ObjectStatus] = {}
     for s in statuses:
@@ -282,7 +282,7 @@ def merge_objects(statuses: Sequence[ObjectStatus]) -> tuple[ObjectStatus, ...]:
 
 
 def judge(objects: Sequence[ObjectStatus], real_goal: Goal) -> tuple[bool, bool]:
-    """The win test (fact sheet §1.10): returns ``(win, wrong_object)``.
+    """The win test (reference_code.rst §1.10): returns ``(win, wrong_object)``.
 
     Only objects with *exactly one* completed verb count:
 
@@ -311,7 +311,7 @@ def judge(objects: Sequence[ObjectStatus], real_goal: Goal) -> tuple[bool, bool]
 
 
 def feedback_goal(objects: Sequence[ObjectStatus]) -> Goal | None:
-    """The phrase the feedback voice names, before exceptions (fact sheet §1.11).
+    """The phrase the feedback voice names, before exceptions (reference_code.rst §1.11).
 
     For each object with any in-progress flag, the phrase is (verb, its colour, its shape), the verb picked by
     priority watch > be near > touch the top > push forward > push left > push right (verb index order). An object
@@ -334,7 +334,7 @@ def rewrite_feedback(
     is_exception: bool,
     reference_control_feedback: bool = False,
 ) -> Goal | None:
-    """Apply the exception rules to the feedback voice (fact sheet §2.4).
+    """Apply the exception rules to the feedback voice (reference_code.rst §2.4).
 
     For a commanded goal that the exception map rewrites (``is_exception``):
 

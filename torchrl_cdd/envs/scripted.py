@@ -4,7 +4,7 @@ They show that every verb can be done under the real rules (:mod:`torchrl_cdd.en
 fixtures, and bound the success rate a learner can reach. They are *not* the paper's agent, which sees only its
 sensors.
 
-How each verb is done (thresholds from fact sheet §1.10):
+How each verb is done (thresholds from reference_code.rst §1.10):
 
 * **watch**: turn to face the goal object and keep it between about 7 and 11 away (watch needs (6, 12]; inside 6 it
   would count as *be near*), backing away if it started too close. Arm in its mid pose, clear of everything.
@@ -17,12 +17,12 @@ How each verb is done (thresholds from fact sheet §1.10):
 * **push left / push right**: park so that the lowered paddle, yawed fully to the right (left), stands just beside
   the object, lower it, stop the wheels (<= 5 needed) and sweep the yaw joint across, commanding 3 rad/s: the
   paddle pushes the object along an arc, typically 0.35 units per step sideways (>= 0.2 needed). (With one solver
-  iteration, fact sheet §1.1, the 110-mass object holds the light arm back to about a quarter of its commanded
+  iteration, reference_code.rst §1.1, the 110-mass object holds the light arm back to about a quarter of its commanded
   speed.)
 
 The controllers are proportional: they command end speeds that would close about 60 % of the remaining distance
 or angle error within one step. The arena ramps every speed linearly from the measured one to the commanded one
-over the substeps (fact sheet §1.4), which adds a lag of about half a step; at that gain the loop settles without
+over the substeps (reference_code.rst §1.4), which adds a lag of about half a step; at that gain the loop settles without
 ringing.
 
 Entry points: :class:`OracleController` (``act()`` gives the next action), :func:`run_oracle_episode` (one episode
@@ -59,7 +59,7 @@ _TOP_PITCH = -0.45
 _SWEEP_PITCH = -0.02  # lowered, the paddle's bottom ~0.3 above the floor and above the 0.25-thick base discs
 _SWEEP_SPEED = 3.0  # rad/s commanded; the pushed object holds the paddle back to about 0.7 rad/s
 _SWEEP_GAP = 0.35  # clearance between the lowered paddle's side face and the object before the sweep
-_HAND_RADIUS = 4.7  # radial distance of the paddle's centre from the yaw axis (fact sheet §1.3)
+_HAND_RADIUS = 4.7  # radial distance of the paddle's centre from the yaw axis (reference_code.rst §1.3)
 
 
 def _wrap(angle: float) -> float:
@@ -155,7 +155,7 @@ class OracleController:
     def _wheels(self, forward: float, turn: float, max_speed: float | None = None) -> tuple[float, float]:
         """Wheel actions whose end speeds would move ``forward`` units and turn ``turn`` radians per step.
 
-        A proportional speed command: the arena ramps the speeds linearly over the substeps (fact sheet §1.4), so
+        A proportional speed command: the arena ramps the speeds linearly over the substeps (reference_code.rst §1.4), so
         callers pass a fraction (about 0.6) of the remaining error, which settles without ringing.
         """
         v1, w1 = forward / self._step_time, turn / self._step_time

@@ -1,6 +1,6 @@
 """What an episode asks of the robot: the commanded goal, the real goal, the two objects and where they stand.
 
-Sampling follows the reference's ``make_objects_and_task`` and ``generate_positions`` (fact sheet §1.6):
+Sampling follows the reference's ``make_objects_and_task`` and ``generate_positions`` (reference_code.rst §1.6):
 
 * the verb uniformly over the verbs that have goals in the split, then the goal uniformly over that verb's goals
   in the split;
@@ -88,7 +88,7 @@ def sample_distractor(
     exclude: tuple[tuple[int, int], ...] = (),
 ) -> tuple[int, int]:
     """The distractor object: uniform over the objects of ``commanded``'s verb in ``split``, other than
-    ``commanded``'s object and those in ``exclude`` (fact sheet §1.6).
+    ``commanded``'s object and those in ``exclude`` (reference_code.rst §1.6).
 
     If the split has no such object for that verb (possible in small custom vocabularies), it falls back to a
     uniform draw over every other allowed (colour, shape) pair; if there is none at all it raises ``ValueError``.

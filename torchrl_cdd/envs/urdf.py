@@ -1,4 +1,4 @@
-"""URDF generator for the arena's truck-crane robot, its five shapes and the floor (fact sheet §1.2, §1.3, §1.5, §1.8).
+"""URDF generator for the arena's truck-crane robot, its five shapes and the floor (reference_code.rst §1.2, §1.3, §1.5, §1.8).
 
 The files are written in world units, i.e. with the reference's ``globalScaling`` already applied (robot ×2, shapes
 ×2.5), so they load with ``globalScaling = 1`` and their masses and inertias are consistent with their sizes.
@@ -9,7 +9,7 @@ URDF cylinder into ~124 triangles and the tiny renderer's cost grows with the tr
 1364 to 704 triangles). :func:`asset_directory` regenerates the files into a temporary directory if an install
 lacks some of them.
 
-Robot (fact sheet §1.3; every length below is after the ×2 scaling):
+Robot (reference_code.rst §1.3; every length below is after the ×2 scaling):
 
 * ``body`` (base link): a 2×2×2 grey box, mass 1000, with a black camera lens drawn on its front face (visual only).
 * ``left_wheel`` / ``right_wheel``: black cylinders r 0.4, width 0.2, on continuous joints at (0, ±1, -0.63), with
@@ -18,12 +18,12 @@ Robot (fact sheet §1.3; every length below is after the ×2 scaling):
 * ``joint_2`` (pitch, revolute about y, [-π/2, 0], 0 = horizontal, negative raises): a 0.4 cube 0.4 above joint_1.
 * ``arm``: a 3.5×0.4×0.4 black beam fixed 1.95 ahead of joint_2.
 * ``hand``: a 2×1.2×2.5 black paddle fixed at (2.75, 0, -1.05) from the arm; its top is flush with the arm's top.
-* 16 touch slabs (fact sheet §1.8), 0.06 thick, each covering one face of its parent and centred on it (so they
+* 16 touch slabs (reference_code.rst §1.8), 0.06 thick, each covering one face of its parent and centred on it (so they
   stand 0.03 proud of the face): ``body_sensor_0_{start, stop, top, bottom, left, right}``,
   ``arm_sensor_0_{top, bottom, left, right}``, ``hand_sensor_0_{start, stop, top, bottom, left, right}``
   (start = +x, stop = -x, left = +y). They collide but have no visual, so they are invisible.
 
-Shapes (fact sheet §1.5, ×2.5): one rigid link per object whose collision geometry is a stack of cylinders on a
+Shapes (reference_code.rst §1.5, ×2.5): one rigid link per object whose collision geometry is a stack of cylinders on a
 base disc (r 1.5, 0.25 thick, mass 100), drawn by one mesh of the same profile; the stack (total mass 10, split by
 volume) starts at the base's top. The link origin is the base disc's centre; every object is 2.625 tall above it.
 """
@@ -79,19 +79,19 @@ ASSET_DIR = Path(__file__).resolve().parent / "assets"
 BODY_SIZE = 2.0
 OBJECT_SIZE = 2.5
 
-#: Software joint limits (fact sheet §1.3): yaw ±π/6, pitch [-π/2, 0] (0 = horizontal, -π/2 = straight up).
+#: Software joint limits (reference_code.rst §1.3): yaw ±π/6, pitch [-π/2, 0] (0 = horizontal, -π/2 = straight up).
 YAW_LIMITS = (-math.pi / 6.0, math.pi / 6.0)
 PITCH_LIMITS = (-math.pi / 2.0, 0.0)
-#: The reference URDF's own yaw limit (±π/4, fact sheet §1.3); the arena enforces the software limit ±π/6 (PyBullet
+#: The reference URDF's own yaw limit (±π/4, reference_code.rst §1.3); the arena enforces the software limit ±π/6 (PyBullet
 #: does not enforce URDF limits under velocity control).
 REFERENCE_URDF_YAW_LIMITS = (-math.pi / 4.0, math.pi / 4.0)
-#: ``max_joint_speed`` (fact sheet §1.4), rad/s.
+#: ``max_joint_speed`` (reference_code.rst §1.4), rad/s.
 JOINT_MAX_SPEED = 8.0
 
-#: Touch slab thickness after scaling (0.03 URDF units × 2, fact sheet §1.8).
+#: Touch slab thickness after scaling (0.03 URDF units × 2, reference_code.rst §1.8).
 SLAB_THICKNESS = 0.06
 
-# --- robot geometry, world units (URDF value × BODY_SIZE), fact sheet §1.3 -------------------------------------------
+# --- robot geometry, world units (URDF value × BODY_SIZE), reference_code.rst §1.3 -------------------------------------------
 _S = BODY_SIZE
 _BODY_HALF = 0.5 * _S  # the body is a 2×2×2 cube
 _WHEEL_RADIUS = 0.2 * _S
@@ -113,7 +113,7 @@ HAND_CENTRE_OFFSET = (_ARM_X + _HAND_X, 0.0, _HAND_Z)
 HAND_REAR_OFFSET = (_ARM_X + _HAND_X - _HAND_SIZE[0] / 2, 0.0, _HAND_Z)
 HAND_EXTENT = tuple(s / 2 for s in _HAND_SIZE)
 
-#: Touch-vector order (fact sheet §1.8): body 6, arm 4, hand 6.
+#: Touch-vector order (reference_code.rst §1.8): body 6, arm 4, hand 6.
 _BODY_FACES = ("start", "stop", "top", "bottom", "left", "right")
 _ARM_FACES = ("top", "bottom", "left", "right")
 _HAND_FACES = ("start", "stop", "top", "bottom", "left", "right")
@@ -121,10 +121,10 @@ BODY_SENSORS = tuple(f"body_sensor_0_{f}" for f in _BODY_FACES)
 ARM_SENSORS = tuple(f"arm_sensor_0_{f}" for f in _ARM_FACES)
 HAND_SENSORS = tuple(f"hand_sensor_0_{f}" for f in _HAND_FACES)
 SENSOR_NAMES: tuple[str, ...] = BODY_SENSORS + ARM_SENSORS + HAND_SENSORS
-#: The slab whose centre height is the rules' "hand height" (fact sheet §1.10).
+#: The slab whose centre height is the rules' "hand height" (reference_code.rst §1.10).
 HAND_REAR_SENSOR = "hand_sensor_0_stop"
 
-# --- shapes, fact sheet §1.5 (URDF units, scaled by OBJECT_SIZE when written) ---------------------------------------
+# --- shapes, reference_code.rst §1.5 (URDF units, scaled by OBJECT_SIZE when written) ---------------------------------------
 _BASE_RADIUS, _BASE_LENGTH, _BASE_MASS = 0.6, 0.1, 100.0
 _STACK_MASS = 10.0
 OBJECT_BASE_RADIUS = _BASE_RADIUS * OBJECT_SIZE
@@ -390,9 +390,9 @@ def _outline(box: _Solid, width: float = 0.03) -> list[_Solid]:
 
 
 _BODY_BOX = (2 * _BODY_HALF,) * 3
-#: The reference's wheel centre, 0.3 URDF units (0.6) below the body centre (fact sheet §1.3).
+#: The reference's wheel centre, 0.3 URDF units (0.6) below the body centre (reference_code.rst §1.3).
 _REFERENCE_WHEEL_Z = -0.3 * _S
-#: The reference's camera discs (fact sheet §1.3, §1.7): (radius, centre ahead of the body centre, material).
+#: The reference's camera discs (reference_code.rst §1.3, §1.7): (radius, centre ahead of the body centre, material).
 _CAMERA_DISCS = (
     (0.2 * _S, 0.5 * _S, "black"),
     (0.175 * _S, 0.501 * _S, "glass_3"),
@@ -411,7 +411,7 @@ _HAND_CENTRE = HAND_CENTRE_OFFSET
 
 @dataclass(frozen=True)
 class SensorSlab:
-    """One touch slab (fact sheet §1.8): a box on a face of its parent, in the frame of the link that carries it.
+    """One touch slab (reference_code.rst §1.8): a box on a face of its parent, in the frame of the link that carries it.
 
     ``link`` is ``"body"`` (the base) or ``"joint_2"`` (the pitch link, which also carries the arm and the hand).
     """
@@ -432,7 +432,7 @@ def sensor_slabs() -> tuple[SensorSlab, ...]:
 
 
 def robot_urdf(fidelity: str = "improved") -> str:
-    """The truck-crane robot (fact sheet §1.3, §1.8), in world units.
+    """The truck-crane robot (reference_code.rst §1.3, §1.8), in world units.
 
     Fixed parts are written into the link that moves them (the reference's fixed-joint links merged), which
     makes the multibody 5 links instead of 22 and the physics about twice as fast: the body carries its six touch
@@ -511,7 +511,7 @@ def robot_urdf(fidelity: str = "improved") -> str:
         black: (0.05, 0.05, 0.05, 1.0),
         white: (1.0, 1.0, 1.0, 1.0),
     }
-    if reference:  # the reference's colours (fact sheet §1.3): pure black links, see-through camera discs
+    if reference:  # the reference's colours (reference_code.rst §1.3): pure black links, see-through camera discs
         colours.update({black: (0.0, 0.0, 0.0, 1.0), "glass_3": (1.0, 1.0, 1.0, 0.3), "glass_1": (1.0, 1.0, 1.0, 0.1)})
     return (
         _HEADER + '<robot name="truck_crane">\n' + _materials(colours) + "".join(links) + "".join(joints) + "</robot>\n"
@@ -519,7 +519,7 @@ def robot_urdf(fidelity: str = "improved") -> str:
 
 
 def shape_urdf(shape: int) -> str:
-    """One of the five shapes (fact sheet §1.5), white (recoloured by the arena), in world units."""
+    """One of the five shapes (reference_code.rst §1.5), white (recoloured by the arena), in world units."""
     if not 0 <= shape < len(SHAPE_PROFILES):
         raise ValueError(f"shape index {shape} out of range 0..{len(SHAPE_PROFILES) - 1}")
     k = OBJECT_SIZE
@@ -556,7 +556,7 @@ def shape_obj(shape: int) -> str:
 
 
 def floor_urdf(size: float = 200.0, thickness: float = 1.0, fidelity: str = "improved") -> str:
-    """A static slab ``size`` × ``size`` × ``thickness`` whose top face is at the link origin (fact sheet §1.2).
+    """A static slab ``size`` × ``size`` × ``thickness`` whose top face is at the link origin (reference_code.rst §1.2).
 
     ``fidelity="reference"`` (``floor_reference.urdf``): white, as the reference's plane; ``"improved"``: a light
     warm grey, so that the floor and the sky differ in the agent's image.

@@ -2,14 +2,14 @@
 
 The paper's curiosity term (Eq. 3/G and the Q target of Eq. 4) is the complexity of the free energy seen from the
 actor's side: η·D_KL[q(z_{t+1} | o_{t+1}, h_t) || p(z_{t+1} | h_t)], the information that the consequence of action
-a_t brought to the world model. With one latent per modality (fact sheet §4.3) the intrinsic reward of transition t is
+a_t brought to the world model. With one latent per modality (reference_code.rst §4.3) the intrinsic reward of transition t is
 
 .. math::
 
     r^{\\text{int}}_t = \\sum_m \\eta_m \\cdot \\operatorname{clamp}(D^{m}_{KL, t+1}, 0, d_{\\max}),
 
 where :math:`D^{m}_{KL,t+1}` is the KL of step t+1 averaged over the latent dimensions of modality m and
-:math:`d_{\\max} = 1` (fact sheet §4.3). In a TorchRL batch the KL of step t+1 sits at ``("next", "kl", m)`` of
+:math:`d_{\\max} = 1` (reference_code.rst §4.3). In a TorchRL batch the KL of step t+1 sits at ``("next", "kl", m)`` of
 transition t (see :mod:`torchrl_cdd.keys`), so reading ``"next"`` performs the one-step shift.
 
 Two components, after TorchRL's ``RNDTransform`` / ``RNDLoss`` split:
@@ -44,10 +44,10 @@ __all__ = [
     "KLCuriosityTransform",
 ]
 
-#: The clamp on each modality's KL before weighting (fact sheet §4.3, ``dkl_max``).
+#: The clamp on each modality's KL before weighting (reference_code.rst §4.3, ``dkl_max``).
 DKL_MAX: float = 1.0
 
-#: η per modality for the paper's three conditions (paper Table S9; fact sheet §4.3). The command voice's η is 0
+#: η per modality for the paper's three conditions (paper Table S9; reference_code.rst §4.3). The command voice's η is 0
 #: in every condition: its KL is a complexity term of the free energy only.
 ETA_PRESETS: dict[str, dict[str, float]] = {
     "none": {keys.VISION: 0.0, keys.TOUCH: 0.0, keys.PROPRIOCEPTION: 0.0, keys.COMMAND: 0.0, keys.FEEDBACK: 0.0},
@@ -100,9 +100,9 @@ class KLCuriosity(TensorDictModuleBase):
       TorchRL loss at it with ``loss.set_keys(reward="total_reward")``. ``None`` skips it.
 
     Where ``mask_key`` (default ``("collector", "mask")``) is present, padded steps get zero curiosity, as in the
-    reference (the KL is masked before the clamp, fact sheet §4.3). Where it is absent, every step counts.
+    reference (the KL is masked before the clamp, reference_code.rst §4.3). Where it is absent, every step counts.
 
-    The KL of step t+1 rewards transition t (paper Eq. 4, fact sheet §4.3): with TorchRL's layout that is simply
+    The KL of step t+1 rewards transition t (paper Eq. 4, reference_code.rst §4.3): with TorchRL's layout that is simply
     the ``"next"`` entry of transition t, which is why the default keys start with ``"next"``.
 
     Args:
@@ -110,7 +110,7 @@ class KLCuriosity(TensorDictModuleBase):
             mapping modality -> η. Defaults to ``"all"``.
 
     Keyword Args:
-        dkl_max: upper clamp on each modality's KL (fact sheet §4.3: 1). ``None``: no upper clamp. The lower clamp
+        dkl_max: upper clamp on each modality's KL (reference_code.rst §4.3: 1). ``None``: no upper clamp. The lower clamp
             at 0 always applies.
         source: ``"kl"`` (read precomputed KL) or ``"gaussian"`` (compute it from loc/scale).
         kl_keys: per-modality KL keys overriding ``("next", "kl", m)``.
@@ -216,7 +216,7 @@ class KLCuriosity(TensorDictModuleBase):
         if value.ndim == 0 or value.shape[-1] != 1:
             raise ValueError(
                 f"{owner}: the KL of {modality!r} ({key!r}) must have a trailing dimension of size 1 (dim-averaged "
-                f"KL, fact sheet §4.2), got shape {tuple(value.shape)}."
+                f"KL, reference_code.rst §4.2), got shape {tuple(value.shape)}."
             )
         if self.check_finite and not torch.isfinite(value).all():
             raise ValueError(f"{owner}: the KL of {modality!r} ({key!r}) contains NaN or inf.")

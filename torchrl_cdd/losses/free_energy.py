@@ -1,4 +1,4 @@
-"""FreeEnergyLoss: the world model's evidence free energy F, per modality (paper Eq. 1 / S3; fact sheet §4.2).
+"""FreeEnergyLoss: the world model's evidence free energy F, per modality (paper Eq. 1 / S3; reference_code.rst §4.2).
 
 .. math::
 
@@ -32,7 +32,7 @@ __all__ = ["FreeEnergyLoss", "BETA", "UPSILON", "LIKELIHOODS", "Likelihood"]
 
 Likelihood = Literal["bernoulli", "mse", "categorical"]
 
-#: Complexity weights β_m (fact sheet §4.2).
+#: Complexity weights β_m (reference_code.rst §4.2).
 BETA: dict[str, float] = {
     keys.VISION: 0.03,
     keys.TOUCH: 0.1,
@@ -40,7 +40,7 @@ BETA: dict[str, float] = {
     keys.COMMAND: 0.1,
     keys.FEEDBACK: 0.03,
 }
-#: Accuracy weights υ_m (fact sheet §4.2: vision_scaler 5, touch_scaler 0.3, prop_scaler 0.01, voice_scaler 3).
+#: Accuracy weights υ_m (reference_code.rst §4.2: vision_scaler 5, touch_scaler 0.3, prop_scaler 0.01, voice_scaler 3).
 UPSILON: dict[str, float] = {
     keys.VISION: 5.0,
     keys.TOUCH: 0.3,
@@ -48,7 +48,7 @@ UPSILON: dict[str, float] = {
     keys.COMMAND: 3.0,
     keys.FEEDBACK: 3.0,
 }
-#: The decoder likelihood of each modality (fact sheet §4.2).
+#: The decoder likelihood of each modality (reference_code.rst §4.2).
 LIKELIHOODS: dict[str, Likelihood] = {
     keys.VISION: "bernoulli",
     keys.TOUCH: "mse",
@@ -69,7 +69,7 @@ class FreeEnergyLoss(LossModule):
     per modality m (``torchrl_cdd.modules`` contract, see ``docs/keys.rst``):
 
     * ``("kl", m)`` [B, T, 1] for frames 0..T-1 and ``("next", "kl", m)`` [B, T, 1] for frames 1..T: KL(q || p)
-      averaged over the latent dimensions (fact sheet §3.2, §4.2);
+      averaged over the latent dimensions (reference_code.rst §3.2, §4.2);
     * ``("prediction", m)`` [B, T, ...]: the decoder's prediction of ``("next", m)`` from (h_t, enc(a_t));
       probabilities in [0, 1] for ``"bernoulli"``, values for ``"mse"``, logits ``[..., n_tokens, vocab]`` for
       ``"categorical"`` (targets are int64 token ids);
@@ -82,7 +82,7 @@ class FreeEnergyLoss(LossModule):
 
     Padding: valid steps come from TorchRL's ``loss_mask_key`` (``"auto"``: ``("collector", "mask")``; absent:
     every step is valid). By default the means run over valid entries only, so padding never dilutes the loss. The
-    reference divides by all B·T (accuracy) and B·(T+1) (complexity) entries instead (fact sheet §7, quirk #8):
+    reference divides by all B·T (accuracy) and B·(T+1) (complexity) entries instead (reference_code.rst §7, quirk #8):
     ``reference_padding_dilution=True`` reproduces that. ``reduction="sum"`` sums the valid entries;
     ``reduction="none"`` returns per-frame complexity ``[B, T+1]`` (frame 0 first) and per-step accuracy ``[B, T]``,
     zero where invalid.
@@ -103,7 +103,7 @@ class FreeEnergyLoss(LossModule):
         world_model: a ``TensorDictModuleBase`` writing the keys above.
 
     Keyword Args:
-        beta: β_m per modality (default :data:`BETA`, fact sheet §4.2). Its keys are the modalities of the loss.
+        beta: β_m per modality (default :data:`BETA`, reference_code.rst §4.2). Its keys are the modalities of the loss.
         upsilon: υ_m per modality (default :data:`UPSILON`); same keys as ``beta``.
         likelihoods: the NLL of each modality (default :data:`LIKELIHOODS`).
         reduction: ``"mean"`` (default), ``"sum"`` or ``"none"``.

@@ -1,7 +1,7 @@
 """CuriositySACLoss: TorchRL's SACLoss on the world model's latents, with curiosity in the reward (paper Eq. 3-4).
 
 The actor and the twin critics minimise the expected free energy G (paper Eq. 3): the critic target of transition t
-is the Q target of Eq. 4 with the reference's choices (fact sheet §4.4-§4.6),
+is the Q target of Eq. 4 with the reference's choices (reference_code.rst §4.4-§4.6),
 
 .. math::
 
@@ -39,14 +39,14 @@ __all__ = [
     "QVALUE_LOSS_COEF",
 ]
 
-#: Discount (fact sheet §4.4, ``GAMMA = 0.9``).
+#: Discount (reference_code.rst §4.4, ``GAMMA = 0.9``).
 GAMMA: float = 0.9
 #: Target entropy for a *summed* 4-D log-prob. The reference targets −1.5 for a log-prob averaged over the 4 action
-#: dimensions (fact sheet §4.6, quirk #2); for the sum that is 4 × −1.5 = −6: the α loss has the same zero.
+#: dimensions (reference_code.rst §4.6, quirk #2); for the sum that is 4 × −1.5 = −6: the α loss has the same zero.
 TARGET_ENTROPY: float = -6.0
-#: Weight of the standard-normal action prior in the actor loss (fact sheet §4.5, ``normal_alpha = 0.05``).
+#: Weight of the standard-normal action prior in the actor loss (reference_code.rst §4.5, ``normal_alpha = 0.05``).
 ACTION_PRIOR_COEF: float = 0.05
-#: The reference's critic loss is 0.5·MSE per critic (fact sheet §4.4).
+#: The reference's critic loss is 0.5·MSE per critic (reference_code.rst §4.4).
 QVALUE_LOSS_COEF: float = 0.5
 
 
@@ -65,16 +65,16 @@ class CuriositySACLoss(SACLoss):
     * **The reference's critic loss** 0.5·MSE per critic (``loss_function="l2"``, ``qvalue_loss_coef=0.5``; fact
       sheet §4.4). TorchRL sums the per-critic losses, which gives each critic exactly its own gradient.
     * **The action prior** −``action_prior_coef``·log N₄(a; 0, I) in the actor loss, on the tanh-squashed action
-      (fact sheet §4.5, ``normal_alpha``). Default 0.05, the reference's value: the paper's runs had it although the
+      (reference_code.rst §4.5, ``normal_alpha``). Default 0.05, the reference's value: the paper's runs had it although the
       paper's G (Eq. 3) omits it; set 0 for plain SAC.
     * **Defaults of the reference:** γ = 0.9 (a plain ``make_value_estimator()`` call, or the lazy default,
       uses it; ``make_value_estimator(gamma=...)`` overrides), target entropy −6 (= −1.5 per dimension, see
       :data:`TARGET_ENTROPY`), α initialised at 1 and learned.
 
-    The training loop drives the actor's update delay (every 2nd update in the reference, fact sheet §4.5): the
+    The training loop drives the actor's update delay (every 2nd update in the reference, reference_code.rst §4.5): the
     loss always returns ``loss_actor``; on the updates without an actor step, leave ``loss_actor`` out of the
     backward pass (or do not step the actor's optimiser). Target critics follow ``SoftUpdate(loss, tau=0.1)``,
-    stepped after every critic update (fact sheet §4.4).
+    stepped after every critic update (reference_code.rst §4.4).
 
     Bootstrapping: TorchRL's TD(0) bootstraps through ``("next", "truncated")`` and stops at
     ``("next", "terminated")``, the correct treatment of the 30-step time limit. The reference multiplies by
@@ -96,7 +96,7 @@ class CuriositySACLoss(SACLoss):
             valid ones, as the reference does (quirk #8); the actor and α losses are masked means in both cases.
         log_prob_scale: factor on log π wherever it meets α (actor loss, target, α loss). The default 1 uses
             TorchRL's summed log-prob; ``1 / action_dim`` with ``target_entropy=-1.5`` reproduces exactly the
-            reference's log-prob averaged over the action dimensions (fact sheet quirk #2).
+            reference's log-prob averaged over the action dimensions (reference_code.rst quirk #2).
         loss_function, target_entropy, num_qvalue_nets, alpha_init, ``**sac_kwargs``: as in ``SACLoss``.
 
     Examples:
@@ -314,7 +314,7 @@ class CuriositySACLoss(SACLoss):
         out.set("q_value", self._policy_q)
 
     def sequential_losses(self, tensordict: TensorDictBase) -> SequentialSACLosses:
-        """The three SAC terms one at a time, for the reference's update order (fact sheet §4.9, steps 2-4).
+        """The three SAC terms one at a time, for the reference's update order (reference_code.rst §4.9, steps 2-4).
 
         The reference steps the critics (and their targets) first, then computes the actor loss on the *updated*
         critics, then the α loss on a *fresh* action drawn from the *updated* actor. A single forward pass cannot
@@ -335,14 +335,14 @@ class CuriositySACLoss(SACLoss):
         return log_prob
 
     def alpha_loss(self, log_prob: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
-        """−log α·(log π + target entropy), averaged over the valid steps (fact sheet §4.6)."""
+        """−log α·(log π + target entropy), averaged over the valid steps (reference_code.rst §4.6)."""
         loss = self._alpha_loss(log_prob.detach())
         return self._reduce_loss(loss, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """``α·log π(a | h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I)``, with ``a ~ π(· | h)`` reparameterised.
 
-        Fact sheet §4.5; the Q networks enter with detached parameters, so only the actor gets a gradient.
+        reference_code.rst §4.5; the Q networks enter with detached parameters, so only the actor gets a gradient.
         """
         with (
             set_exploration_type(ExplorationType.RANDOM),
@@ -370,7 +370,7 @@ class CuriositySACLoss(SACLoss):
         return super()._alpha_loss(log_prob * self.log_prob_scale)
 
     def qvalue_v2_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """TorchRL's twin-critic loss × ``qvalue_loss_coef`` (0.5·MSE per critic by default, fact sheet §4.4)."""
+        """TorchRL's twin-critic loss × ``qvalue_loss_coef`` (0.5·MSE per critic by default, reference_code.rst §4.4)."""
         loss, metadata = super().qvalue_v2_loss(tensordict)
         loss = loss * self.qvalue_loss_coef
         if self.reference_padding_dilution and self.reduction == "mean":
@@ -426,5 +426,5 @@ class SequentialSACLosses:
 
 
 def _standard_normal_log_prob(action: torch.Tensor) -> torch.Tensor:
-    """log N(a; 0, I) summed over the last dimension (the reference's 4-D policy prior, fact sheet §4.5)."""
+    """log N(a; 0, I) summed over the last dimension (the reference's 4-D policy prior, reference_code.rst §4.5)."""
     return -0.5 * action.pow(2).sum(-1) - 0.5 * action.shape[-1] * math.log(2 * math.pi)

@@ -1,6 +1,6 @@
 """Shared helpers of the agent's modules: the reference's weight initialisation and input validation.
 
-Initialisation (fact sheet §3): Xavier-normal weights and zero biases on every Linear, Conv and Embedding layer
+Initialisation (reference_code.rst §3): Xavier-normal weights and zero biases on every Linear, Conv and Embedding layer
 (Embedding: weight only). GRU, BatchNorm and PReLU keep PyTorch's defaults; PReLU has one shared slope (0.25).
 
 Validation: every module that takes tensors from the outside world checks shape and dtype at its boundary and
@@ -34,7 +34,7 @@ __all__ = [
 
 
 def xavier_init_(module: nn.Module) -> nn.Module:
-    """Xavier-normal weights and zero biases on every Linear/Conv/Embedding inside ``module`` (fact sheet §3)."""
+    """Xavier-normal weights and zero biases on every Linear/Conv/Embedding inside ``module`` (reference_code.rst §3)."""
     for layer in module.modules():
         if isinstance(layer, (nn.Linear, nn.Conv1d, nn.Conv2d)):
             nn.init.xavier_normal_(layer.weight)

@@ -1,4 +1,4 @@
-"""The tanh-normal actor π(a | h_t) and the critic Q(h_t, a_t) (fact sheet §3.4, §3.5; paper Eq. 4).
+"""The tanh-normal actor π(a | h_t) and the critic Q(h_t, a_t) (reference_code.rst §3.4, §3.5; paper Eq. 4).
 
 Both read the belief ``hidden`` = h_t (detached from the world model by the SAC loss, as in the reference).
 
@@ -9,7 +9,7 @@ Actor (:func:`make_actor`): Linear 256 → 64, PReLU, Linear 64 → 64, PReLU, t
 * it writes ``action`` and its log-probability under ``action_log_prob`` (the default key of tensordict 0.14 with
   ``composite_lp_aggregate() == False``, which is also ``SACLoss``'s default ``log_prob`` key);
 * the log-probability is **summed** over the 4 action dimensions (a proper density). The reference takes the mean
-  (fact sheet quirk #2), so a reference per-dimension target entropy H̄ corresponds to 4·H̄ here, e.g. the paper's
+  (reference_code.rst quirk #2), so a reference per-dimension target entropy H̄ corresponds to 4·H̄ here, e.g. the paper's
   −1.5 becomes −6;
 * under ``set_exploration_type(ExplorationType.DETERMINISTIC)`` the action is tanh(μ) (evaluation).
 
@@ -42,7 +42,7 @@ ACTOR_SCALE = "scale"
 
 
 class ActorNetwork(nn.Module):
-    """h_t → (μ, σ) of the pre-tanh Gaussian (fact sheet §3.4).
+    """h_t → (μ, σ) of the pre-tanh Gaussian (reference_code.rst §3.4).
 
     Args:
         hidden_size: belief size (256).
@@ -87,7 +87,7 @@ def make_actor(
     action_key: NestedKey = keys.ACTION,
     fidelity: Fidelity = "reference",
 ) -> ProbabilisticActor:
-    """The tanh-normal actor on h_t (fact sheet §3.4), as a ``ProbabilisticActor``.
+    """The tanh-normal actor on h_t (reference_code.rst §3.4), as a ``ProbabilisticActor``.
 
     It writes ``loc``, ``scale``, ``action`` and ``action_log_prob`` (summed over the action dimensions).
     ``fidelity="reference"`` scores actions with the reference's log(1 − a² + 1e-6) tanh correction
@@ -114,7 +114,7 @@ def make_actor(
 
 
 class QNetwork(nn.Module):
-    """Q(h_t, a_t) with its own action encoder (fact sheet §3.5).
+    """Q(h_t, a_t) with its own action encoder (reference_code.rst §3.5).
 
     Args:
         hidden_size: belief size (256).
@@ -126,7 +126,7 @@ class QNetwork(nn.Module):
         voice_embedding: size of that voice encoding (256).
         dropout: the voice encoder's dropout.
         fidelity: with ``agent_voice=False``, ``"reference"`` (default) draws the first layer's Xavier-normal
-            weights as if its fan-in still held the silent voice encoding (264 + 256 = 520, fact sheet §3.5), which
+            weights as if its fan-in still held the silent voice encoding (264 + 256 = 520, reference_code.rst §3.5), which
             is the reference's initial distribution; ``"improved"`` uses the layer's own fan-in (264), so its
             weights start 1.33× wider.
     """
@@ -180,7 +180,7 @@ def make_critic(
     action_key: NestedKey = keys.ACTION,
     fidelity: Fidelity = "reference",
 ) -> ValueOperator:
-    """One critic Q(h_t, a_t) as a ``ValueOperator`` writing ``state_action_value`` (fact sheet §3.5).
+    """One critic Q(h_t, a_t) as a ``ValueOperator`` writing ``state_action_value`` (reference_code.rst §3.5).
 
     ``SACLoss(actor, critic, num_qvalue_nets=2)`` makes the twin critics and their target copies from it.
     """

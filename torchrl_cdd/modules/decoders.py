@@ -1,4 +1,4 @@
-"""One decoder per modality: the prediction of o_{t+1} from (h_t, enc(a_t)) (paper Tables S2-S7; fact sheet §3.3).
+"""One decoder per modality: the prediction of o_{t+1} from (h_t, enc(a_t)) (paper Tables S2-S7; reference_code.rst §3.3).
 
 Every decoder takes ``[*batch, in_features]`` with ``in_features = hidden + action embedding`` (256 + 8 = 264) and
 returns ``[*batch, *observation_shape]``:
@@ -31,7 +31,7 @@ def _unit_interval(x: torch.Tensor) -> torch.Tensor:
 class VisionDecoder(nn.Module):
     """dec_v: Linear → (64, 8, 8) → BatchNorm2d → PReLU → Dropout → Conv 3×3 (reflect) → PixelShuffle(2) → [0, 1].
 
-    Paper Table S2, fact sheet §3.3. With the defaults the conv maps 64 → 16 channels on the 8 × 8 grid and the
+    Paper Table S2, reference_code.rst §3.3. With the defaults the conv maps 64 → 16 channels on the 8 × 8 grid and the
     pixel shuffle rearranges them into the (4, 16, 16) RGB-D image.
 
     The Linear's outputs are read as an (8, 8, 64) grid, channels last, and viewed as (64, 8, 8) without a copy: the
@@ -80,7 +80,7 @@ class VisionDecoder(nn.Module):
 
 
 class _VectorDecoder(nn.Module):
-    """Linear → (tanh + 1) / 2 (touch and proprioception, Tables S4/S5; fact sheet §3.3)."""
+    """Linear → (tanh + 1) / 2 (touch and proprioception, Tables S4/S5; reference_code.rst §3.3)."""
 
     def __init__(self, *, in_features: int, out_features: int) -> None:
         super().__init__()
@@ -92,14 +92,14 @@ class _VectorDecoder(nn.Module):
 
 
 class TouchDecoder(_VectorDecoder):
-    """dec_ta: Linear 264 → 16, (tanh + 1) / 2 (Table S4; fact sheet §3.3)."""
+    """dec_ta: Linear 264 → 16, (tanh + 1) / 2 (Table S4; reference_code.rst §3.3)."""
 
     def __init__(self, *, in_features: int = _DECODER_INPUT, out_features: int = 16) -> None:
         super().__init__(in_features=in_features, out_features=out_features)
 
 
 class ProprioceptionDecoder(_VectorDecoder):
-    """dec_p: Linear 264 → 4, (tanh + 1) / 2 (Table S5; fact sheet §3.3)."""
+    """dec_p: Linear 264 → 4, (tanh + 1) / 2 (Table S5; reference_code.rst §3.3)."""
 
     def __init__(self, *, in_features: int = _DECODER_INPUT, out_features: int = 4) -> None:
         super().__init__(in_features=in_features, out_features=out_features)
@@ -108,7 +108,7 @@ class ProprioceptionDecoder(_VectorDecoder):
 class VoiceDecoder(nn.Module):
     """dec_cw / dec_fw: Linear → BatchNorm1d → PReLU → Dropout → (3, 64) → GRU(64) → Linear 18 logits per token.
 
-    Paper Table S7, fact sheet §3.3 (the reference's unused softmax "std" head is left out). The GRU starts from a
+    Paper Table S7, reference_code.rst §3.3 (the reference's unused softmax "std" head is left out). The GRU starts from a
     zero state and is a :class:`~torch.nn.GRUCell` unrolled over the tokens (same parameters as ``nn.GRU``).
 
     Args:

@@ -1,6 +1,6 @@
 """The reference's tanh-Gaussian policy density, as a TorchRL :class:`~torchrl.modules.TanhNormal`.
 
-The authors' actor scores its action a = tanh(u), u ~ N(μ, σ), as (fact sheet §3.4)
+The authors' actor scores its action a = tanh(u), u ~ N(μ, σ), as (reference_code.rst §3.4)
 
 .. math::
 
@@ -20,7 +20,7 @@ from torchrl.modules import TanhNormal
 
 __all__ = ["ReferenceTanhNormal", "REFERENCE_TANH_EPS"]
 
-#: The ε inside log(1 − a² + ε) of the reference's tanh correction (fact sheet §3.4).
+#: The ε inside log(1 − a² + ε) of the reference's tanh correction (reference_code.rst §3.4).
 REFERENCE_TANH_EPS: float = 1e-6
 
 

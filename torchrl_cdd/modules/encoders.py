@@ -1,10 +1,10 @@
-"""One encoder per modality, plus the action encoder (paper Tables S2, S4, S5, S7; fact sheet §3.1).
+"""One encoder per modality, plus the action encoder (paper Tables S2, S4, S5, S7; reference_code.rst §3.1).
 
 Every encoder takes ``[*batch, *feature]`` (any number of batch dimensions, merged internally so that BatchNorm
 sees one flat batch) and returns ``[*batch, out_features]``. Inputs are validated at the boundary: a wrong shape,
 dtype, a NaN or an out-of-range token gives a one-line error naming the modality.
 
-Default sizes are the reference's (fact sheet §3): vision 1024 → 128, touch 16 → 20, proprioception 4 → 4,
+Default sizes are the reference's (reference_code.rst §3): vision 1024 → 128, touch 16 → 20, proprioception 4 → 4,
 voices 3 tokens → 256, action 4 → 8. Dropout is 0.001 where the reference has it (as
 :class:`~torchrl_cdd.modules._utils.SparseDropout`, the same distribution as ``nn.Dropout`` with far fewer random
 draws).
@@ -38,12 +38,12 @@ __all__ = [
     "DROPOUT",
 ]
 
-#: The reference's dropout probability (fact sheet §3, ``dropout``).
+#: The reference's dropout probability (reference_code.rst §3, ``dropout``).
 DROPOUT = 0.001
 
 
 class VisionEncoder(nn.Module):
-    """enc_v: scale the image to [−1, 1], flatten, Linear → PReLU → Dropout (Table S2; fact sheet §3.1).
+    """enc_v: scale the image to [−1, 1], flatten, Linear → PReLU → Dropout (Table S2; reference_code.rst §3.1).
 
     The reference's "CNN" stage is empty (quirk #13), so vision goes through one Linear layer on raw pixels.
 
@@ -99,21 +99,21 @@ class _VectorEncoder(nn.Module):
 
 
 class TouchEncoder(_VectorEncoder):
-    """enc_ta: Linear 16 → 20, BatchNorm1d, PReLU (Table S4; fact sheet §3.1)."""
+    """enc_ta: Linear 16 → 20, BatchNorm1d, PReLU (Table S4; reference_code.rst §3.1)."""
 
     def __init__(self, *, in_features: int = 16, out_features: int = 20, name: str = keys.TOUCH) -> None:
         super().__init__(in_features=in_features, out_features=out_features, name=name)
 
 
 class ProprioceptionEncoder(_VectorEncoder):
-    """enc_p: Linear 4 → 4, BatchNorm1d, PReLU (Table S5; fact sheet §3.1)."""
+    """enc_p: Linear 4 → 4, BatchNorm1d, PReLU (Table S5; reference_code.rst §3.1)."""
 
     def __init__(self, *, in_features: int = 4, out_features: int = 4, name: str = keys.PROPRIOCEPTION) -> None:
         super().__init__(in_features=in_features, out_features=out_features, name=name)
 
 
 class VoiceEncoder(nn.Module):
-    """enc_cw / enc_fw: a small RNN over the voice's token ids (Table S7; fact sheet §3.1).
+    """enc_cw / enc_fw: a small RNN over the voice's token ids (Table S7; reference_code.rst §3.1).
 
     Embedding(18, 8) → PReLU → Dropout → Linear 8 → 64 → PReLU → GRU(64) over the tokens (final state) → PReLU →
     Linear 64 → 256. The command and the feedback voice each get their own instance. The GRU is a
@@ -174,7 +174,7 @@ class VoiceEncoder(nn.Module):
 
 
 class ActionEncoder(nn.Module):
-    """enc_a ("Wheels_Joints_IN"): Linear 4 → 8, PReLU (fact sheet §3.1).
+    """enc_a ("Wheels_Joints_IN"): Linear 4 → 8, PReLU (reference_code.rst §3.1).
 
     Args:
         in_features: action size (left wheel, right wheel, arm yaw speed, arm pitch speed).

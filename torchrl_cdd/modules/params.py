@@ -1,4 +1,4 @@
-"""Parameter counts, per component (fact sheet §3.6; see ``docs/agent.rst`` for the reference's and the paper's).
+"""Parameter counts, per component (reference_code.rst §3.6; see ``docs/agent.rst`` for the reference's and the paper's).
 
 * :func:`count_parameters` counts one module and each of its sub-modules down to a depth.
 * :func:`agent_parameter_counts` counts the whole agent: the forward model (with its encoders, VRNN and decoders),

@@ -1,4 +1,4 @@
-"""The acting policy for TorchRL collectors: encoders → VRNN cell → actor, with primers (INTERFACES §3).
+"""The acting policy for TorchRL collectors: encoders → VRNN cell → actor, with primers (docs/keys.rst).
 
 One env step t (batch ``[]`` or ``[N]``):
 
@@ -13,7 +13,7 @@ One env step t (batch ``[]`` or ``[N]``):
 :meth:`VRNNCell.make_tensordict_primer` returns; ``Collector(..., auto_register_policy_transforms=True)`` finds it
 (and adds an ``InitTracker`` for ``is_init``), as does :func:`torchrl.modules.utils.get_env_transforms_from_module`.
 
-The policy acts in eval mode (fact sheet §4.7: BatchNorm uses its running statistics and dropout is off while
+The policy acts in eval mode (reference_code.rst §4.7: BatchNorm uses its running statistics and dropout is off while
 acting): :func:`make_acting_policy` puts it in eval mode, and calling it while the shared encoders are in training
 mode raises. Call ``world_model.train()`` before an update and ``world_model.eval()`` (or ``policy.eval()``) after.
 """
@@ -36,7 +36,7 @@ __all__ = ["VRNNCell", "CDDActingPolicy", "make_acting_policy"]
 
 
 class VRNNCell(TensorDictModuleBase):
-    """One VRNN step as a TensorDictModule (the acting cell; fact sheet §3.2, paper Algorithm 1 part one).
+    """One VRNN step as a TensorDictModule (the acting cell; reference_code.rst §3.2, paper Algorithm 1 part one).
 
     Args:
         vrnn: the world model's :class:`~torchrl_cdd.modules.vrnn.VRNN` (shared parameters).
@@ -95,7 +95,7 @@ class CDDActingPolicy(TensorDictSequential):
     """``TensorDictSequential(encoders, VRNN cell, actor, copy a_t → ("next", "prev_action"))``.
 
     Built by :func:`make_acting_policy`. It refuses to run while any of its BatchNorm or Dropout layers (the shared
-    encoders') is in training mode, since acting uses BatchNorm's running statistics (fact sheet §4.7).
+    encoders') is in training mode, since acting uses BatchNorm's running statistics (reference_code.rst §4.7).
     """
 
     def __init__(self, *modules: TensorDictModuleBase) -> None:
@@ -106,14 +106,14 @@ class CDDActingPolicy(TensorDictSequential):
     def forward(self, tensordict: TensorDictBase, *args, **kwargs) -> TensorDictBase:
         if any(layer.training for layer in self._mode_layers):
             raise RuntimeError(
-                "the acting policy must run in eval mode (BatchNorm uses running statistics while acting, fact sheet "
-                "§4.7); call policy.eval() (or world_model.eval()) after the update"
+                "the acting policy must run in eval mode (BatchNorm uses running statistics while acting, "
+                "reference_code.rst §4.7); call policy.eval() (or world_model.eval()) after the update"
             )
         return super().forward(tensordict, *args, **kwargs)
 
 
 def make_acting_policy(world_model: CDDWorldModel, actor: TensorDictModuleBase) -> CDDActingPolicy:
-    """The acting policy that shares ``world_model``'s encoders and VRNN and ``actor`` (INTERFACES §3).
+    """The acting policy that shares ``world_model``'s encoders and VRNN and ``actor`` (docs/keys.rst).
 
     The returned policy is in eval mode. Use it with ``Collector(env, policy, auto_register_policy_transforms=True)``.
     """

@@ -1,4 +1,4 @@
-"""The variational RNN: one Gaussian latent per modality and a GRU core (paper Algorithm 1; fact sheet §3.2).
+"""The variational RNN: one Gaussian latent per modality and a GRU core (paper Algorithm 1; reference_code.rst §3.2).
 
 At frame t (``h_{t-1}`` the carried belief, ``a_{t-1}`` the previous action, ``e_{t,m}`` the encoding of o_{t,m}):
 
@@ -10,7 +10,7 @@ At frame t (``h_{t-1}`` the carried belief, ``a_{t-1}`` the previous action, ``e
 * ``z_{t,m} = μ^q + σ^q · ε`` (reparameterised), ``h_t = GRU(h_{t-1}, [z_v, z_ta, z_p, z_fw, z_cw])`` (424 → 256).
   The reference's hand-written GRU with τ = 1 equals :class:`torch.nn.GRUCell`.
 
-KL(q ‖ p) is analytic, per dimension, then **averaged over the latent dimensions** (fact sheet §3.2, §4.2).
+KL(q ‖ p) is analytic, per dimension, then **averaged over the latent dimensions** (reference_code.rst §3.2, §4.2).
 
 Two forms share the parameters: :meth:`VRNN.step` (one frame; acting) and :meth:`VRNN.rollout` (``[B, T]``
 frames; training), which zeroes the belief and the previous action wherever ``is_init`` is set. For speed the
@@ -41,18 +41,18 @@ from torchrl_cdd.tensor_ops import gaussian_kl, standard_normal_kl
 
 __all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "STATE_MODALITIES", "CORE_ORDER"]
 
-#: σ bounds of every Gaussian head (fact sheet §3, ``std_min`` / ``std_max``).
+#: σ bounds of every Gaussian head (reference_code.rst §3, ``std_min`` / ``std_max``).
 SCALE_MIN = math.exp(-20.0)
 SCALE_MAX = math.exp(2.0)
 
 #: Modalities whose prior and posterior are conditioned on (h_{t-1}, enc(a_{t-1})).
 STATE_MODALITIES: tuple[str, ...] = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.FEEDBACK)
-#: Order in which the samples are concatenated into the GRU core's input (fact sheet §3.2: 128 + 20 + 4 + 256 + 16).
+#: Order in which the samples are concatenated into the GRU core's input (reference_code.rst §3.2: 128 + 20 + 4 + 256 + 16).
 CORE_ORDER: tuple[str, ...] = STATE_MODALITIES + (keys.COMMAND,)
 
 
 class VRNN(nn.Module):
-    """Per-modality priors/posteriors and the GRU core of the forward model (fact sheet §3.2).
+    """Per-modality priors/posteriors and the GRU core of the forward model (reference_code.rst §3.2).
 
     The reference has two Linear layers (μ and σ) per head; here they are fused, one matrix for all the prior heads
     and one for the state part of all the posterior heads, with the observation part of each posterior kept as
@@ -73,7 +73,7 @@ class VRNN(nn.Module):
         dropout: dropout of the agent-voice encoder (only with ``agent_voice``).
         fidelity: with ``agent_voice=False``, ``"reference"`` (default) draws the prior/posterior heads' weights as
             if their condition still held the 256-wide silent voice encoding (fan-in 520 + e_m instead of 264 +
-            e_m, fact sheet §3.2), the reference's initial distribution; ``"improved"`` uses the layers' own fan-in,
+            e_m, reference_code.rst §3.2), the reference's initial distribution; ``"improved"`` uses the layers' own fan-in,
             so the weights start 1.22-1.38× wider.
     """
 
@@ -130,7 +130,7 @@ class VRNN(nn.Module):
         #: size of the condition c_t = [h_{t-1}, enc(a_{t-1})(, enc(agent voice))]
         self.condition_size = hidden_size + action_embedding + (voice_embedding if agent_voice else 0)
         #: the fan-in the prior/posterior heads' init assumes: with ``fidelity="reference"`` and no agent voice,
-        #: the reference's, whose condition still held the silent voice encoding (fact sheet §3.2)
+        #: the reference's, whose condition still held the silent voice encoding (reference_code.rst §3.2)
         silent_voice = check_fidelity(fidelity) == "reference" and not agent_voice
         self._init_condition_size = self.condition_size + (voice_embedding if silent_voice else 0)
 
@@ -148,7 +148,7 @@ class VRNN(nn.Module):
 
     @torch.no_grad()
     def reset_parameters(self) -> None:
-        """The reference's init: Xavier-normal per original (unfused) layer, zero biases (fact sheet §3)."""
+        """The reference's init: Xavier-normal per original (unfused) layer, zero biases (reference_code.rst §3)."""
         rows = self._state_sizes * 2
         xavier_normal_blocks_(self.prior.weight, rows, self._init_condition_size)
         post_fan_in = [self._init_condition_size + self.embedding_sizes[m] for m in STATE_MODALITIES] * 2
@@ -161,7 +161,7 @@ class VRNN(nn.Module):
         d_c = self.latent_sizes[keys.COMMAND]
         xavier_normal_blocks_(self.command_posterior.weight, [d_c, d_c], self.embedding_sizes[keys.COMMAND])
         h = self.hidden_size
-        # the reference's GRU ("MTRNN") is made of Linear layers, so it gets Xavier too (fact sheet §3)
+        # the reference's GRU ("MTRNN") is made of Linear layers, so it gets Xavier too (reference_code.rst §3)
         xavier_normal_blocks_(self.core.weight_ih, [h, h, h], self.core.input_size)
         xavier_normal_blocks_(self.core.weight_hh, [h, h, h], h)
         for bias in (self.prior.bias, self.posterior_condition.bias, self.command_posterior.bias):
@@ -186,7 +186,7 @@ class VRNN(nn.Module):
         return torch.cat(locs + scales, dim=-1)
 
     def command_posterior_params(self, command_embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """q(z_c | e_c): μ, σ from the command encoding alone (fact sheet §3.2, ``Separated_ZP_ZQ``)."""
+        """q(z_c | e_c): μ, σ from the command encoding alone (reference_code.rst §3.2, ``Separated_ZP_ZQ``)."""
         return self._squash(self.command_posterior(command_embedding), self.latent_sizes[keys.COMMAND])
 
     def condition_extra(self, prev_action: torch.Tensor) -> torch.Tensor:

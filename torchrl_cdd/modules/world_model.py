@@ -1,4 +1,4 @@
-"""The forward model over a batch of whole episodes: encoders, VRNN rollout and decoders (INTERFACES §3).
+"""The forward model over a batch of whole episodes: encoders, VRNN rollout and decoders (docs/keys.rst).
 
 :class:`CDDWorldModel` is a :class:`~tensordict.nn.TensorDictModuleBase` that reads the collector's padded layout,
 ``[B, T]`` with ``("collector", "mask")`` (each row starts at an episode start), and builds T + 1 frames:
@@ -11,7 +11,7 @@ Encoders and decoders run in one batched call each. With ``fidelity="reference"`
 padding included, as the reference does: its buffer feeds the padded zeros to its BatchNorms, so their batch
 statistics include them. With ``"improved"`` they see the valid frames only, so the statistics are those of real
 data. It writes,
-for every modality m (fact sheet §3.2, §3.3, §4.2):
+for every modality m (reference_code.rst §3.2, §3.3, §4.2):
 
 * ``hidden`` = h_t (frame t) and ``("next", "hidden")`` = h_{t+1} (frame t + 1), ``[B, T, 256]``;
 * ``("posterior", m, "loc" | "scale")``, ``("prior", m, ...)``, ``("latent", m)``, ``("kl", m)`` ``[B, T, ...]`` for
@@ -42,7 +42,7 @@ from torchrl_cdd.tensor_ops import gather_valid, scatter_valid
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES"]
 
-#: Per-modality observation shape and dtype kind (INTERFACES §2).
+#: Per-modality observation shape and dtype kind (docs/keys.rst).
 OBSERVATION_SHAPES: dict[str, tuple[tuple[int, ...], str]] = {
     keys.VISION: ((4, 16, 16), "float"),
     keys.TOUCH: ((16,), "float"),
@@ -67,7 +67,7 @@ def _per_frame_keys(prefix: tuple[str, ...] = ()) -> list[NestedKey]:
 
 
 class CDDWorldModel(TensorDictModuleBase):
-    """Per-modality VRNN forward model of the paper (Materials and Methods; Tables S2-S7; fact sheet §3).
+    """Per-modality VRNN forward model of the paper (Materials and Methods; Tables S2-S7; reference_code.rst §3).
 
     Args:
         vision_shape: channel-first image shape (4, 16, 16).
@@ -91,7 +91,7 @@ class CDDWorldModel(TensorDictModuleBase):
 
     Example:
         >>> wm = CDDWorldModel()
-        >>> td = wm(batch)  # batch: [B, T] padded episodes, see INTERFACES §3
+        >>> td = wm(batch)  # batch: [B, T] padded episodes, see docs/keys.rst
         >>> td["next", "kl", "vision"].shape  # [B, T, 1]
     """
 
@@ -188,7 +188,7 @@ class CDDWorldModel(TensorDictModuleBase):
 
     @property
     def action_encoder(self) -> nn.Module:
-        """enc(a): shared by the VRNN's conditions and the decoders' inputs (fact sheet §3.1)."""
+        """enc(a): shared by the VRNN's conditions and the decoders' inputs (reference_code.rst §3.1)."""
         return self.vrnn.action_encoder
 
     # ----------------------------------------------------------------------------------------------------------
@@ -201,7 +201,7 @@ class CDDWorldModel(TensorDictModuleBase):
         """Run the forward model over the episodes in ``tensordict`` and write the outputs into it.
 
         Args:
-            tensordict: ``[B, T]`` episodes (INTERFACES §3).
+            tensordict: ``[B, T]`` episodes (docs/keys.rst).
             noise: optional ε per modality, ``[B, T + 1, d_m]`` (one row per frame); drawn otherwise.
         """
         b, t = self._check_inputs(tensordict)

@@ -54,11 +54,11 @@ def make_env(
     fidelity: Fidelity = "reference",
     device: torch.device | str = "cpu",
 ) -> CDDEnv:
-    """One :class:`~torchrl_cdd.envs.CDDEnv` (fact sheet §1-§2 defaults).
+    """One :class:`~torchrl_cdd.envs.CDDEnv` (reference_code.rst §1-§2 defaults).
 
     ``fidelity`` picks the arena's robot and camera (:class:`~torchrl_cdd.envs.arena.Arena`), and, when
     ``reference_control_feedback`` is ``None``, the control condition's feedback: silence for a performed goal in
-    ``"reference"`` (fact sheet quirk #6), its name in ``"improved"``.
+    ``"reference"`` (reference_code.rst quirk #6), its name in ``"improved"``.
     """
     fidelity = check_fidelity(fidelity)
     if reference_control_feedback is None:
@@ -90,10 +90,10 @@ def make_agent(
     fidelity: Fidelity = "reference",
     device: torch.device | str = "cpu",
 ) -> CDDAgent:
-    """The paper's agent (Tables S2-S7; fact sheet §3) with every size at its default.
+    """The paper's agent (Tables S2-S7; reference_code.rst §3) with every size at its default.
 
     Each of the ``num_critics`` critics is built on its own, so each starts from its own Xavier-normal draw, as in
-    the reference (fact sheet §3.5). (Handing TorchRL's ``SACLoss`` one critic with ``num_qvalue_nets=2`` would
+    the reference (reference_code.rst §3.5). (Handing TorchRL's ``SACLoss`` one critic with ``num_qvalue_nets=2`` would
     instead re-sample the copy uniformly between each tensor's min and max, 1.3-2.35× wider.) ``fidelity`` goes to
     the world model, the actor and the critics.
     """
@@ -130,8 +130,8 @@ def make_losses(
     gradient's scale, at every later step too: the reference's entropy dynamics with a correct (summed) density.
 
     ``fidelity="reference"`` (default) reproduces the reference's losses (:doc:`/differences`): the accuracy,
-    complexity and critic losses averaged over padded steps too (fact sheet quirk #8), and the critic target
-    multiplied by (1 − done), so it stops at the 30-step limit as well as at a win (fact sheet §4.4).
+    complexity and critic losses averaged over padded steps too (reference_code.rst quirk #8), and the critic target
+    multiplied by (1 − done), so it stops at the 30-step limit as well as at a win (reference_code.rst §4.4).
     ``"improved"`` averages over valid steps only and bootstraps through the time limit (``truncated``).
     """
     fidelity = check_fidelity(fidelity)
@@ -163,7 +163,7 @@ def make_losses(
 def make_optimizers(
     losses: CDDLosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
 ) -> dict[str, torch.optim.Optimizer]:
-    """Adam with lr 3e-4 and weight decay 1e-5 for each of world model, critics, actor and α (fact sheet §4.7;
+    """Adam with lr 3e-4 and weight decay 1e-5 for each of world model, critics, actor and α (reference_code.rst §4.7;
     :func:`~torchrl_cdd.optimization.make_adam`)."""
     sac = losses.sac
 

@@ -3,7 +3,7 @@
 * :func:`run_episode` plays one episode of the acting policy on a given (or sampled) commanded goal, with
   stochastic or deterministic (tanh of the mean) actions, without learning or storing anything.
 * :class:`Evaluator` owns an evaluation environment (one per split) wrapped with the policy's primers and runs the
-  reference's "one stochastic episode on an unlearned goal every 50 epochs" (fact sheet §4.8) and sweeps over
+  reference's "one stochastic episode on an unlearned goal every 50 epochs" (reference_code.rst §4.8) and sweeps over
   every learned and unlearned goal with both action modes.
 """
 

@@ -1,6 +1,6 @@
 """Episode replay: whole episodes padded to a fixed length, sampled uniformly without replacement per batch.
 
-The paper's recurrent replay buffer (Supplementary "Free Energy Principle ..." last paragraph; fact sheet §4.1)
+The paper's recurrent replay buffer (Supplementary "Free Energy Principle ..." last paragraph; reference_code.rst §4.1)
 holds the last 256 episodes, each padded to 30 steps with a mask, and each update samples 32 *distinct* episodes
 (all of them while fewer are stored). This module builds that from TorchRL pieces: a
 :class:`~torchrl.data.TensorDictReplayBuffer` over a :class:`~torchrl.data.LazyTensorStorage` whose items are
@@ -38,7 +38,7 @@ class EpisodeSampler(Sampler):
     """Uniform sampling of distinct stored episodes; asks larger than the store return every episode.
 
     Unlike :class:`~torchrl.data.SamplerWithoutReplacement`, which walks through the whole storage across calls,
-    each call here is an independent draw without replacement, as in the reference buffer (fact sheet §4.1). The
+    each call here is an independent draw without replacement, as in the reference buffer (reference_code.rst §4.1). The
     draw uses the replay buffer's generator, so a seeded buffer samples reproducibly and its state is checkpointed
     with :meth:`~torchrl.data.ReplayBuffer.state_dict`.
     """
@@ -256,7 +256,7 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
     Its ``batch_process`` op (:meth:`extend`) stores the collected episodes and its ``process_optim_batch`` op
     (:meth:`sample`) draws the update's batch.
 
-    * ``store_after_update=True`` (the reference, fact sheet §4.9): the episodes of epoch k are stored only after
+    * ``store_after_update=True`` (the reference, reference_code.rst §4.9): the episodes of epoch k are stored only after
       epoch k's update, so update k samples from episodes 1..k−1, and epoch 1, with an empty store, makes no update
       (:meth:`sample` raises ``StopIteration``, which TorchRL's Trainer takes as "no more optimisation steps on
       this batch"; a ``None`` would make it optimise on the collected batch itself). The held episodes are part of

@@ -1,6 +1,6 @@
 """One update of the paper's agent as a TorchRL :class:`~torchrl.trainers.OptimizationStepper`.
 
-An update on a batch of sampled episodes (pseudocode Algorithm 1, Parts 2-3; fact sheet §4.2-§4.6):
+An update on a batch of sampled episodes (pseudocode Algorithm 1, Parts 2-3; reference_code.rst §4.2-§4.6):
 
 1. **Free energy.** :class:`~torchrl_cdd.losses.FreeEnergyLoss` runs the world model over the episodes (train
    mode), sums ``loss_complexity_*`` and ``loss_accuracy_*``, and the world model's Adam steps. The loss leaves the
@@ -38,13 +38,13 @@ def _sum_losses(td: TensorDictBase) -> torch.Tensor:
 
 
 class CDDOptimizationStepper(DelayedActorStepper):
-    """World model, critics, actor and α updates with their own Adam optimisers (fact sheet §4.7).
+    """World model, critics, actor and α updates with their own Adam optimisers (reference_code.rst §4.7).
 
     Args:
         losses: the loss modules and target updater (:func:`~torchrl_cdd.trainers.make_losses`).
         optimizers: ``{"world_model", "critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.trainers.make_optimizers`).
         actor_delay: the actor steps on every ``actor_delay``-th update (the reference: 2); α steps on every update.
-        fidelity: ``"reference"`` (default) runs the reference's order of steps (fact sheet §4.9): critics and their
+        fidelity: ``"reference"`` (default) runs the reference's order of steps (reference_code.rst §4.9): critics and their
             soft update, then the actor on the updated critics, then α on a fresh sample of the updated actor.
             ``"improved"`` computes the three SAC terms in one forward pass on the same critics and steps them
             together (one backward pass; TorchRL's SAC detaches what each term must not train).
@@ -111,7 +111,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
         return sac
 
     def _reference_sac_steps(self, batch: TensorDictBase, actor_step: bool) -> TensorDictBase:
-        """``reference``: the reference's order (fact sheet §4.9): critics, their soft update, the actor on the
+        """``reference``: the reference's order (reference_code.rst §4.9): critics, their soft update, the actor on the
         updated critics (actor updates only), then α on a fresh sample of the updated actor (every update)."""
         losses, opt = self.losses, self.optimizers
         terms = losses.sac.sequential_losses(batch)

@@ -1,4 +1,4 @@
-# The arena and its task (fact sheet §1-§2).
+# The arena and its task (reference_code.rst §1-§2).
 vocabulary: 3          # vocabulary scale: 1 (48 goals), 2 (75) or 3 (180, the default)
 verbs: null            # null: every verb of the vocabulary; or a list, e.g. [watch, be near, push forward]
 exceptions: none       # none | exceptions (Experiment 3) | pseudo_exceptions (its control)

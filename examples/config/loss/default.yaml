@@ -1,4 +1,4 @@
-# Free energy, curiosity and SAC (paper Eqs. 1, 3, 4; fact sheet §4.2-§4.6).
+# Free energy, curiosity and SAC (paper Eqs. 1, 3, 4; reference_code.rst §4.2-§4.6).
 curiosity: all         # none | sensory_motor | all (paper Table S9)
 dkl_max: 1.0           # clamp of each per-modality KL in the intrinsic reward
 gamma: 0.9
