@@ -47,7 +47,8 @@ class CDDGymEnv(gymnasium.Env):
         render_mode: ``None`` or ``"rgb_array"``.
         render_view: the view :meth:`render` shows: "shoulder", "agent" or "above".
         render_size: the rendered picture's side in pixels (256).
-        Everything else as :class:`~torchrl_cdd.envs.cdd_env.CDDEnv`. Seeding goes through ``reset(seed=...)``.
+        options: the episode engine's keywords (:class:`~torchrl_cdd.envs.core.CoreOptions`, documented by
+            :class:`~torchrl_cdd.envs.core.CDDCore`). Seeding goes through ``reset(seed=...)``.
 
     ``reset(options={"goal": g})`` runs the *commanded* goal ``g`` (a Goal, a phrase or (verb, colour, shape)
     indices) instead of sampling one.
@@ -120,6 +121,8 @@ class CDDGymEnv(gymnasium.Env):
         return self._split(self._core.reset(self.np_random, goal=goal))
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """One agent step: ``(observation, reward, terminated, truncated, info)``; ``info`` also holds
+        ``wrong_object`` (the step acted on an object other than the commanded one)."""
         result = self._core.step(action)
         obs, info = self._split(result.observation)
         info["wrong_object"] = result.outcome.wrong_object

@@ -1,9 +1,9 @@
 """Training: the typed config, recipes, builders, episode replay, the optimisation stepper, the epoch schedule,
 evaluation and checkpoints."""
 
+from torchrl_cdd.trainers.builders import CDDAgent as CDDAgent  # documented with torchrl_cdd.modules
+from torchrl_cdd.trainers.builders import CDDLosses as CDDLosses  # documented with torchrl_cdd.losses
 from torchrl_cdd.trainers.builders import (
-    CDDAgent,
-    CDDLosses,
     make_agent,
     make_collector,
     make_env,
@@ -28,8 +28,6 @@ __all__ = [
     "CDDRecipe",
     "SACGRURecipe",
     "RECIPES",
-    "CDDAgent",
-    "CDDLosses",
     "CDDOptimizationStepper",
     "CDDTrainingRun",
     "CheckpointError",
