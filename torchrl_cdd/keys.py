@@ -25,6 +25,7 @@ __all__ = [
     "as_tuple",
     "next_key",
     "require",
+    "find_mask",
     "VISION",
     "TOUCH",
     "PROPRIOCEPTION",
@@ -147,3 +148,13 @@ def require(tensordict: TensorDictBase, key: NestedKey, owner: str, what: str | 
             f"{owner}: the input tensordict has no entry {key!r}{detail} (keys: {list(tensordict.keys(True))})."
         )
     return value
+
+
+def find_mask(tensordict: TensorDictBase, candidates: tuple[NestedKey, ...]) -> tuple[NestedKey, torch.Tensor] | None:
+    """The first padding mask among ``candidates`` (a loss's mask keys, e.g. :data:`MASK`) that ``tensordict``
+    holds, as ``(key, mask)``; ``None`` when it holds none (every step is valid)."""
+    for key in candidates:
+        mask = tensordict.get(key, default=None)
+        if mask is not None:
+            return key, mask
+    return None

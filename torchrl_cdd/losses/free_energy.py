@@ -225,19 +225,19 @@ class FreeEnergyLoss(LossModule):
     def _mask(self, tensordict: TensorDictBase) -> torch.Tensor:
         if tensordict.batch_dims < 1:
             raise ValueError("FreeEnergyLoss needs a batch with a time dimension (last batch dim), got batch [].")
-        for mask_key in self._loss_mask_keys():
-            mask = tensordict.get(mask_key, default=None)
-            if mask is not None:
-                mask = mask.bool()
-                while mask.ndim > tensordict.batch_dims and mask.shape[-1] == 1:
-                    mask = mask.squeeze(-1)
-                if mask.shape != tensordict.batch_size:
-                    raise ValueError(
-                        f"FreeEnergyLoss: mask {mask_key!r} has shape {tuple(mask.shape)}, expected the batch shape "
-                        f"{tuple(tensordict.batch_size)}."
-                    )
-                return mask
-        return torch.ones(tensordict.batch_size, dtype=torch.bool, device=tensordict.device)
+        found = keys.find_mask(tensordict, self._loss_mask_keys())
+        if found is None:
+            return torch.ones(tensordict.batch_size, dtype=torch.bool, device=tensordict.device)
+        mask_key, mask = found
+        mask = mask.bool()
+        while mask.ndim > tensordict.batch_dims and mask.shape[-1] == 1:
+            mask = mask.squeeze(-1)
+        if mask.shape != tensordict.batch_size:
+            raise ValueError(
+                f"FreeEnergyLoss: mask {mask_key!r} has shape {tuple(mask.shape)}, expected the batch shape "
+                f"{tuple(tensordict.batch_size)}."
+            )
+        return mask
 
     def _reduce(self, values: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
         values = torch.where(valid, values, torch.zeros_like(values))

@@ -378,11 +378,10 @@ class CuriositySACLoss(SACLoss):
         return loss, metadata
 
     def _valid_fraction(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor:
-        for mask_key in self._loss_mask_keys():
-            mask = tensordict.get(mask_key, default=None)
-            if mask is not None:
-                return mask.float().mean().to(like.dtype)
-        return torch.ones((), dtype=like.dtype, device=like.device)
+        found = keys.find_mask(tensordict, self._loss_mask_keys())
+        if found is None:
+            return torch.ones((), dtype=like.dtype, device=like.device)
+        return found[1].float().mean().to(like.dtype)
 
 
 class SequentialSACLosses:
