@@ -243,6 +243,21 @@ class Checkpointer:
             return None
         return load_checkpoint(path, fingerprint=self.fingerprint, defaults=self.defaults)
 
+    @staticmethod
+    def gather(parts: Mapping[str, Any]) -> dict[str, Any]:
+        """``{name: part.state_dict()}``: the checkpoint entries of parts that save themselves."""
+        return {name: part.state_dict() for name, part in parts.items()}
+
+    @staticmethod
+    def restore(state: Mapping[str, Any], parts: Mapping[str, Any]) -> None:
+        """Load each part's entry of a checkpoint's ``state``; a missing entry or a mismatched shape raises
+        :class:`CheckpointError` naming it."""
+        for name, part in parts.items():
+            try:
+                part.load_state_dict(state[name])
+            except (KeyError, RuntimeError, ValueError) as err:
+                raise CheckpointError(f"checkpoint does not match this run's {name}: {err}") from err
+
     def due(self, epoch: int, *, epochs: int, stopping: bool) -> bool:
         """Whether a checkpoint is written after ``epoch``: periodic, on a stop, or at the end."""
         return bool((self.every and epoch % self.every == 0) or stopping or epoch >= epochs)

@@ -155,7 +155,7 @@ class CDDTrainingRun:
         replay = self.replay_hook.state_dict()
         state = {
             **self.recipe.model_state(self.agent),
-            **{name: part.state_dict() for name, part in self._stateful().items()},
+            **Checkpointer.gather(self._stateful()),
             "replay": replay["replay_buffer"],
             "replay_pending": replay["pending"],
             "rng": capture_rng_state(),
@@ -172,11 +172,10 @@ class CDDTrainingRun:
     def _restore(self, s: Mapping[str, Any]) -> None:
         try:
             self.recipe.load_model_state(self.agent, s)
-            for name, part in self._stateful().items():
-                part.load_state_dict(s[name])
             self.replay_hook.load_state_dict({"replay_buffer": s["replay"], "pending": s.get("replay_pending")})
         except (KeyError, RuntimeError, ValueError) as err:
-            raise CheckpointError(f"checkpoint does not match this run's models or buffers: {err}") from err
+            raise CheckpointError(f"checkpoint does not match this run's models or replay: {err}") from err
+        Checkpointer.restore(s, self._stateful())
         warn_if_other_threads(s.get("threads"))
         self.trainer.collected_frames = s["trainer"]["collected_frames"]
         self.state.epoch = int(s["epoch"])
