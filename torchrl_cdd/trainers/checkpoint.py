@@ -34,6 +34,7 @@ __all__ = [
     "load_checkpoint",
     "capture_rng_state",
     "restore_rng_state",
+    "seed_everything",
     "FORMAT",
     "VERSION",
     "tensordict_to_plain",
@@ -151,6 +152,13 @@ def tensordict_from_plain(plain: Mapping[str, Any] | None) -> TensorDictBase | N
     if plain is None:
         return None
     return TensorDict(dict(plain["data"]), batch_size=list(plain["batch_size"]))
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, NumPy and torch (CPU and CUDA): every global random source a run draws from."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
 
 
 def capture_rng_state() -> dict[str, Any]:

@@ -10,12 +10,10 @@ contents.
 
 from __future__ import annotations
 
-import random
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from torchrl_cdd.trainers.builders import make_collector, make_replay_buffer
@@ -24,6 +22,7 @@ from torchrl_cdd.trainers.checkpoint import (
     CheckpointError,
     capture_rng_state,
     restore_rng_state,
+    seed_everything,
     warn_if_other_threads,
 )
 from torchrl_cdd.trainers.collection import TrainingEnvs
@@ -35,11 +34,8 @@ from torchrl_cdd.trainers.schedule import EpochSchedule
 __all__ = ["CDDTrainingRun", "seed_everything", "ARCHITECTURES"]
 
 
-def seed_everything(seed: int) -> None:
-    """Seed Python, NumPy and torch (CPU and CUDA)."""
-    random.seed(seed)
-    np.random.seed(seed)
-    torch.manual_seed(seed)
+#: Fingerprint entries that older checkpoints lack: every checkpoint from before the baseline is the paper's model.
+LEGACY = {"architecture": "cdd"}
 
 
 class CDDTrainingRun:
@@ -94,11 +90,7 @@ class CDDTrainingRun:
         self.fingerprint = self.config.fingerprint(hidden_size=self.recipe.hidden_size(self.config))
         c = self.config.checkpoint
         self.checkpointer = Checkpointer(
-            self.run_dir / "checkpoints",
-            self.fingerprint,
-            every=c.every,
-            keep_every=c.keep_every,
-            defaults={"architecture": "cdd"},  # checkpoints from before the baseline are the paper's model
+            self.run_dir / "checkpoints", self.fingerprint, every=c.every, keep_every=c.keep_every, defaults=LEGACY
         )
         checkpoint = self.checkpointer.find(c.resume)
         if checkpoint is None:
@@ -109,8 +101,7 @@ class CDDTrainingRun:
         """The training environment(s), rewound on a resume, and the collector; the evaluation environments."""
         saved = None if checkpoint is None else checkpoint["state"]
         self.training_envs = TrainingEnvs(self.config, saved=saved, device=self.device)
-        num_envs = self.config.env.num_envs
-        self.train_env = self.training_envs.env
+        self.train_env, num_envs = self.training_envs.env, self.config.env.num_envs
         self.collector = make_collector(
             self.train_env, self.agent.policy, num_envs=num_envs, max_steps=self.max_steps, device=self.device
         )
@@ -131,15 +122,13 @@ class CDDTrainingRun:
             gather=self.gather_state,
             resumed_epoch=None if checkpoint is None else int(checkpoint["state"]["epoch"]),
         )
-        self.trainer, self.logger, self.results, self.replay_hook = (
-            sched.trainer,
-            sched.logger,
-            sched.results,
-            sched.replay_hook,
+        for name in ("trainer", "logger", "results", "replay_hook", "state", "statistics", "loss_logger", "progress"):
+            setattr(self, name, getattr(sched, name))
+        self.evaluation, self.checkpoints, self.evaluator = (
+            sched.evaluation,
+            sched.checkpoints,
+            sched.evaluation.evaluator,
         )
-        self.state, self.statistics, self.loss_logger = sched.state, sched.statistics, sched.loss_logger
-        self.evaluation, self.checkpoints, self.progress = sched.evaluation, sched.checkpoints, sched.progress
-        self.evaluator = sched.evaluation.evaluator
 
     # ------------------------------------------------------------------------------------------ checkpoints
     def _stateful(self) -> dict[str, Any]:
