@@ -599,3 +599,13 @@ def test_a_stop_during_a_sweep_checkpoints_at_once_and_the_resumed_run_evaluates
     assert [s for s in straight_scalars if not s[1].startswith("time/")] == [
         s for s in resumed_scalars if not s[1].startswith("time/")
     ]
+
+
+def test_each_sweep_is_logged_once(tmp_path: Path) -> None:
+    """The sweep's rates reach scalars.csv (and TensorBoard) at the flush after the sweep, not at every flush."""
+    CDDTrainingRun(tmp_path, epochs=8, seed=0, checkpoint_every=0, **{**SMALL, "logger": None}).train()
+    sweep_epochs = sorted(
+        {int(r["epoch"]) for r in _read(tmp_path / "scalars.csv") if r["tag"].startswith("eval/sweep_")}
+    )
+    flush_epochs = sorted({int(r["epoch"]) for r in _read(tmp_path / "scalars.csv")})
+    assert flush_epochs == [2, 4, 6, 8] and sweep_epochs == [4, 8]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import signal
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -146,6 +147,8 @@ class EpisodeStatistics(TrainerHookBase):
         self.exceptions = exceptions
         self.rates = _Rates(window)
         self.last_sweep: dict[str, float] = {}
+        #: whether the last sweep's rates are still to be logged (each sweep is logged once)
+        self.sweep_unlogged = False
 
     def add(self, records: list[EpisodeRecord]) -> None:
         self.results.episodes(records)
@@ -168,6 +171,7 @@ class EpisodeStatistics(TrainerHookBase):
                     sweep_counts.setdefault(tag, []).append(r.success)
         if sweep_counts:
             self.last_sweep = {tag: float(np.mean(v)) for tag, v in sweep_counts.items()}
+            self.sweep_unlogged = True
 
     def __call__(self, batch: TensorDictBase) -> None:
         # pre_steps_log: the batch of training episodes just collected; it belongs to the coming epoch
@@ -186,11 +190,16 @@ class EpisodeStatistics(TrainerHookBase):
         return out
 
     def state_dict(self) -> dict[str, Any]:
-        return {"rates": self.rates.state_dict(), "last_sweep": dict(self.last_sweep)}
+        return {
+            "rates": self.rates.state_dict(),
+            "last_sweep": dict(self.last_sweep),
+            "sweep_unlogged": self.sweep_unlogged,
+        }
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.rates.load_state_dict(state_dict["rates"])
         self.last_sweep = dict(state_dict["last_sweep"])
+        self.sweep_unlogged = bool(state_dict.get("sweep_unlogged", False))
 
     def register(self, trainer: Trainer, name: str = "episode_statistics") -> None:
         trainer.register_op("pre_steps_log", self)
@@ -237,7 +246,9 @@ class LossLogger(TrainerHookBase):
         epoch = self.state.epoch
         values = {self.tag(k): v / self._count for k, v in self._sums.items()} if self._count else {}
         values.update(self.statistics.summary())
-        values.update(self.statistics.last_sweep)
+        if self.statistics.sweep_unlogged:  # once per sweep, at the flush after it
+            values.update(self.statistics.last_sweep)
+            self.statistics.sweep_unlogged = False
         times = self.state.epoch_times[-self.every :]
         if times:
             values["time/epoch_s"] = float(np.mean(times))
@@ -442,7 +453,16 @@ class ProgressHook(TrainerHookBase):
         if self.progress_bar:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.state.epochs, initial=self.state.epoch, unit="epoch", dynamic_ncols=True)
+            # not a terminal (a log file, a pipe, SLURM): a line every 30 s instead of one per epoch
+            interval = 0.1 if sys.stderr.isatty() else 30.0
+            self._bar = tqdm(
+                total=self.state.epochs,
+                initial=self.state.epoch,
+                unit="epoch",
+                dynamic_ncols=True,
+                mininterval=interval,
+                maxinterval=max(interval, 10.0),
+            )
         self._last = time.monotonic()
 
     def shutdown(self) -> None:
