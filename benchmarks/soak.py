@@ -9,7 +9,8 @@ for 244 epochs. Not a test (the machines are noisy, and it takes about an hour):
     python benchmarks/soak.py --epochs 5000 --threads 1 --out soak_run
 
 It prints one line per sample, then the summary, and writes ``rss.csv`` (epoch, RSS in MB, peak RSS in MB, seconds
-since the start) in the run folder. Linux only (it reads ``/proc/self/statm``).
+since the start) and ``rss.png`` (with matplotlib) in the run folder. Linux only (it reads ``/proc/self/statm``).
+``--replot FOLDER`` redraws ``rss.png`` from a finished soak's ``rss.csv``.
 """
 
 from __future__ import annotations
@@ -47,14 +48,47 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def plot(run_dir: Path) -> Path:
+    """Draw ``rss.png`` (RSS and peak RSS against the epoch, the target band from epoch 500) from ``rss.csv``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(run_dir / "rss.csv", newline="") as f:
+        rows = [(int(r["epoch"]), float(r["rss_mb"]), float(r["peak_rss_mb"])) for r in csv.DictReader(f)]
+    epochs, rss, peak = zip(*rows, strict=True)
+    base = dict(zip(epochs, rss, strict=True)).get(BASE_EPOCH)
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.plot(epochs, rss, marker="o", label="RSS")
+    ax.plot(epochs, peak, linestyle="--", label="peak RSS")
+    if base is not None:
+        ax.axhspan(base, base * (1 + GROWTH_TARGET), color="green", alpha=0.12, label=f"epoch {BASE_EPOCH} + 10%")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MB")
+    ax.set_title("Memory at the paper's defaults (benchmarks/soak.py)")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    out = run_dir / "rss.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--epochs", type=positive_int, default=5000)
     parser.add_argument("--every", type=positive_int, default=250, help="epochs between RSS samples")
     parser.add_argument("--threads", type=positive_int, default=1)
     parser.add_argument("--seed", type=nonnegative_int, default=0)
-    parser.add_argument("--out", type=Path, required=True, help="the run folder (must not hold a run)")
+    parser.add_argument("--out", type=Path, help="the run folder (must not hold a run)")
+    parser.add_argument("--replot", type=Path, metavar="FOLDER", help="only redraw FOLDER/rss.png from its rss.csv")
     args = parser.parse_args()
+    if args.replot is not None:
+        print(plot(args.replot))
+        return
+    if args.out is None:
+        parser.error("--out is required (or --replot FOLDER)")
     if args.epochs < BASE_EPOCH:
         parser.error(f"--epochs must be at least {BASE_EPOCH} (the growth is measured from epoch {BASE_EPOCH})")
     torch.set_num_threads(args.threads)
@@ -77,6 +111,10 @@ def main() -> None:
         writer = csv.writer(f)
         writer.writerow(["epoch", "rss_mb", "peak_rss_mb", "seconds"])
         writer.writerows((e, f"{r:.1f}", f"{p:.1f}", f"{s:.1f}") for e, r, p, s in samples)
+    try:
+        plot(args.out)
+    except ImportError:
+        print("matplotlib is not installed: no rss.png")
     by_epoch = {e: r for e, r, _, _ in samples}
     if BASE_EPOCH not in by_epoch or not samples:
         sys.exit(f"no sample at epoch {BASE_EPOCH}: the run stopped early")
