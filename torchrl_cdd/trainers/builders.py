@@ -7,6 +7,7 @@ Each factory takes explicit keyword arguments whose defaults are the paper's (or
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -200,17 +201,21 @@ def make_collector(
         create_env = env_factory  # an already batched environment (e.g. a ParallelEnv whose workers were restored)
     else:
         create_env = env_factory if num_envs == 1 else partial(ParallelEnv, num_envs, env_factory)
-    return Collector(
-        create_env,
-        policy,
-        frames_per_batch=max_steps * num_envs,
-        total_frames=-1,
-        trajs_per_batch=num_envs,
-        traj_format="padded",
-        max_frames_per_traj=max_steps,
-        auto_register_policy_transforms=True,
-        device=device,
-    )
+    # TorchRL unwraps the env's own transforms into the collector's step counter (max_frames_per_traj) and warns
+    # about it on every run; the unwrapping is what is wanted here, so the warning is silenced
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Nested TransformedEnvs are automatically unwrapped")
+        return Collector(
+            create_env,
+            policy,
+            frames_per_batch=max_steps * num_envs,
+            total_frames=-1,
+            trajs_per_batch=num_envs,
+            traj_format="padded",
+            max_frames_per_traj=max_steps,
+            auto_register_policy_transforms=True,
+            device=device,
+        )
 
 
 def make_trainer(
