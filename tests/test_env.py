@@ -501,3 +501,17 @@ def test_gymnasium_and_torchrl_envs_agree():
         td = nxt
     tenv.close()
     genv.close()
+
+
+def test_the_documented_gymnasium_id_works_in_a_fresh_interpreter() -> None:
+    """``gymnasium.make("torchrl_cdd.envs:torchrl_cdd/CDD-v0")`` imports and registers the env itself."""
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium; env = gymnasium.make('torchrl_cdd.envs:torchrl_cdd/CDD-v0', vocabulary=1); "
+        "obs, info = env.reset(seed=0); print(sorted(obs)); env.close()"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "'vision'" in out.stdout
