@@ -250,3 +250,110 @@ def test_transform_in_an_env_pipeline_matches_the_module_offline() -> None:
     torch.testing.assert_close(rollout["next", "total_reward"], offline["next", "total_reward"])
     assert rollout["next", "intrinsic_reward"].abs().sum() > 0
     assert ("next", "kl", "state") not in rollout.keys(True)
+
+
+# ------------------------------------------------------------------------------ other TorchRL losses read it
+def _deterministic_actor_and_critic():
+    from torchrl.data import Bounded
+    from torchrl.modules import MLP, Actor, ValueOperator
+
+    actor = Actor(
+        MLP(in_features=2, out_features=1, num_cells=[16]), in_keys=["observation"], spec=Bounded(-1, 1, (1,))
+    )
+    critic = ValueOperator(MLP(in_features=3, out_features=1, num_cells=[16]), in_keys=["observation", "action"])
+    return actor, critic
+
+
+def _curious_replay_sample(n: int = 16) -> TensorDict:
+    """A replay buffer sample whose ("next", "total_reward") the transform computed with its world model."""
+    rb = ReplayBuffer(storage=LazyTensorStorage(64), batch_size=n)
+    rb.append_transform(KLCuriosityTransform({"state": 0.5}, world_model=_displacement_model()))
+    g = torch.Generator().manual_seed(0)
+    obs = torch.rand(64, 2, generator=g)
+    rb.extend(
+        TensorDict(
+            {
+                "observation": obs,
+                "action": torch.rand(64, 1, generator=g) * 2 - 1,
+                "next": {
+                    "observation": obs + 0.02 * torch.randn(64, 2, generator=g),
+                    "reward": torch.zeros(64, 1),
+                    "done": torch.zeros(64, 1, dtype=torch.bool),
+                    "terminated": torch.zeros(64, 1, dtype=torch.bool),
+                },
+            },
+            [64],
+        )
+    )
+    torch.manual_seed(3)
+    sample = rb.sample()
+    assert sample["next", "intrinsic_reward"].abs().sum() > 0
+    return sample
+
+
+@pytest.mark.parametrize("loss_name", ["DDPGLoss", "TD3Loss"])
+def test_ddpg_and_td3_train_on_reward_plus_curiosity_through_set_keys(loss_name: str) -> None:
+    """With set_keys(reward="total_reward") the stock loss equals the same loss on a batch whose reward is the sum."""
+    import torchrl.objectives as objectives
+
+    sample = _curious_replay_sample()
+    torch.manual_seed(0)
+    actor, critic = _deterministic_actor_and_critic()
+    kwargs = {"action_spec": actor.spec, "num_qvalue_nets": 2} if loss_name == "TD3Loss" else {}
+    loss = getattr(objectives, loss_name)(actor, critic, **kwargs)
+    loss.make_value_estimator(gamma=0.9)
+    summed = sample.clone()
+    summed["next", "reward"] = sample["next", "total_reward"]
+    losses = {}
+    for name, reward_key, data in (
+        ("curious", "total_reward", sample.clone()),
+        ("by_hand", "reward", summed),
+        ("plain", "reward", sample.clone()),
+    ):
+        loss.set_keys(reward=reward_key)
+        torch.manual_seed(5)
+        out = loss(data)
+        losses[name] = out["loss_value"] if "loss_value" in out else out["loss_qvalue"]
+    torch.testing.assert_close(losses["curious"], losses["by_hand"])
+    assert not torch.allclose(losses["curious"], losses["plain"])  # the curiosity does change the critic's target
+
+
+def test_ppo_advantage_with_gae_reads_reward_plus_curiosity_in_an_env_pipeline() -> None:
+    """GAE(set_keys(reward="total_reward")) on a rollout of a transformed env equals GAE on the summed reward."""
+    from tensordict.nn import NormalParamExtractor
+    from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
+
+    env = TransformedEnv(
+        GymEnv("MountainCarContinuous-v0"), KLCuriosityTransform({"state": 1.0}, world_model=_displacement_model())
+    )
+    env.set_seed(0)
+    torch.manual_seed(0)
+    rollout = env.rollout(40, break_when_any_done=False)
+    env.close()
+    actor = ProbabilisticActor(
+        TensorDictModule(
+            torch.nn.Sequential(MLP(in_features=2, out_features=2, num_cells=[16]), NormalParamExtractor()),
+            in_keys=["observation"],
+            out_keys=["loc", "scale"],
+        ),
+        in_keys=["loc", "scale"],
+        distribution_class=TanhNormal,
+        return_log_prob=True,
+    )
+    value = ValueOperator(MLP(in_features=2, out_features=1, num_cells=[16]), in_keys=["observation"])
+    curious_gae = GAE(gamma=0.99, lmbda=0.95, value_network=value)
+    curious_gae.set_keys(reward="total_reward")
+    plain_gae = GAE(gamma=0.99, lmbda=0.95, value_network=value)
+    summed = rollout.clone()
+    summed["next", "reward"] = rollout["next", "total_reward"]
+    curious, by_hand, plain = curious_gae(rollout.clone()), plain_gae(summed), plain_gae(rollout.clone())
+    torch.testing.assert_close(curious["advantage"], by_hand["advantage"])
+    assert not torch.allclose(curious["advantage"], plain["advantage"])
+    with torch.no_grad():
+        actor(curious)  # sample_log_prob of the acting policy for the ratio
+    loss = ClipPPOLoss(actor, value)
+    loss.set_keys(reward="total_reward")
+    out = loss(curious)
+    assert torch.isfinite(out["loss_objective"]) and torch.isfinite(out["loss_critic"])
