@@ -35,7 +35,7 @@ test-all: $(PYTHON)
 
 docs: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test,docs]"
-	$(PYTHON) -m sphinx -b html docs docs/_build/html
+	$(PYTHON) -m sphinx -W --keep-going -b html docs docs/_build/html
 
 bench: $(PYTHON)
 	$(PYTHON) benchmarks/env_speed.py
