@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import torch
 from tensordict import TensorDictBase
+from torchrl import timeit
 
 from torchrl_cdd.baselines.sac_gru import SACGRUAgent, SACGRULosses, parameter_groups
 from torchrl_cdd.optimization import DelayedActorStepper
@@ -57,7 +58,12 @@ class SACGRUOptimizationStepper(DelayedActorStepper):
         self._groups = parameter_groups(agent, losses)
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
-        """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
+        """One full update on ``batch`` (usable without a Trainer); returns detached metrics. Its wall time is
+        recorded as ``time/update`` (TorchRL's ``timeit``)."""
+        with timeit("update"):
+            return self._update(batch)
+
+    def _update(self, batch: TensorDictBase) -> TensorDictBase:
         encoders = self.agent.encoders
         for encoder in encoders:
             encoder.train()

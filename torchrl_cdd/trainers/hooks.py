@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 from tensordict import TensorDictBase
-from torchrl._utils import timeit
+from torchrl import timeit
 from torchrl.trainers import Trainer, TrainerHookBase
 
 from torchrl_cdd import keys

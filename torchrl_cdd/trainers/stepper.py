@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl import timeit
 
 from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
@@ -67,7 +68,12 @@ class CDDOptimizationStepper(DelayedActorStepper):
         self.fidelity = fidelity
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
-        """One full update on ``batch`` (usable without a Trainer); returns detached metrics."""
+        """One full update on ``batch`` (usable without a Trainer); returns detached metrics. Its wall time is
+        recorded as ``time/update`` (TorchRL's ``timeit``)."""
+        with timeit("update"):
+            return self._update(batch)
+
+    def _update(self, batch: TensorDictBase) -> TensorDictBase:
         losses, opt = self.losses, self.optimizers
         world_model = losses.free_energy.world_model
         world_model.train()
