@@ -87,6 +87,8 @@ def test_from_mapping_reads_a_composed_config_and_ignores_hydra_keys() -> None:
     assert (config.epochs, config.optim.lr, config.optim.weight_decay) == (7, 1e-3, 1e-5)
     with pytest.raises(ConfigError, match=r"optim\.weight_decay=-1"):
         TrainConfig.from_mapping({"optim": {"weight_decay": -1}})
+    with pytest.raises(ConfigError, match=r"unknown config key\(s\) optim\.lrr"):
+        TrainConfig.from_mapping({"optim": {"lrr": 1e-3}})
 
 
 def test_the_fingerprint_holds_every_setting_a_resume_cannot_change() -> None:

@@ -33,7 +33,6 @@ class TrainingEnvs:
 
     def __init__(self, config: TrainConfig, *, saved: Mapping[str, Any] | None, device: torch.device) -> None:
         num_envs, seed, env_kwargs = config.env.num_envs, config.seed, config.env_kwargs()
-        self.num_envs = num_envs
         if num_envs == 1:
             self.env: EnvBase = make_env(split="train", seed=seed, device=device, **env_kwargs)
             if saved is not None:

@@ -258,7 +258,13 @@ class TrainConfig:
         """A validated config from nested plain values (a resolved Hydra config's ``OmegaConf.to_container``);
         keys outside the schema (``hydra``) are ignored, a missing key keeps its default."""
         top = {f.name: values[f.name] for f in dataclasses.fields(cls) if f.name not in GROUPS and f.name in values}
-        groups = {name: group(**dict(values.get(name) or {})) for name, group in GROUPS.items()}
+        groups = {}
+        for name, group in GROUPS.items():
+            given = dict(values.get(name) or {})
+            unknown = sorted(set(given) - {f.name for f in dataclasses.fields(group)})
+            if unknown:
+                raise ConfigError(f"unknown config key(s) {', '.join(f'{name}.{k}' for k in unknown)}")
+            groups[name] = group(**given)
         config = cls(**top, **groups)
         config.validate()
         return config

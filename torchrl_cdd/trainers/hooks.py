@@ -376,10 +376,6 @@ class CheckpointHook(TrainerHookBase):
         self.checkpointer = checkpointer
         self.gather = gather
 
-    @property
-    def last_path(self) -> Path:
-        return self.checkpointer.last_path
-
     def save(self) -> Path:
         return self.checkpointer.save(self.state.epoch, self.gather())
 
