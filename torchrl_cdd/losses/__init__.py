@@ -3,6 +3,8 @@
 * :class:`FreeEnergyLoss` trains the world model (per-modality complexity β·KL and accuracy υ·NLL).
 * :class:`KLCuriosity` / :class:`KLCuriosityTransform` turn the per-modality KL into an intrinsic reward that any
   TorchRL loss can read through ``set_keys(reward=...)``.
+* :class:`TransitionELBOLoss` trains :class:`~torchrl_cdd.modules.GaussianTransitionModel`, the one-latent world
+  model whose KL feeds the curiosity of other agents.
 * :class:`CuriositySACLoss` is TorchRL's ``SACLoss`` on the world model's latents with reward + curiosity.
 """
 
@@ -17,6 +19,7 @@ from torchrl_cdd.losses.curiosity import (
 )
 from torchrl_cdd.losses.free_energy import BETA, LIKELIHOODS, UPSILON, FreeEnergyLoss
 from torchrl_cdd.losses.sac import ACTION_PRIOR_COEF, GAMMA, QVALUE_LOSS_COEF, TARGET_ENTROPY, CuriositySACLoss
+from torchrl_cdd.losses.transition_elbo import TransitionELBOLoss
 
 __all__ = [
     "CDDLosses",
@@ -31,6 +34,7 @@ __all__ = [
     "gaussian_kl",
     "resolve_eta",
     "CuriositySACLoss",
+    "TransitionELBOLoss",
     "GAMMA",
     "TARGET_ENTROPY",
     "ACTION_PRIOR_COEF",
