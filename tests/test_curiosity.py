@@ -239,17 +239,97 @@ def test_transform_in_an_env_pipeline_matches_the_module_offline() -> None:
         GymEnv("MountainCarContinuous-v0"), KLCuriosityTransform({"state": 1.0}, world_model=_displacement_model())
     )
     check_env_specs(env, seed=0)
-    spec_keys = set(env.full_reward_spec.keys(True, True))
-    assert {"intrinsic_reward", "total_reward", ("curiosity", "state")} <= spec_keys
     env.set_seed(0)
     rollout = env.rollout(20, break_when_any_done=False)
-    offline = rollout.exclude(("next", "intrinsic_reward"), ("next", "total_reward"), ("next", "curiosity"))
+    offline = rollout.exclude(("next", "intrinsic_reward"), ("next", "total_reward"))
     _displacement_model()(offline)
     KLCuriosity({"state": 1.0})(offline)
     torch.testing.assert_close(rollout["next", "intrinsic_reward"], offline["next", "intrinsic_reward"])
     torch.testing.assert_close(rollout["next", "total_reward"], offline["next", "total_reward"])
     assert rollout["next", "intrinsic_reward"].abs().sum() > 0
     assert ("next", "kl", "state") not in rollout.keys(True)
+
+
+def test_env_pipeline_adds_exactly_two_keys_and_reward_key_and_reward_sum_still_work() -> None:
+    """Issue 14: one intrinsic and one total key; env.reward_key is the task's; RewardSum sums the task's reward."""
+    from torchrl.envs import RewardSum
+
+    plain = GymEnv("MountainCarContinuous-v0")
+    env = TransformedEnv(
+        GymEnv("MountainCarContinuous-v0"), KLCuriosityTransform({"state": 1.0}, world_model=_displacement_model())
+    )
+    env.append_transform(RewardSum())
+    check_env_specs(env, seed=0)
+    assert env.reward_key == "reward" and env.reward_keys == ["reward"]
+    added = set(env.full_observation_spec.keys(True, True)) - set(plain.full_observation_spec.keys(True, True))
+    assert added == {"intrinsic_reward", "total_reward", "episode_reward"}  # episode_reward is RewardSum's
+    env.set_seed(0)
+    rollout = env.rollout(30, break_when_any_done=False)
+    next_keys = set(rollout["next"].keys(True, True)) - set(plain.rollout(2)["next"].keys(True, True))
+    assert next_keys == {"intrinsic_reward", "total_reward", "episode_reward"}
+    torch.testing.assert_close(rollout["next", "episode_reward"], rollout["next", "reward"].cumsum(0))
+    torch.testing.assert_close(
+        rollout["next", "total_reward"], rollout["next", "reward"] + rollout["next", "intrinsic_reward"]
+    )
+    reset = env.reset()
+    assert reset["intrinsic_reward"].abs().sum() == 0 and reset["total_reward"].abs().sum() == 0
+
+
+def test_normalized_bonus_is_the_raw_one_over_its_running_std() -> None:
+    """normalize=True divides by the running std of the raw bonus (RunningMeanStd over unpadded steps), then clips
+    and weights; update_statistics=False freezes the statistics; they are in the state dict."""
+    from torchrl.envs.transforms.rnd import RunningMeanStd
+
+    g = torch.Generator().manual_seed(0)
+    kl = [0.05 * torch.rand(6, 4, 1, generator=g) for _ in range(3)]
+    mask = torch.ones(6, 4, dtype=torch.bool)
+    mask[:, 3] = False  # padded steps: no bonus and no say in the statistics
+    cur = KLCuriosity({"state": 2.0}, kl_keys={"state": "kl"}, normalize=True, coefficient=0.5, total_reward_key=None)
+    ref = RunningMeanStd(shape=())
+    for value in kl:
+        td = TensorDict({"kl": value, "collector": {"mask": mask}}, [6, 4])
+        out = cur(td)["next", "intrinsic_reward"]
+        raw = 2.0 * value
+        ref.update(raw[mask])
+        expected = torch.where(mask.unsqueeze(-1), raw, torch.zeros_like(raw)) / ref.var.sqrt()
+        torch.testing.assert_close(out, 0.5 * expected.clamp(max=5.0))
+        torch.testing.assert_close(td["next", "curiosity", "state"][mask], raw[mask])  # terms stay raw
+    assert out[mask].mean() > 10 * raw[mask].mean()  # the small raw KL is brought to the order of 1
+    state = {k: v.clone() for k, v in cur.state_dict().items()}
+    assert {"reward_rms.mean", "reward_rms.var", "reward_rms.count"} <= set(state)
+    cur.update_statistics = False
+    cur(TensorDict({"kl": torch.full((6, 4, 1), 9.0)}, [6, 4]))
+    for k, v in cur.state_dict().items():
+        torch.testing.assert_close(v, state[k])
+    clipped = cur(TensorDict({"kl": torch.full((2, 1), 0.9)}, [2]))["next", "intrinsic_reward"]
+    torch.testing.assert_close(clipped, torch.full((2, 1), 0.5 * 5.0))  # clipped at normalized_clip, then weighted
+    with pytest.raises(ValueError, match="coefficient"):
+        KLCuriosity("all", coefficient=-1.0)
+    with pytest.raises(ValueError, match="normalized_clip"):
+        KLCuriosity("all", normalize=True, normalized_clip=0.0)
+
+
+def test_normalized_statistics_update_in_a_replay_buffer() -> None:
+    """A replay buffer puts its transforms in eval mode; the bonus's statistics must still follow the samples."""
+    transform = KLCuriosityTransform({"state": 1.0}, world_model=_displacement_model(), normalize=True)
+    rb = ReplayBuffer(storage=LazyTensorStorage(20), batch_size=8)
+    rb.append_transform(transform)
+    assert not transform.training
+    obs = torch.rand(20, 2, generator=torch.Generator().manual_seed(0))
+    rb.extend(TensorDict({"observation": obs, "next": {"observation": obs * 0.99, "reward": torch.zeros(20, 1)}}, [20]))
+    for _ in range(3):
+        sample = rb.sample()
+    rms = transform.curiosity.reward_rms
+    assert rms.count > 20 and rms.var < 0.5
+    raw = sample["next", "curiosity", "state"]
+    torch.testing.assert_close(sample["next", "intrinsic_reward"], (raw / rms.var.sqrt()).clamp(max=5.0))
+
+
+def test_default_bonus_is_the_papers_raw_one() -> None:
+    cur = KLCuriosity({"state": 1.0}, kl_keys={"state": "kl"}, total_reward_key=None)
+    assert cur.reward_rms is None and not cur.normalize
+    out = cur(TensorDict({"kl": torch.tensor([[0.01], [3.0]])}, [2]))["next", "intrinsic_reward"]
+    torch.testing.assert_close(out, torch.tensor([[0.01], [1.0]]))
 
 
 # ------------------------------------------------------------------------------ other TorchRL losses read it
@@ -357,3 +437,56 @@ def test_ppo_advantage_with_gae_reads_reward_plus_curiosity_in_an_env_pipeline()
     loss.set_keys(reward="total_reward")
     out = loss(curious)
     assert torch.isfinite(out["loss_objective"]) and torch.isfinite(out["loss_critic"])
+
+
+def test_torchrl_dreamer_rssm_feeds_it_through_the_gaussian_keys() -> None:
+    """The tutorial's recipe: TorchRL's own RSSM (Dreamer) writes ("next", "prior_mean") ... ("next", "posterior_std")
+    and KLCuriosity(source="gaussian") turns them into the bonus, equal to torch's KL averaged over the latent."""
+    from torchrl.data import Bounded
+    from torchrl.modules.models.model_based import RSSMPosterior, RSSMPrior, RSSMRollout
+
+    batch, time_steps, state_dim, belief_dim, embed_dim = 3, 5, 6, 8, 4
+    torch.manual_seed(0)
+    prior = RSSMPrior(Bounded(-1, 1, (1,)), hidden_dim=8, rnn_hidden_dim=belief_dim, state_dim=state_dim, action_dim=1)
+    posterior = RSSMPosterior(hidden_dim=8, state_dim=state_dim, rnn_hidden_dim=belief_dim, obs_embed_dim=embed_dim)
+    rollout = RSSMRollout(
+        TensorDictModule(
+            prior,
+            in_keys=["state", "belief", "action"],
+            out_keys=[("next", "prior_mean"), ("next", "prior_std"), "_", ("next", "belief")],
+        ),
+        TensorDictModule(
+            posterior,
+            in_keys=[("next", "belief"), ("next", "encoded_latents")],
+            out_keys=[("next", "posterior_mean"), ("next", "posterior_std"), ("next", "state")],
+        ),
+    )
+    td = TensorDict(
+        {
+            "state": torch.zeros(batch, time_steps, state_dim),
+            "belief": torch.zeros(batch, time_steps, belief_dim),
+            "action": torch.rand(batch, time_steps, 1) * 2 - 1,
+            "next": {
+                "encoded_latents": torch.randn(batch, time_steps, embed_dim),
+                "reward": torch.zeros(batch, time_steps, 1),
+            },
+        },
+        [batch, time_steps],
+    )
+    with torch.no_grad():
+        td = rollout(td)
+    curiosity = KLCuriosity(
+        {"state": 1.0},
+        source="gaussian",
+        dkl_max=None,
+        posterior_keys={"state": (("next", "posterior_mean"), ("next", "posterior_std"))},
+        prior_keys={"state": (("next", "prior_mean"), ("next", "prior_std"))},
+    )
+    out = curiosity(td)
+    expected = torch.distributions.kl_divergence(
+        torch.distributions.Normal(td["next", "posterior_mean"], td["next", "posterior_std"]),
+        torch.distributions.Normal(td["next", "prior_mean"], td["next", "prior_std"]),
+    ).mean(-1, keepdim=True)
+    assert out["next", "intrinsic_reward"].shape == (batch, time_steps, 1)
+    torch.testing.assert_close(out["next", "intrinsic_reward"], expected)
+    torch.testing.assert_close(out["next", "total_reward"], expected)

@@ -31,6 +31,7 @@ from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey, unravel_key
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms.rnd import RunningMeanStd
 
 from torchrl_cdd import keys
 from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl
@@ -117,6 +118,21 @@ class KLCuriosity(TensorDictModuleBase):
         posterior_keys / prior_keys: per-modality ``(loc_key, scale_key)`` overriding the defaults.
         intrinsic_reward_key, curiosity_key, reward_key, total_reward_key, mask_key: see above.
         check_finite: raise on a NaN/inf KL (a sync per call; default ``True``).
+        normalize: divide the intrinsic reward by the running standard deviation of the raw Σ_m η_m·clamp(KL_m)
+            (TorchRL's ``RunningMeanStd``, updated on every call with the unpadded steps while
+            :attr:`update_statistics` is ``True``; not mean-subtracted, so the bonus stays non-negative), as
+            ``RNDTransform(normalize_reward=True)`` does. The update does not follow train/eval mode, because a
+            replay buffer puts its transforms in eval mode; set ``update_statistics = False`` to freeze them (for
+            an evaluation rollout, say).
+            Default ``False``: the paper's raw bonus. Use it when the raw KL is small against the task's reward, or
+            drifts as the world model learns (docs: "Curiosity in your own TorchRL agent", "The reward's scale").
+        normalized_clip: with ``normalize``, the normalised bonus is clipped to ``[0, normalized_clip]`` (default 5,
+            as in ``RNDTransform``); ``None``: no clip. Ignored without ``normalize``.
+        coefficient: the bonus's weight in the total reward, applied last (default 1). With ``normalize`` it is the
+            bonus in units of its running standard deviation.
+
+    The per-modality terms are always the raw η_m·clamp(KL_m); only ``intrinsic_reward_key`` (and so the total) is
+    normalised and weighted.
 
     Examples:
         >>> import torch
@@ -142,9 +158,23 @@ class KLCuriosity(TensorDictModuleBase):
         total_reward_key: NestedKey | None = ("next", "total_reward"),
         mask_key: NestedKey | None = keys.MASK,
         check_finite: bool = True,
+        normalize: bool = False,
+        normalized_clip: float | None = 5.0,
+        coefficient: float = 1.0,
     ) -> None:
         super().__init__()
         self.eta = resolve_eta(eta)
+        if not (coefficient >= 0 and coefficient < float("inf")):
+            raise ValueError(f"coefficient must be a finite non-negative number, got {coefficient}.")
+        if normalized_clip is not None and not (normalized_clip > 0 and normalized_clip < float("inf")):
+            raise ValueError(f"normalized_clip must be a finite positive number or None, got {normalized_clip}.")
+        self.coefficient = float(coefficient)
+        self.normalize = bool(normalize)
+        self.normalized_clip = normalized_clip
+        #: Running statistics of the raw bonus (``normalize=True`` only); in the state dict, so a checkpoint keeps them.
+        self.reward_rms: RunningMeanStd | None = RunningMeanStd(shape=()) if self.normalize else None
+        #: Whether a call updates :attr:`reward_rms` (``normalize=True`` only).
+        self.update_statistics: bool = True
         if dkl_max is not None and not dkl_max > 0:
             raise ValueError(f"dkl_max must be positive or None, got {dkl_max}.")
         self.dkl_max = dkl_max
@@ -235,6 +265,7 @@ class KLCuriosity(TensorDictModuleBase):
             if self.curiosity_key is not None:
                 tensordict.set(self.term_key(modality), term)
             total = term if total is None else total + term
+        total = self._scale(total, mask)
         tensordict.set(self.intrinsic_reward_key, total)
         if self.total_reward_key is not None:
             reward = keys.require(tensordict, self.reward_key, type(self).__name__)
@@ -246,8 +277,21 @@ class KLCuriosity(TensorDictModuleBase):
             tensordict.set(self.total_reward_key, reward + total.to(reward.dtype))
         return tensordict
 
+    def _scale(self, bonus: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """Normalise (``normalize``) and weight (``coefficient``) the raw bonus Σ_m η_m·clamp(KL_m)."""
+        if self.reward_rms is not None:
+            if self.update_statistics:
+                valid = bonus if mask is None else bonus[broadcast_mask(mask, bonus)]
+                if valid.numel():
+                    self.reward_rms.to(bonus.device).update(valid)
+            bonus = bonus / self.reward_rms.var.clamp_min(1e-8).sqrt().to(bonus.dtype)
+            if self.normalized_clip is not None:
+                bonus = bonus.clamp(max=self.normalized_clip)
+        return bonus * self.coefficient if self.coefficient != 1.0 else bonus
+
     def extra_repr(self) -> str:
-        return f"eta={self.eta}, dkl_max={self.dkl_max}, source={self.source!r}"
+        scale = f", normalize=True, normalized_clip={self.normalized_clip}" if self.normalize else ""
+        return f"eta={self.eta}, dkl_max={self.dkl_max}, source={self.source!r}, coefficient={self.coefficient}{scale}"
 
 
 def _default_gaussian(kind: str, modality: str) -> tuple[NestedKey, NestedKey]:
@@ -269,10 +313,13 @@ class KLCuriosityTransform(Transform):
       :meth:`forward` runs ``world_model`` (if given) on the sampled batch under ``torch.no_grad()`` and writes the
       curiosity entries. The bonus is then recomputed with the *current* world model, never stale.
     * **Environment** (``TransformedEnv(env, t)``): on every step, ``_step`` builds the transition (root o_t,
-      a_t and the new ``"next"`` entries), runs ``world_model`` on a copy, and writes only the curiosity entries
-      into the step's output. :meth:`transform_reward_spec` registers them (``Unbounded``, the reward's shape), as
-      ``RNDTransform`` does, so ``check_env_specs`` and collectors see them. In an environment every output key of
-      the curiosity module must live under ``"next"``.
+      a_t and the new ``"next"`` entries), runs ``world_model`` on a copy, and adds exactly two entries to the step's
+      output: the intrinsic reward and the total reward (``intrinsic_reward_key`` and ``total_reward_key`` without
+      their leading ``"next"``). Both are registered in the observation spec, with the reward's shape, and are 0 at
+      a reset, as ``RewardSum``'s episode reward is. The reward spec is left as it is, so ``env.reward_key`` is still
+      the task's reward and ``RewardSum()`` sums the task's return. A loss reads the total through
+      ``set_keys(reward="total_reward")``. The per-modality terms are logging entries for replay batches and are not
+      written in an environment.
 
     The world model's intermediate outputs (posterior, prior, ...) stay in a scratch copy: only the curiosity keys
     reach the caller. The transform does not change the world model's train/eval mode; put it in the mode you
@@ -309,9 +356,12 @@ class KLCuriosityTransform(Transform):
                 raise TypeError(f"Pass either a KLCuriosity or its keyword arguments, not both: {curiosity_kwargs}.")
         else:
             curiosity = KLCuriosity(curiosity, **curiosity_kwargs)
-        # The transform's keys are the env-facing ones: entries of a step's "next" tensordict.
+        if curiosity.total_reward_key is None:
+            raise ValueError("KLCuriosityTransform needs a total_reward_key (the summed reward a loss reads).")
+        # In an environment the transform adds exactly these two entries of a step's "next" tensordict.
         env_keys = [
-            _strip_next(k, "output") if keys.as_tuple(unravel_key(k))[0] == "next" else k for k in curiosity.out_keys
+            _strip_next(curiosity.intrinsic_reward_key, "output"),
+            _strip_next(curiosity.total_reward_key, "output"),
         ]
         super().__init__(in_keys=[], out_keys=env_keys)
         self.curiosity = curiosity
@@ -336,20 +386,31 @@ class KLCuriosityTransform(Transform):
         transition = tensordict.exclude("next")
         transition.set("next", next_tensordict.copy())
         scratch = self._compute(transition)
-        for key in self.curiosity.out_keys:
+        for key in (self.curiosity.intrinsic_reward_key, self.curiosity.total_reward_key):
             next_tensordict.set(_strip_next(key, "output"), scratch.get(key))
         return next_tensordict
 
-    def transform_reward_spec(self, reward_spec: Composite) -> Composite:
-        shape, device = reward_spec.shape + (1,), reward_spec.device
-        reward_key = _strip_next(self.curiosity.reward_key, "reward")
-        if reward_key in reward_spec.keys(True, True):
-            shape, device = reward_spec[reward_key].shape, reward_spec[reward_key].device
-        elif self.parent is not None:
-            for key in self.parent.reward_keys:
-                if key in reward_spec.keys(True, True):
-                    shape, device = reward_spec[key].shape, reward_spec[key].device
-                    break
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        shape, device = self._reward_shape()
         for key in self.out_keys:
-            reward_spec[key] = Unbounded(shape=shape, device=device, dtype=torch.float32)
-        return reward_spec
+            tensordict_reset.set(key, torch.zeros(shape, device=device, dtype=torch.float32))
+        return tensordict_reset
+
+    def _reward_shape(self) -> tuple[torch.Size, torch.device | None]:
+        """Shape and device of the task's reward, which the two entries copy."""
+        parent = self.parent
+        reward_spec = parent.full_reward_spec if parent is not None else None
+        if reward_spec is None:
+            raise RuntimeError("KLCuriosityTransform needs a parent environment to build its specs.")
+        reward_key = _strip_next(self.curiosity.reward_key, "reward")
+        candidates = [reward_key, *parent.reward_keys]
+        for key in candidates:
+            if key in reward_spec.keys(True, True):
+                return reward_spec[key].shape, reward_spec[key].device
+        raise KeyError(f"KLCuriosityTransform: the reward {reward_key!r} is not in the reward spec {reward_spec}.")
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape, device = self._reward_shape()
+        for key in self.out_keys:
+            observation_spec[key] = Unbounded(shape=shape, device=device, dtype=torch.float32)
+        return observation_spec
