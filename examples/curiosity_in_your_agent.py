@@ -1,28 +1,28 @@
 """Curiosity in your own TorchRL agent: KL curiosity + TorchRL's stock SACLoss on MountainCarContinuous-v0.
 
-This script shows that :mod:`torchrl_cdd.losses.curiosity` is reusable outside the CDD agent. It brings its own
-small world model, a one-latent Gaussian transition model trained by its own ELBO, and plugs the curiosity into
-TorchRL's *stock* :class:`~torchrl.objectives.SACLoss` with one line, ``loss.set_keys(reward="total_reward")``.
+This script shows that :mod:`torchrl_cdd.losses.curiosity` is reusable outside the CDD agent. One pipeline (TorchRL's
+``GymEnv``, ``Collector``, replay buffer, *stock* :class:`~torchrl.objectives.SACLoss` and ``SoftUpdate``) runs with
+one of three exploration bonuses:
 
-* World model: prior p(z | o_t, a_t), posterior q(z | o_t, a_t, o_{t+1}), decoder p(o_{t+1} | z) (Gaussian, fixed
-  σ). z has to carry o_{t+1}; where the prior already predicts it, q ≈ p and the KL is small, where the transition
-  is new the KL is large. The information gain D_KL[q || p] is the paper's curiosity (Eq. 3-4).
-* Curiosity: :class:`~torchrl_cdd.losses.KLCuriosityTransform` on the replay buffer. On every ``rb.sample()`` it
-  runs the *current* world model on the batch and writes ``("next", "intrinsic_reward")`` = η·clamp(KL, 0, 1) and
-  ``("next", "total_reward")`` = reward + intrinsic reward. The loss reads the latter.
-* Baseline: the very same pipeline with η = 0 (so the random streams, budget and seed are the same).
+* ``sac``: none; the loss reads the task's ``reward``.
+* ``kl``: the paper's curiosity (Eq. 3-4), the information gain D_KL[q || p] of a small one-latent world model
+  (:class:`~torchrl_cdd.modules.GaussianTransitionModel`, trained by
+  :class:`~torchrl_cdd.losses.TransitionELBOLoss`). :class:`~torchrl_cdd.losses.KLCuriosityTransform` sits on the
+  replay buffer: on every ``rb.sample()`` it runs the *current* world model and writes
+  ``("next", "total_reward")`` = reward + bonus, with the bonus normalised by its running standard deviation.
+* ``kl_fourier``: the same curiosity, with the world model's prior fed random Fourier features of (o_t, a_t)
+  (``GaussianTransitionModel(fourier_features=128)``). A smooth prior extrapolates MountainCar's smooth dynamics
+  into states it has never seen, so the plain KL hardly rises there; this one does not extrapolate.
+* ``rnd``: TorchRL's own ``RNDTransform`` (in the environment) and ``RNDLoss``, with the same normalisation and
+  coefficient.
 
-It prints how much of the position × velocity plane each agent visited (fraction of grid cells), the highest
-position reached and how often the goal (position ≥ 0.45) was reached, over the same number of env steps.
+The bonus agents' loss reads the sum with one line, ``loss.set_keys(reward="total_reward")``. Each run reports how
+much of the position × velocity plane it visited, the highest position, and when it first reached the goal
+(position >= 0.45, which ends the episode). ``benchmarks/curiosity_exploration.py`` runs it over seeds.
 
 Run::
 
-    python examples/curiosity_in_your_agent.py --steps 5000 --seeds 0 1
-
-Measured with that command (2-core CPU): visited 34.7 % / 35.0 % (seed 0, without / with curiosity) and
-21.3 % / 22.2 % (seed 1) of the 20 x 20 grid; max position +0.057 / +0.053 and -0.126 / -0.128; goal never
-reached. At this budget the curiosity makes no measurable difference on MountainCar (docs: "Curiosity in your own
-TorchRL agent", section 6, has the variants tried and why).
+    python examples/curiosity_in_your_agent.py --agents sac kl --steps 5000 --seeds 0
 """
 
 from __future__ import annotations
@@ -36,15 +36,18 @@ os.environ.setdefault("RL_WARNINGS", "0")
 
 import torch  # noqa: E402
 from tensordict import TensorDictBase  # noqa: E402
-from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModuleBase  # noqa: E402
+from tensordict.nn import NormalParamExtractor, TensorDictModule  # noqa: E402
 from torch import nn  # noqa: E402
 from torchrl.collectors import Collector  # noqa: E402
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer  # noqa: E402
 from torchrl.envs import GymEnv, ObservationNorm, TransformedEnv  # noqa: E402
+from torchrl.envs.transforms import RNDTransform, Transform  # noqa: E402
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator  # noqa: E402
 from torchrl.objectives import SACLoss, SoftUpdate  # noqa: E402
+from torchrl.objectives.rnd import RNDLoss  # noqa: E402
 
-from torchrl_cdd.losses import KLCuriosityTransform, gaussian_kl  # noqa: E402
+from torchrl_cdd.losses import KLCuriosityTransform, TransitionELBOLoss, gaussian_kl  # noqa: E402
+from torchrl_cdd.modules import GaussianTransitionModel  # noqa: E402
 
 ENV_NAME = "MountainCarContinuous-v0"
 #: MountainCar's state box (gymnasium): position in [-1.2, 0.6], velocity in [-0.07, 0.07]; goal at 0.45.
@@ -52,74 +55,20 @@ POSITION_RANGE = (-1.2, 0.6)
 VELOCITY_RANGE = (-0.07, 0.07)
 GOAL_POSITION = 0.45
 OBS = "observation_normalized"
-
-
-# ============================================================================================ world model
-class GaussianTransitionModel(TensorDictModuleBase):
-    """A one-latent state-space model over (o_t, a_t, o_{t+1}): prior, posterior and decoder, all small MLPs.
-
-    Writes ``("next", "prior", "state", "loc" | "scale")``, ``("next", "posterior", "state", "loc" | "scale")``
-    (the keys ``KLCuriosity(source="gaussian")`` reads by default for modality ``"state"``), the posterior sample
-    ``("next", "latent", "state")`` and the reconstruction ``("next", "prediction", "state")``.
-    """
-
-    def __init__(self, obs_dim: int = 2, action_dim: int = 1, latent_dim: int = 4, width: int = 64) -> None:
-        super().__init__()
-        self.latent_dim = latent_dim
-        self.prior = MLP(in_features=obs_dim + action_dim, out_features=2 * latent_dim, num_cells=[width, width])
-        self.posterior = MLP(
-            in_features=2 * obs_dim + action_dim, out_features=2 * latent_dim, num_cells=[width, width]
-        )
-        self.decoder = MLP(in_features=latent_dim, out_features=obs_dim, num_cells=[width, width])
-        self.in_keys = [OBS, "action", ("next", OBS)]
-        self.out_keys = [
-            ("next", kind, "state", param) for kind in ("prior", "posterior") for param in ("loc", "scale")
-        ] + [("next", "latent", "state"), ("next", "prediction", "state")]
-
-    @staticmethod
-    def _gaussian(params: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc, raw_scale = params.chunk(2, dim=-1)
-        return loc, nn.functional.softplus(raw_scale) + 1e-3
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs, action, next_obs = (tensordict.get(k) for k in self.in_keys)
-        p_loc, p_scale = self._gaussian(self.prior(torch.cat([obs, action], -1)))
-        q_loc, q_scale = self._gaussian(self.posterior(torch.cat([obs, action, next_obs], -1)))
-        z = q_loc + q_scale * torch.randn_like(q_scale)
-        for (kind, param), value in zip(
-            [("prior", "loc"), ("prior", "scale"), ("posterior", "loc"), ("posterior", "scale")],
-            (p_loc, p_scale, q_loc, q_scale),
-            strict=True,
-        ):
-            tensordict.set(("next", kind, "state", param), value)
-        tensordict.set(("next", "latent", "state"), z)
-        tensordict.set(("next", "prediction", "state"), self.decoder(z))
-        return tensordict
-
-
-def elbo_loss(world_model: GaussianTransitionModel, batch: TensorDictBase, decoder_std: float = 0.05) -> torch.Tensor:
-    """−ELBO per transition: Gaussian NLL of o_{t+1} (fixed σ) + KL(q || p), both summed over dimensions."""
-    td = world_model(batch.select(*world_model.in_keys).clone(False))
-    target = batch.get(("next", OBS))
-    nll = (td.get(("next", "prediction", "state")) - target).pow(2).sum(-1) / (2 * decoder_std**2)
-    kl = world_model.latent_dim * gaussian_kl(
-        td.get(("next", "posterior", "state", "loc")),
-        td.get(("next", "posterior", "state", "scale")),
-        td.get(("next", "prior", "state", "loc")),
-        td.get(("next", "prior", "state", "scale")),
-    ).squeeze(-1)
-    return (nll + kl).mean()
+AGENTS = ("sac", "kl", "kl_fourier", "rnd")
 
 
 # ======================================================================================== agent pieces
-def make_env(seed: int) -> TransformedEnv:
-    """MountainCarContinuous with the observation rescaled to about [-1, 1] (the raw one is kept for the metrics)."""
+def make_env(seed: int, *transforms: Transform) -> TransformedEnv:
+    """MountainCarContinuous with the observation rescaled to [-1, 1] (the raw one is kept for the metrics)."""
     loc = torch.tensor([sum(POSITION_RANGE) / 2, 0.0])
     scale = torch.tensor([(POSITION_RANGE[1] - POSITION_RANGE[0]) / 2, VELOCITY_RANGE[1]])
     env = TransformedEnv(
         GymEnv(ENV_NAME),
         ObservationNorm(loc=loc, scale=scale, in_keys=["observation"], out_keys=[OBS], standard_normal=True),
     )
+    for transform in transforms:
+        env.append_transform(transform)
     env.set_seed(seed)
     return env
 
@@ -146,53 +95,107 @@ def make_actor_critic(env: TransformedEnv, width: int = 64) -> tuple[Probabilist
     return actor, critic
 
 
+class AddBonus(Transform):
+    """Replay-buffer transform: ``("next", "total_reward")`` = reward + ``coefficient`` · a stored bonus.
+
+    ``RNDTransform`` writes its (normalised) bonus at collection time but no summed reward; this adds it.
+    """
+
+    def __init__(self, bonus_key: str = "intrinsic_reward", coefficient: float = 1.0) -> None:
+        super().__init__(in_keys=[("next", bonus_key)], out_keys=[("next", "total_reward")])
+        self.coefficient = coefficient
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        bonus = tensordict.get(self.in_keys[0])
+        tensordict.set(self.out_keys[0], tensordict.get(("next", "reward")) + self.coefficient * bonus)
+        return tensordict
+
+
 # ============================================================================================= metrics
-def exploration(observations: torch.Tensor, grid: int = 20) -> dict[str, float]:
-    """Visited fraction of a ``grid`` × ``grid`` position × velocity plane, and the highest position reached."""
-    position, velocity = observations[:, 0], observations[:, 1]
-    pos_bin = (
-        ((position - POSITION_RANGE[0]) / (POSITION_RANGE[1] - POSITION_RANGE[0]) * grid).long().clamp(0, grid - 1)
-    )
-    vel_bin = (
-        ((velocity - VELOCITY_RANGE[0]) / (VELOCITY_RANGE[1] - VELOCITY_RANGE[0]) * grid).long().clamp(0, grid - 1)
-    )
-    visited = torch.zeros(grid, grid, dtype=torch.bool)
-    visited[pos_bin, vel_bin] = True
-    return {"visited_fraction": visited.float().mean().item(), "max_position": position.max().item()}
+class Coverage:
+    """The visited cells of a ``grid`` × ``grid`` position × velocity plane, accumulated over batches."""
+
+    def __init__(self, grid: int = 20) -> None:
+        self.grid = grid
+        self.visited = torch.zeros(grid, grid, dtype=torch.bool)
+
+    def _bins(self, values: torch.Tensor, low: float, high: float) -> torch.Tensor:
+        return ((values - low) / (high - low) * self.grid).long().clamp(0, self.grid - 1)
+
+    def update(self, observations: torch.Tensor) -> float:
+        """Mark the cells of ``observations`` (``[N, 2]``, raw position and velocity); return the visited fraction."""
+        self.visited[
+            self._bins(observations[:, 0], *POSITION_RANGE), self._bins(observations[:, 1], *VELOCITY_RANGE)
+        ] = True
+        return self.fraction
+
+    @property
+    def fraction(self) -> float:
+        return self.visited.float().mean().item()
 
 
 # ============================================================================================ training
 def run(
     *,
-    eta: float,
+    agent: str,
     steps: int,
     seed: int,
+    coefficient: float = 1.0,
     frames_per_batch: int = 50,
-    init_random_frames: int = 500,
+    updates_per_step: float = 1.0,
+    init_random_frames: int = 1000,
     batch_size: int = 256,
     grid: int = 20,
     alpha_init: float = 1.0,
     gamma: float = 0.99,
     world_model_lr: float = 1e-3,
-) -> dict[str, float]:
-    """Train SAC (+ curiosity if ``eta > 0``) for ``steps`` env steps; return the exploration figures."""
-    torch.manual_seed(seed)
-    env = make_env(seed)
-    actor, critic = make_actor_critic(env)
-    world_model = GaussianTransitionModel()
+    record_every: int = 1000,
+) -> dict:
+    """Train SAC with ``agent``'s bonus (one of :data:`AGENTS`; ``"sac"``: none) for ``steps`` env steps.
 
-    # TorchRL's stock SAC loss; the only change for curiosity is the reward key it reads.
+    Returns the exploration record: visited fraction and max position (final and every ``record_every`` steps), the
+    step of the first goal (``None`` if never), the number of goals, and the mean raw and scaled bonus of the
+    sampled batches.
+    """
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}.")
+    torch.manual_seed(seed)
+    rnd = None
+    if agent == "rnd":
+        target, predictor = (MLP(in_features=2, out_features=32, num_cells=[64, 64]) for _ in range(2))
+        rnd = RNDTransform(target, predictor, in_keys=[OBS])
+    env = make_env(seed, *([rnd] if rnd is not None else []))
+    if rnd is not None:
+        # TransformedEnv puts every transform it is given in eval mode, and RNDTransform updates its running
+        # statistics in training mode only: without this, its normalize_reward / normalize_obs never take effect.
+        env.train()
+    actor, critic = make_actor_critic(env)
+
+    # TorchRL's stock SAC loss; the only change a bonus needs is the reward key it reads.
     loss = SACLoss(actor, critic, loss_function="l2", alpha_init=alpha_init)
     loss.make_value_estimator(gamma=gamma)
-    loss.set_keys(reward="total_reward")
+    if agent != "sac":
+        loss.set_keys(reward="total_reward")
     target_updater = SoftUpdate(loss, tau=0.005)
-
-    curiosity = KLCuriosityTransform({"state": eta}, world_model=world_model, source="gaussian")
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(steps), batch_size=batch_size)
-    buffer.append_transform(curiosity)
+    optimisers = [torch.optim.Adam(loss.parameters(), lr=3e-4)]
 
-    sac_optimiser = torch.optim.Adam(loss.parameters(), lr=3e-4)
-    world_model_optimiser = torch.optim.Adam(world_model.parameters(), lr=world_model_lr)
+    bonus_loss: torch.nn.Module | None = None
+    if agent.startswith("kl"):
+        features = 128 if agent == "kl_fourier" else 0
+        world_model = GaussianTransitionModel(
+            2, env.action_spec.shape[-1], observation_key=OBS, fourier_features=features
+        )
+        kl_curiosity = KLCuriosityTransform(
+            {"state": 1.0}, world_model=world_model, source="gaussian", normalize=True, coefficient=coefficient
+        )
+        buffer.append_transform(kl_curiosity)
+        bonus_loss = TransitionELBOLoss(world_model)
+        optimisers.append(torch.optim.Adam(world_model.parameters(), lr=world_model_lr))
+    elif agent == "rnd":
+        buffer.append_transform(AddBonus(coefficient=coefficient))
+        optimisers.append(torch.optim.Adam(rnd.predictor_network.parameters(), lr=world_model_lr))
+
     collector = Collector(
         env,
         actor,
@@ -203,83 +206,128 @@ def run(
     )
     collector.set_seed(seed)
 
-    observations, goals, bonus = [], 0, []
+    coverage = Coverage(grid)
+    record: dict = {"agent": agent, "seed": seed, "steps": steps, "first_goal_step": None, "goals": 0}
+    curve: list[dict[str, float]] = []
+    raw_bonus, scaled_bonus, fresh_kl = [], [], []
+    seen, max_position = 0, float("-inf")
     for data in collector:
         data = data.reshape(-1)
-        observations.append(data["next", "observation"])
-        goals += int(data["next", "terminated"].sum())
+        observations = data["next", "observation"]
+        terminated = data["next", "terminated"].reshape(-1)
+        if record["first_goal_step"] is None and terminated.any():
+            record["first_goal_step"] = seen + int(terminated.nonzero()[0]) + 1
+        record["goals"] += int(terminated.sum())
+        seen += data.numel()
+        max_position = max(max_position, observations[:, 0].max().item())
+        coverage.update(observations)
+        if agent.startswith("kl") and len(buffer) >= init_random_frames:
+            fresh_kl.append(transition_kl(world_model, data).mean())  # before the model has trained on this batch
+        if seen % record_every < frames_per_batch:
+            point = {"step": seen, "visited_fraction": coverage.fraction, "max_position": max_position}
+            if fresh_kl and raw_bonus:
+                # The raw KL of the newest transitions against that of replayed ones: > 1 means it flags novelty.
+                point["fresh_kl"] = torch.stack(fresh_kl[-record_every // frames_per_batch :]).mean().item()
+                point["replay_kl"] = torch.stack(raw_bonus[-record_every:]).mean().item()
+            curve.append(point)
         buffer.extend(data)
         if len(buffer) < init_random_frames:
             continue
-        for _ in range(data.numel()):
-            batch = buffer.sample()  # the curiosity transform has just written ("next", "total_reward")
-            bonus.append(batch["next", "intrinsic_reward"].mean())
-            world_model_optimiser.zero_grad()
-            elbo_loss(world_model, batch).backward()
-            world_model_optimiser.step()
+        if agent == "rnd" and bonus_loss is None:  # RNDTransform makes its observation statistics on its first step
+            bonus_loss = RNDLoss(rnd.predictor_network, rnd.target_network, obs_rms=rnd.obs_rms)
+            bonus_loss.set_keys(observation=("next", OBS))
+        for _ in range(max(1, round(updates_per_step * data.numel()))):
+            batch = buffer.sample()  # a bonus transform has just written ("next", "total_reward")
+            if agent.startswith("kl"):
+                raw_bonus.append(batch["next", "curiosity", "state"].mean())
+            if agent != "sac":
+                scaled_bonus.append((batch["next", "total_reward"] - batch["next", "reward"]).mean())
             losses = loss(batch)
-            sac_optimiser.zero_grad()
-            (losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]).backward()
-            sac_optimiser.step()
+            total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
+            if bonus_loss is not None:
+                total = total + sum(bonus_loss(batch).values())
+            for optimiser in optimisers:
+                optimiser.zero_grad()
+            total.backward()
+            for optimiser in optimisers:
+                optimiser.step()
             target_updater.step()
         collector.update_policy_weights_()
     collector.shutdown()
-    figures = exploration(torch.cat(observations), grid=grid)
-    figures["goal_reached"] = goals
-    figures["mean_intrinsic_reward"] = torch.stack(bonus).mean().item() if bonus else 0.0
-    return figures
+    statistics = {
+        "kl": lambda: kl_curiosity.curiosity.reward_rms,
+        "kl_fourier": lambda: kl_curiosity.curiosity.reward_rms,
+        "rnd": lambda: rnd.reward_rms,
+    }.get(agent)
+    record.update(
+        bonus_statistics_count=statistics().count.item() if statistics is not None else 0.0,
+        visited_fraction=coverage.fraction,
+        max_position=max_position,
+        curve=curve,
+        mean_raw_bonus=torch.stack(raw_bonus).mean().item() if raw_bonus else 0.0,
+        mean_scaled_bonus=torch.stack(scaled_bonus).mean().item() if scaled_bonus else 0.0,
+    )
+    return record
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, list[dict[str, float]]]:
+@torch.no_grad()
+def transition_kl(world_model: GaussianTransitionModel, data: TensorDictBase) -> torch.Tensor:
+    """The dim-averaged D_KL[q || p] of each transition in ``data`` under ``world_model`` (no training)."""
+    td = world_model(data.select(*world_model.in_keys).copy())
+    return gaussian_kl(
+        *(
+            td.get(world_model.gaussian_key(kind, param))
+            for kind in ("posterior", "prior")
+            for param in ("loc", "scale")
+        )
+    )
+
+
+def describe(record: dict, grid: int = 20) -> str:
+    """One line per run: coverage, max position, first goal."""
+    first = record["first_goal_step"]
+    goal = f"first goal at step {first:,} ({record['goals']} in all)" if first is not None else "goal never reached"
+    return (
+        f"{record['agent']:>3} seed {record['seed']}: visited {100 * record['visited_fraction']:5.1f}% of the "
+        f"{grid}x{grid} position x velocity grid, max position {record['max_position']:+.3f}, {goal}"
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=5000, help="env steps per run (same budget for both agents)")
+    parser.add_argument("--agents", nargs="+", choices=AGENTS, default=list(AGENTS), help="bonus of each agent run")
+    parser.add_argument("--steps", type=int, default=5000, help="env steps per run (same budget for every agent)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="one run per seed and agent")
-    parser.add_argument("--eta", type=float, default=1.0, help="curiosity weight of the curious agent")
-    parser.add_argument("--init-random-frames", type=int, default=500, help="uniform-random warm-up steps")
+    parser.add_argument("--coefficient", type=float, default=1.0, help="bonus weight, in units of its running std")
+    parser.add_argument("--init-random-frames", type=int, default=1000, help="uniform-random warm-up steps")
     parser.add_argument("--frames-per-batch", type=int, default=50, help="env steps per collector batch")
     parser.add_argument("--batch-size", type=int, default=256, help="replay sample size per update")
-    parser.add_argument("--alpha-init", type=float, default=1.0, help="SAC's initial entropy temperature (learned)")
-    parser.add_argument("--gamma", type=float, default=0.99, help="discount of the SAC value target")
-    parser.add_argument("--world-model-lr", type=float, default=1e-3, help="Adam learning rate of the world model")
-    parser.add_argument("--grid", type=int, default=20, help="cells per axis of the position x velocity grid")
+    parser.add_argument("--gamma", type=float, default=0.99, help="discount of SAC's value target")
+    parser.add_argument("--updates-per-step", type=float, default=1.0, help="gradient updates per env step")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    if args.init_random_frames > args.steps:
-        parser.error("--init-random-frames must not exceed --steps")
-
-    results: dict[str, list[dict[str, float]]] = {"without curiosity": [], "with curiosity": []}
+    if not 0 < args.init_random_frames <= args.steps:
+        parser.error("--init-random-frames must be in [1, --steps]")
+    records = []
     for seed in args.seeds:
-        for name, eta in (("without curiosity", 0.0), ("with curiosity", args.eta)):
+        for agent in args.agents:
             start = time.perf_counter()
-            figures = run(
-                eta=eta,
+            record = run(
+                agent=agent,
                 steps=args.steps,
                 seed=seed,
+                coefficient=args.coefficient,
                 frames_per_batch=args.frames_per_batch,
                 init_random_frames=args.init_random_frames,
                 batch_size=args.batch_size,
-                grid=args.grid,
-                alpha_init=args.alpha_init,
+                updates_per_step=args.updates_per_step,
                 gamma=args.gamma,
-                world_model_lr=args.world_model_lr,
             )
-            figures["seconds"] = time.perf_counter() - start
-            results[name].append(figures)
-            print(
-                f"seed {seed} {name:>17} (eta={eta:g}): visited {100 * figures['visited_fraction']:5.1f}% of the "
-                f"{args.grid}x{args.grid} position x velocity grid, max position {figures['max_position']:+.3f}, "
-                f"goal reached {figures['goal_reached']}x, mean intrinsic reward {figures['mean_intrinsic_reward']:.3f}"
-                f" ({figures['seconds']:.0f} s)",
-                flush=True,
-            )
-    print(f"\n{ENV_NAME}, {args.steps} steps per run, seeds {args.seeds}:")
-    for name, runs in results.items():
-        visited = sum(r["visited_fraction"] for r in runs) / len(runs)
-        max_pos = sum(r["max_position"] for r in runs) / len(runs)
-        goals = sum(r["goal_reached"] for r in runs)
-        print(f"  {name:>17}: mean visited {100 * visited:5.1f}%, mean max position {max_pos:+.3f}, goals {goals}")
-    return results
+            record["seconds"] = time.perf_counter() - start
+            records.append(record)
+            print(f"{describe(record)} ({record['seconds']:.0f} s)", flush=True)
+    return records
 
 
 if __name__ == "__main__":

@@ -1,13 +1,17 @@
-"""The reuse example runs end to end: KL curiosity + TorchRL's stock SACLoss on MountainCarContinuous-v0."""
+"""The reuse example and its benchmark run end to end: stock SACLoss with no bonus, KL curiosity or TorchRL's RND."""
 
 from __future__ import annotations
 
 import importlib.util
+import json
+import sys
 from pathlib import Path
 
+import pytest
 import torch
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "curiosity_in_your_agent.py"
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "curiosity_in_your_agent.py"
 
 
 def _load_example():
@@ -17,37 +21,69 @@ def _load_example():
     return module
 
 
-def test_example_runs_and_reports_exploration(capsys) -> None:
+def test_example_runs_every_agent_and_reports_exploration(capsys) -> None:
     example = _load_example()
-    results = example.main(
-        [
-            "--steps",
-            "300",
-            "--init-random-frames",
-            "100",
-            "--frames-per-batch",
-            "50",
-            "--batch-size",
-            "32",
-            "--seeds",
-            "0",
-        ]
+    records = example.main(
+        ["--steps", "200", "--init-random-frames", "100", "--batch-size", "32", "--seeds", "0", "--agents"]
+        + list(example.AGENTS)
     )
     printed = capsys.readouterr().out
-    assert "with curiosity" in printed and "without curiosity" in printed and "visited" in printed
-    for name in ("with curiosity", "without curiosity"):
-        (figures,) = results[name]
-        assert 0.0 < figures["visited_fraction"] <= 1.0
-        assert -1.2 <= figures["max_position"] <= 0.6
-    # The baseline runs the same pipeline with eta = 0: its intrinsic reward is exactly zero; the curious one's is not.
-    assert results["without curiosity"][0]["mean_intrinsic_reward"] == 0.0
-    assert results["with curiosity"][0]["mean_intrinsic_reward"] > 0.0
+    assert all(f"{agent} seed 0: visited" in printed for agent in example.AGENTS)
+    by_agent = {r["agent"]: r for r in records}
+    for record in by_agent.values():
+        assert 0.0 < record["visited_fraction"] <= 1.0
+        assert -1.2 <= record["max_position"] <= 0.6
+        assert [p["step"] for p in record["curve"]] == sorted(p["step"] for p in record["curve"])
+    # Stock SAC reads the task's reward; both bonus agents add a positive bonus to it.
+    assert by_agent["sac"]["mean_scaled_bonus"] == 0.0
+    assert by_agent["kl"]["mean_scaled_bonus"] > 0.0 and by_agent["rnd"]["mean_scaled_bonus"] > 0.0
+    assert by_agent["kl"]["mean_raw_bonus"] > 0.0
+    # Both bonuses are normalised by running statistics that really were updated (RND's only in training mode).
+    for agent in ("kl", "kl_fourier"):
+        assert by_agent[agent]["bonus_statistics_count"] > 1000
+    assert by_agent["rnd"]["bonus_statistics_count"] > 100
 
 
-def test_exploration_metric_by_hand() -> None:
+def test_coverage_by_hand() -> None:
     example = _load_example()
+    coverage = example.Coverage(grid=2)
     obs = torch.tensor([[-1.2, -0.07], [0.6, 0.07], [0.59, 0.069], [-0.3, 0.0]])
-    figures = example.exploration(obs, grid=2)
     # cells: (0, 0), (1, 1), (1, 1), (1, 1) -> 2 of 4 visited
-    assert figures["visited_fraction"] == 0.5
-    assert abs(figures["max_position"] - 0.6) < 1e-6
+    assert coverage.update(obs) == 0.5
+    assert coverage.update(torch.tensor([[-1.0, 0.05]])) == 0.75
+
+
+def test_benchmark_summarises_and_resumes_from_its_run_files(tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import curiosity_exploration
+
+    argv = ["--out", str(tmp_path), "--agents", "sac", "--seeds", "0", "--steps", "200", "--init-random-frames", "100"]
+    argv += ["--jobs", "1"]
+    summary = curiosity_exploration.main(argv)
+    run_file = tmp_path / "runs" / "sac_seed0.json"
+    record = json.loads(run_file.read_text())
+    assert summary["sac"]["runs"] == 1 and summary["sac"]["coverage"] == [record["visited_fraction"]]
+    assert (tmp_path / "coverage.png").stat().st_size > 0
+    assert "| stock SAC | " in (tmp_path / "summary.md").read_text()
+    stamp = run_file.stat().st_mtime_ns
+    curiosity_exploration.main(argv)  # resumed: the finished run is read back, not rerun
+    assert run_file.stat().st_mtime_ns == stamp
+    with pytest.raises(SystemExit):
+        curiosity_exploration.main([*argv[:-2], "--steps", "300", "--jobs", "1"])  # other settings, same folder
+
+
+def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import curiosity_exploration
+
+    assert curiosity_exploration.AGENTS == _load_example().AGENTS
+
+    records = [
+        {"agent": "kl", "seed": s, "first_goal_step": f, "visited_fraction": v, "max_position": 0.5, "goals": 1}
+        for s, f, v in ((0, 4000, 0.5), (1, None, 0.3), (2, 8000, 0.7))
+    ]
+    summary = curiosity_exploration.summarise(records, ["kl"], 10_000)
+    assert summary["kl"]["reached"] == 2 and summary["kl"]["runs"] == 3
+    assert summary["kl"]["median_first_goal"] == 6000
+    assert abs(summary["kl"]["coverage_mean"] - 0.5) < 1e-9
+    assert "| SAC + KL curiosity | 2/3 | 6,000 (4,000, —, 8,000) |" in curiosity_exploration.table(summary)
