@@ -5,8 +5,9 @@ Each hook is a :class:`~torchrl.trainers.TrainerHookBase` registered at its stag
 since TorchRL's trainer counts frames while the paper's schedule counts epochs (one epoch = one collected batch of
 episodes + its updates).
 
-TensorBoard tags follow the project's taxonomy: ``train/*``, ``eval/learned/<verb>``, ``eval/unlearned/<verb>``,
-``curiosity/<modality>``, ``loss/<term>``, ``time/*``, ``behaviour/strip``.
+TensorBoard tags follow the project's taxonomy: ``train/*``, ``eval/unlearned[/<verb>]``,
+``eval/sweep_<mode>/<split>[/<verb>]``, ``curiosity/<modality>``, ``loss/<term>``, ``time/*``, ``behaviour/strip``;
+docs/training.rst ("Dashboards") lists every tag.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ class EpisodeStatistics(TrainerHookBase):
 
     Rates: ``train/success`` (all training episodes), ``train/learned/<verb>`` (learned goals; exception goals go to
     ``train/exception`` instead, as the reference's ``wins_exception``), ``eval/unlearned/<verb>`` and
-    ``eval/unlearned`` from the periodic generalisation test, and sweep rates ``eval/sweep/<mode>/<split>/<verb>``.
+    ``eval/unlearned`` from the periodic generalisation test, and sweep rates ``eval/sweep_<mode>/<split>[/<verb>]``.
     """
 
     def __init__(
