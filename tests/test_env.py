@@ -467,6 +467,7 @@ def test_gymnasium_env_passes_check_env():
 
     env = gymnasium.make(GYM_ID, render_mode="rgb_array", disable_env_checker=True)
     assert isinstance(env.unwrapped, CDDGymEnv)
+    assert env.spec.max_episode_steps == 30 == env.unwrapped._core.max_steps
     check_env(env.unwrapped, skip_render_check=False)
     obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
     assert env.unwrapped.goal == Goal.parse("push left red cone") and info["command_text"] == "push left red cone"

@@ -38,12 +38,14 @@ __all__ = [
     "ACTION_SIZE",
     "TOUCH_SIZE",
     "PROPRIOCEPTION_SIZE",
+    "MAX_STEPS",
     "CDDCore",
     "StepResult",
     "validate_action",
     "as_goal",
 ]
 
+MAX_STEPS = 30  # steps of an episode without a win before it is truncated (reference_code.rst §1.12)
 TOUCH_SIZE = 16  # body 6, arm 4, hand 6 (reference_code.rst §1.8)
 PROPRIOCEPTION_SIZE = 4  # [yaw, pitch, yaw speed, pitch speed], normalised (reference_code.rst §1.9)
 
@@ -120,7 +122,7 @@ class CDDCore:
         vocabulary: int | str | Vocabulary = 3,
         split: Split = "train",
         exceptions: str | ExceptionMap | None = None,
-        max_steps: int = 30,
+        max_steps: int = MAX_STEPS,
         clip_actions: bool = False,
         reference_control_feedback: bool = False,
         rule_thresholds: RuleThresholds | None = None,

@@ -8,9 +8,13 @@ Registered as ``"torchrl_cdd/CDD-v0"`` when :mod:`torchrl_cdd.envs` is imported:
     env = gym.make("torchrl_cdd/CDD-v0", vocabulary=3, split="train")
     obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
 
+Without that import, name the module in the id and gymnasium imports it:
+``gym.make("torchrl_cdd.envs:torchrl_cdd/CDD-v0")`` (gymnasium 1.x has no plugin entry points).
+
 It runs the very same :class:`~torchrl_cdd.envs.core.CDDCore` as :class:`~torchrl_cdd.envs.cdd_env.CDDEnv`
-(goal sampling, rules, voices, input checks); only the containers differ. The env truncates at ``max_steps``
-itself, so the registration adds no ``TimeLimit``.
+(goal sampling, rules, voices, input checks); only the containers differ. The env truncates at ``max_steps`` (30)
+itself; the id is also registered with ``max_episode_steps=30``, so ``env.spec.max_episode_steps`` tells generic
+tools the episode length. With another ``max_steps``, pass the same ``max_episode_steps`` to ``gym.make``.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from torchrl_cdd import keys
-from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
+from torchrl_cdd.envs.core import ACTION_SIZE, MAX_STEPS, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, Goal, tokens_to_text
 
 if TYPE_CHECKING:
@@ -147,4 +151,4 @@ def _voice_text(tokens: np.ndarray) -> str:
 def register_gym_env() -> None:
     """Register :data:`GYM_ID` with gymnasium (idempotent)."""
     if GYM_ID not in gymnasium.registry:
-        gymnasium.register(id=GYM_ID, entry_point="torchrl_cdd.envs.gym:CDDGymEnv")
+        gymnasium.register(id=GYM_ID, entry_point="torchrl_cdd.envs.gym:CDDGymEnv", max_episode_steps=MAX_STEPS)
