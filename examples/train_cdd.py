@@ -21,22 +21,28 @@ every run from its ``checkpoints/last.pt``. See ``docs/reproducing.rst`` for eve
 
 from __future__ import annotations
 
-import signal
-import sys
-from pathlib import Path
-from typing import Any
+import os
 
-import hydra
-import torch
-from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+# TorchRL prints INFO lines (in colour) unless told otherwise; keep a run's console to its own lines. Set
+# RL_LOGGING_LEVEL=INFO to see them again. Read by torchrl when it is first imported, so this comes first.
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
-from torchrl_cdd.language import LanguageError
-from torchrl_cdd.optimization import NonFiniteError
-from torchrl_cdd.trainers import CDDTrainingRun
-from torchrl_cdd.trainers.checkpoint import CheckpointError
-from torchrl_cdd.trainers.config import ConfigError, TrainConfig
-from torchrl_cdd.trainers.run_folder import RunFolderError
+import signal  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import hydra  # noqa: E402
+import torch  # noqa: E402
+from hydra.core.config_store import ConfigStore  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+from torchrl_cdd.language import LanguageError  # noqa: E402
+from torchrl_cdd.optimization import NonFiniteError  # noqa: E402
+from torchrl_cdd.trainers import CDDTrainingRun  # noqa: E402
+from torchrl_cdd.trainers.checkpoint import CheckpointError  # noqa: E402
+from torchrl_cdd.trainers.config import ConfigError, TrainConfig  # noqa: E402
+from torchrl_cdd.trainers.run_folder import RunFolderError  # noqa: E402
 
 # The typed schema under every preset: a misspelt key or a wrong type fails when Hydra composes the config.
 ConfigStore.instance().store(name="schema", node=TrainConfig)

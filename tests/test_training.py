@@ -285,12 +285,13 @@ def test_resume_rejects_a_mismatched_checkpoint(tmp_path: Path) -> None:
         CDDTrainingRun(tmp_path, epochs=4, seed=1, checkpoint_every=2, **SMALL)
 
 
-def _train_cli(*overrides: str, cwd: Path) -> subprocess.CompletedProcess:
+def _train_cli(*overrides: str, cwd: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, str(ROOT / "examples" / "train_cdd.py"), *overrides, f"hydra.run.dir={cwd}"],
         capture_output=True,
         text=True,
         timeout=300,
+        env=env,
     )
 
 
@@ -347,8 +348,12 @@ def test_stop_signal_checkpoints_exits_non_zero_and_resumes(tmp_path: Path, sign
 
 
 def test_train_cli_smoke_preset(tmp_path: Path) -> None:
-    proc = _train_cli("preset=smoke", "epochs=4", "logger.progress_bar=false", "eval.sweep_every=0", cwd=tmp_path)
+    env = {k: v for k, v in os.environ.items() if k != "RL_LOGGING_LEVEL"}
+    proc = _train_cli(
+        "preset=smoke", "epochs=4", "logger.progress_bar=false", "eval.sweep_every=0", cwd=tmp_path, env=env
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "[torchrl][INFO]" not in proc.stdout + proc.stderr  # TorchRL's INFO lines are off in the script
     assert (tmp_path / "config.yaml").exists()
     assert len([r for r in _read(tmp_path / "episodes.csv") if r["phase"] == "train"]) == 4
 
