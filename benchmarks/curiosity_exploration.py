@@ -166,7 +166,7 @@ def plot(records: list[dict], agents: list[str], path: Path) -> None:
                 if reached:
                     ax.plot(first, 100 * reached[0]["visited_fraction"], "x", color=color, ms=8)
     ax.set_xlabel("env steps")
-    ax.set_ylabel("visited cells of the 20 × 20 position × velocity grid (%)")
+    ax.set_ylabel("visited cells of the 20 × 20 grid (%)")
     ax.set_title("MountainCarContinuous-v0: coverage per seed (× = first goal)")
     ax.legend(loc="lower right")
     ax.grid(alpha=0.3)

@@ -78,8 +78,14 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
 
     assert curiosity_exploration.AGENTS == _load_example().AGENTS
 
+    curve = [
+        {"step": 1000},
+        {"step": 2000, "fresh_kl": 0.8, "replay_kl": 0.1},
+        {"step": 3000, "fresh_kl": 0.1, "replay_kl": 0.1},
+    ]
     records = [
         {"agent": "kl", "seed": s, "first_goal_step": f, "visited_fraction": v, "max_position": 0.5, "goals": 1}
+        | {"curve": curve if s == 0 else [], "mean_raw_bonus": 0.01, "mean_scaled_bonus": 0.2}
         for s, f, v in ((0, 4000, 0.5), (1, None, 0.3), (2, 8000, 0.7))
     ]
     summary = curiosity_exploration.summarise(records, ["kl"], 10_000)
@@ -87,3 +93,6 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
     assert summary["kl"]["median_first_goal"] == 6000
     assert abs(summary["kl"]["coverage_mean"] - 0.5) < 1e-9
     assert "| SAC + KL curiosity | 2/3 | 6,000 (4,000, —, 8,000) |" in curiosity_exploration.table(summary)
+    # the novelty ratios: 8 and 1 -> median 4.5, max 8, half of the checkpoints above 3
+    assert summary["kl"]["novelty_ratio_median"] == 4.5 and summary["kl"]["novelty_ratio_max"] == 8.0
+    assert "| 4.50 | 8.0 | 50 % |" in curiosity_exploration.novelty_table(summary)

@@ -46,11 +46,12 @@ class GaussianTransitionModel(TensorDictModuleBase):
         observation_key: the observation's key at the root (default ``"observation"``).
         action_key: the action's key (default ``"action"``).
         latent: the latent's name in the output keys (default ``"state"``).
-        fourier_features: 0 (default) feeds the prior (o_t, a_t) as they are. ``n > 0`` feeds it ``n`` fixed random
-            Fourier features sin/cos(B·[o_t, a_t]) instead, B ~ N(0, ``fourier_scale``²) drawn once from torch's
-            generator and kept in the state dict. A smooth MLP extrapolates a smooth transition function into states
-            it never saw, so its KL barely rises there; short-wavelength features generalise less, so an unvisited
-            region keeps a large KL until it is visited (docs: "Curiosity in your own TorchRL agent").
+        fourier_features: 0 (default) feeds the prior (o_t, a_t) as they are. ``n > 0`` feeds it, and the
+            posterior beside o_{t+1}, ``n`` fixed random Fourier features sin/cos(B·[o_t, a_t]) instead. B is drawn
+            once from N(0, σ²), σ = ``fourier_scale``, with torch's generator, and kept in the state dict. A smooth
+            MLP extrapolates a smooth transition function into states it never saw, so its KL barely rises there;
+            short-wavelength features generalise less, so an unvisited region keeps a large KL until it is visited
+            (docs: "Curiosity in your own TorchRL agent").
         fourier_scale: the standard deviation of B (default 10, for inputs of order 1).
 
     Examples:
