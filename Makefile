@@ -7,8 +7,12 @@ VENV ?= .venv
 PYTHON = $(VENV)/bin/python
 PIP_INSTALL = $(PYTHON) -m pip install --quiet --disable-pip-version-check
 ARGS ?=
+# An index to take torch from first, e.g. TORCH_INDEX=https://download.pytorch.org/whl/cpu for the CPU-only wheel
+# (on PyPI, torch 2.13.0 for Linux is the CUDA build). Empty: torch comes from the default index with the rest.
+TORCH_INDEX ?=
+INSTALL_TORCH = $(if $(TORCH_INDEX),$(PIP_INSTALL) torch==2.13.0 --index-url $(TORCH_INDEX),@true)
 
-.PHONY: train test test-all lint docs bench venv
+.PHONY: train smoke test test-all lint docs bench venv
 
 $(PYTHON):
 	@$(PYTHON_BASE) -m venv $(VENV) || { echo "error: '$(PYTHON_BASE) -m venv' failed; on Debian/Ubuntu install python3-venv (apt-get install python3-venv), or set PYTHON_BASE to another Python >= 3.10" >&2; exit 1; }
@@ -18,11 +22,19 @@ venv: $(PYTHON)
 # Train the agent: the paper's default run (all curiosity, full vocabulary, 60,000 epochs). Extra Hydra
 # overrides go in ARGS, e.g. `make train ARGS="preset=smoke"`.
 train: $(PYTHON)
+	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
 	$(PYTHON) examples/train_cdd.py $(ARGS)
 
+# The first thing to try: the smoke preset, a one-minute end-to-end run (outputs/smoke/seed0/).
+smoke: $(PYTHON)
+	$(INSTALL_TORCH)
+	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
+	$(PYTHON) examples/train_cdd.py preset=smoke $(ARGS)
+
 # Run the default test suite (slow tests deselected) and the linters.
 test: $(PYTHON)
+	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test]"
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
@@ -30,10 +42,12 @@ test: $(PYTHON)
 
 # Everything, the slow tests included.
 test-all: $(PYTHON)
+	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test]"
 	$(PYTHON) -m pytest -q -m "slow or not slow" $(ARGS)
 
 docs: $(PYTHON)
+	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test,docs]"
 	$(PYTHON) -m sphinx -W --keep-going -b html docs docs/_build/html
 
