@@ -192,6 +192,10 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error("--init-random-frames must not exceed --steps")
     if not args.updates_per_step > 0:
         parser.error("--updates-per-step must be positive")
+    if not 0 < args.gamma <= 1:
+        parser.error(f"--gamma must be in (0, 1], got {args.gamma}")
+    if not 0 <= args.coefficient < float("inf"):
+        parser.error(f"--coefficient must be a finite number >= 0, got {args.coefficient}")
     runs_dir = args.out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     settings = {

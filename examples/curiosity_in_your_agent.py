@@ -254,13 +254,9 @@ def run(
             target_updater.step()
         collector.update_policy_weights_()
     collector.shutdown()
-    statistics = {
-        "kl": lambda: kl_curiosity.curiosity.reward_rms,
-        "kl_fourier": lambda: kl_curiosity.curiosity.reward_rms,
-        "rnd": lambda: rnd.reward_rms,
-    }.get(agent)
+    statistics = kl_curiosity.curiosity.reward_rms if agent.startswith("kl") else getattr(rnd, "reward_rms", None)
     record.update(
-        bonus_statistics_count=statistics().count.item() if statistics is not None else 0.0,
+        bonus_statistics_count=statistics.count.item() if statistics is not None else 0.0,
         visited_fraction=coverage.fraction,
         max_position=max_position,
         curve=curve,

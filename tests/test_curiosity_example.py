@@ -70,6 +70,10 @@ def test_benchmark_summarises_and_resumes_from_its_run_files(tmp_path: Path) -> 
     assert run_file.stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):
         curiosity_exploration.main([*argv[:-2], "--steps", "300", "--jobs", "1"])  # other settings, same folder
+    for bad in (["--gamma", "1.5"], ["--coefficient", "-1"], ["--updates-per-step", "0"]):
+        with pytest.raises(SystemExit):  # refused before anything runs or is written
+            curiosity_exploration.main(["--out", str(tmp_path / "bad"), *argv[2:], *bad])
+        assert not (tmp_path / "bad").exists()
 
 
 def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:

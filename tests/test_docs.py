@@ -43,25 +43,12 @@ def test_the_documented_tags_are_the_tags_a_run_writes(tmp_path: Path) -> None:
     of the table but the Experiment 3 one is written."""
     import csv
 
+    from test_training import SMALL
+
     from torchrl_cdd.trainers import CDDTrainingRun
 
-    run = CDDTrainingRun(
-        tmp_path,
-        epochs=4,
-        seed=0,
-        checkpoint_every=2,
-        vocabulary=1,
-        batch_size=2,
-        replay_capacity=8,
-        test_every=2,
-        rolling_window=10,
-        sweep_every=2,
-        sweep_max_goals=1,
-        scalar_every=2,
-        strip_every=0,
-        progress_bar=False,
-        keep_every=0,
-    )
+    # test_training's small run, with a generalisation test and a sweep inside its 4 epochs
+    run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **{**SMALL, "test_every": 2, "sweep_every": 2})
     run.train()
     with (tmp_path / "scalars.csv").open() as f:
         written = {row["tag"] for row in csv.DictReader(f)}
