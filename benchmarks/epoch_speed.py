@@ -14,6 +14,8 @@ from __future__ import annotations
 import resource
 import statistics
 import time
+from collections.abc import Iterator
+from typing import Any
 
 from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 
@@ -31,6 +33,36 @@ REFERENCE_EPOCH_S = 1.95
 REFERENCE_PEAK_GB = 1.1
 
 
+def build(
+    seed: int, warmup: int, fidelity: str = "reference"
+) -> tuple[Any, Iterator[Any], Any, CDDOptimizationStepper]:
+    """The paper's agent, its collector (and its episode iterator), a replay pre-filled with ``warmup`` episodes and
+    the stepper, after one untimed update (first-call allocations)."""
+    agent = make_agent(fidelity=fidelity)
+    losses = make_losses(agent, fidelity=fidelity)
+    stepper = CDDOptimizationStepper(losses, make_optimizers(losses), fidelity=fidelity)
+    collector = make_collector(make_env_factory(seed=seed, fidelity=fidelity), agent.policy)
+    replay = make_replay_buffer(seed=seed)
+    episodes = iter(collector)
+    for _ in range(warmup):
+        replay.extend(next(episodes))
+    stepper.update(replay.sample())
+    return collector, episodes, replay, stepper
+
+
+def one_epoch(episodes: Iterator[Any], replay: Any, stepper: CDDOptimizationStepper) -> tuple[float, float, float, int]:
+    """One epoch: seconds collecting, storing + sampling, updating, and the episode's steps."""
+    t0 = time.perf_counter()
+    episode = next(episodes)
+    t1 = time.perf_counter()
+    replay.extend(episode)
+    batch = replay.sample()
+    t2 = time.perf_counter()
+    stepper.update(batch)
+    t3 = time.perf_counter()
+    return t1 - t0, t2 - t1, t3 - t2, int(episode["collector", "mask"].sum())
+
+
 def main() -> None:
     parser = benchmark_parser(__doc__)
     parser.add_argument("--epochs", type=positive_int, default=40, help="timed epochs")
@@ -38,36 +70,17 @@ def main() -> None:
     args = parser.parse_args()
     apply_threads_and_seed(args)
 
-    agent = make_agent()
-    losses = make_losses(agent)
-    stepper = CDDOptimizationStepper(losses, make_optimizers(losses))
-    collector = make_collector(make_env_factory(seed=args.seed), agent.policy)
-    replay = make_replay_buffer(seed=args.seed)
-    episodes = iter(collector)
-    for _ in range(args.warmup):
-        replay.extend(next(episodes))
-    stepper.update(replay.sample())  # first-call allocations
-
-    collect, sample, update, steps = [], [], [], 0
-    for _ in range(args.epochs):
-        t0 = time.perf_counter()
-        episode = next(episodes)
-        t1 = time.perf_counter()
-        replay.extend(episode)
-        batch = replay.sample()
-        t2 = time.perf_counter()
-        stepper.update(batch)
-        t3 = time.perf_counter()
-        collect.append(t1 - t0)
-        sample.append(t2 - t1)
-        update.append(t3 - t2)
-        steps += int(episode["collector", "mask"].sum())
+    collector, episodes, replay, stepper = build(args.seed, args.warmup)
+    walls = [one_epoch(episodes, replay, stepper) for _ in range(args.epochs)]
     collector.shutdown()
+    collect, sample, update, steps = ([w[i] for w in walls] for i in range(4))
+    steps = sum(steps)
 
     total = [a + b + c for a, b, c in zip(collect, sample, update, strict=True)]
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
     med = statistics.median
-    print(f"epochs timed: {args.epochs} (batch {tuple(batch.batch_size)}, torch threads {args.threads})")
+    batch_shape = tuple(replay.sample().batch_size)
+    print(f"epochs timed: {args.epochs} (batch {batch_shape}, torch threads {args.threads})")
     print(f"collect  median {med(collect):.3f} s/epoch  ({steps / sum(collect):.0f} env steps/s incl. the policy)")
     print(f"sample   median {med(sample):.4f} s/epoch")
     print(f"update   median {med(update):.3f} s/epoch")

@@ -47,7 +47,7 @@ import torch
 from _cli import nonnegative_int, positive_int
 
 from torchrl_cdd.fidelity import FIDELITY_MODES
-from torchrl_cdd.trainers import CDDTrainingRun
+from torchrl_cdd.trainers import CDDTrainingRun, TrainConfig
 
 HERE = Path(__file__).resolve().parent
 REFERENCE_TRACE = HERE / "data" / "reference_all_curiosity_agent1.csv.gz"
@@ -99,8 +99,11 @@ def reference_trace(path: Path = REFERENCE_TRACE) -> dict[int, dict[str, float]]
     return trace
 
 
-def our_trace(run_dir: Path) -> dict[int, dict[str, float]]:
-    """A run's per-epoch trace from its ``scalars.csv`` (written with ``scalar_every=1``), in the reference's units."""
+def our_trace(run_dir: Path, actor_delay: int = TrainConfig().loss.actor_delay) -> dict[int, dict[str, float]]:
+    """A run's per-epoch trace from its ``scalars.csv`` (written with ``scalar_every=1``), in the reference's units.
+
+    Q(π) counts on the epochs whose update steps the actor, as in the reference's trace: with one update per epoch,
+    the epochs divisible by ``actor_delay`` (:class:`~torchrl_cdd.optimization.DelayedActorStepper`)."""
     values: dict[int, dict[str, float]] = {}
     with (run_dir / "scalars.csv").open(newline="") as f:
         for r in csv.DictReader(f):
@@ -112,7 +115,7 @@ def our_trace(run_dir: Path) -> dict[int, dict[str, float]]:
         row = {
             "alpha": v["train/alpha"] * ACTION_DIMS,
             "log_pi": v.get("train/alpha_log_prob", math.nan) / ACTION_DIMS,
-            "q_pi": v["train/q_value"] if v.get("train/actor_updated") == 1.0 else math.nan,
+            "q_pi": v["train/q_value"] if epoch % actor_delay == 0 else math.nan,
             "critic_loss": v["loss/qvalue"] / 2,
             "cur_total": v["train/intrinsic_reward"],
         }

@@ -30,7 +30,6 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
 
 import hydra  # noqa: E402
 import torch  # noqa: E402
@@ -59,10 +58,6 @@ def validate(cfg: DictConfig) -> TrainConfig:
     return config
 
 
-def _hparams(config: TrainConfig) -> dict[str, Any]:
-    return {k: v if isinstance(v, (int, float, str, bool)) else str(v) for k, v in config.flat().items()}
-
-
 @hydra.main(version_base="1.3", config_path="config", config_name="config")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
@@ -70,7 +65,7 @@ def main(cfg: DictConfig) -> None:
         config = validate(cfg)
         if config.threads is not None:
             torch.set_num_threads(config.threads)
-        run = CDDTrainingRun(run_dir, config, hparams=_hparams(config))
+        run = CDDTrainingRun(run_dir, config, hparams=config.flat())
     except (ConfigError, CheckpointError, LanguageError, RunFolderError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

@@ -11,13 +11,13 @@ import torch
 from torchrl_cdd import keys
 from torchrl_cdd.analysis import CommandLatents, imagined_vision_error, load_planning_arrays
 from torchrl_cdd.analysis.acting import goal_reset, play_episode
-from torchrl_cdd.analysis.checkpoints import ACTOR_PREFIX, LoadedAgent, load_agent
 from torchrl_cdd.analysis.cli import main
 from torchrl_cdd.analysis.composition import collect_command_latents
 from torchrl_cdd.analysis.planning import mental_plan
 from torchrl_cdd.envs import CDDEnv
 from torchrl_cdd.language import Goal, LanguageError
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint, make_agent, save_checkpoint
+from torchrl_cdd.trainers.trained_agent import ACTOR_PREFIX, LoadedAgent, load_agent
 
 
 @pytest.fixture(autouse=True)

@@ -460,7 +460,7 @@ def test_multi_sync_collector():
 
 def test_gymnasium_env_passes_check_env():
     import gymnasium
-    from gymnasium.utils.env_checker import check_env
+    from gymnasium.utils.env_checker import check_env, env_render_passive_checker
 
     import torchrl_cdd.envs  # noqa: F401  (registers the id)
     from torchrl_cdd.envs.gym import GYM_ID, CDDGymEnv
@@ -468,7 +468,10 @@ def test_gymnasium_env_passes_check_env():
     env = gymnasium.make(GYM_ID, render_mode="rgb_array", disable_env_checker=True)
     assert isinstance(env.unwrapped, CDDGymEnv)
     assert env.spec.max_episode_steps == 30 == env.unwrapped._core.max_steps
-    check_env(env.unwrapped, skip_render_check=False)
+    # gymnasium's render check makes the env in every declared mode, and "human" needs a display (tested apart, in
+    # test_play.py): the rgb_array mode is checked on its own
+    check_env(env.unwrapped, skip_render_check=True)
+    env_render_passive_checker(env.unwrapped)
     obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
     assert env.unwrapped.goal == Goal.parse("push left red cone") and info["command_text"] == "push left red cone"
     assert obs[keys.FEEDBACK].tolist() == [0, 0, 0] and info[keys.SUCCESS] is False

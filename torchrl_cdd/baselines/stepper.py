@@ -14,7 +14,7 @@ On a batch of sampled whole episodes (the same ``[B, T]`` replay as the proposed
    τ = 0.1 after every critic step (reference_code.rst §4.4).
 
 The metrics are the stock loss's scalars (``loss_qvalue``, ``loss_actor``, ``loss_alpha``, ``alpha``, ``entropy``;
-its ``entropy`` is the plain mean of −log π over the ``[B, T]`` batch, padded steps included) and ``actor_updated``.
+its ``entropy`` is the plain mean of −log π over the ``[B, T]`` batch, padded steps included).
 """
 
 from __future__ import annotations
@@ -89,6 +89,4 @@ class SACGRUOptimizationStepper(DelayedActorStepper):
             opt[name].step()
         self.losses.target_updater.step()
 
-        metrics = self.scalar_metrics(out)
-        metrics.set("actor_updated", torch.tensor(float(actor_step)))
-        return metrics
+        return self.scalar_metrics(out)

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torch.profiler import record_function
 from torchrl.data import Bounded, Categorical, Composite, MultiCategorical, Unbounded
 from torchrl.envs import EnvBase
 
@@ -194,7 +195,8 @@ class CDDEnv(EnvBase):
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        result = self._core.step(tensordict.get(keys.ACTION))
+        with record_function("cdd/env_step"):  # a torch.profiler label (benchmarks/epoch_profile.py)
+            result = self._core.step(tensordict.get(keys.ACTION))
         self._last_outcome = result.outcome
         return self._to_tensordict(
             result.observation,

@@ -19,6 +19,8 @@ tools the episode length. With another ``max_steps``, pass the same ``max_episod
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import TYPE_CHECKING, Any
 
 import gymnasium
@@ -48,8 +50,10 @@ class CDDGymEnv(gymnasium.Env):
     ``feedback_text`` and ``is_exception``.
 
     Args:
-        render_mode: ``None`` or ``"rgb_array"``.
-        render_view: the view :meth:`render` shows: "shoulder", "agent" or "above".
+        render_mode: ``None``, ``"rgb_array"`` (:meth:`render` returns a picture) or ``"human"`` (the arena opens
+            a PyBullet GUI window, which shows the episode as it runs; it needs a display, so where none exists
+            the constructor raises ``RuntimeError``).
+        render_view: the view :meth:`render` shows in ``"rgb_array"`` mode: "shoulder", "agent" or "above".
         render_size: the rendered picture's side in pixels (256).
         options: the episode engine's keywords (:class:`~torchrl_cdd.envs.core.CoreOptions`, documented by
             :class:`~torchrl_cdd.envs.core.CDDCore`). Seeding goes through ``reset(seed=...)``.
@@ -58,7 +62,7 @@ class CDDGymEnv(gymnasium.Env):
     indices) instead of sampling one.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(
         self,
@@ -69,7 +73,10 @@ class CDDGymEnv(gymnasium.Env):
         **options: Unpack[CoreOptions],
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
+        if render_mode == "human":
+            _require_display()
+            options = {**options, "arena_kwargs": {**dict(options.get("arena_kwargs") or {}), "gui": True}}
         self.render_mode = render_mode
         self.render_view = render_view
         self.render_size = int(render_size)
@@ -133,6 +140,8 @@ class CDDGymEnv(gymnasium.Env):
         return obs, float(result.reward), bool(result.terminated), bool(result.truncated), info
 
     def render(self) -> np.ndarray | None:
+        if self.render_mode == "human":
+            return None  # the PyBullet window shows the arena as it is
         if self.render_mode is None:
             gymnasium.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
@@ -142,6 +151,15 @@ class CDDGymEnv(gymnasium.Env):
         if not getattr(self, "_closed", False):
             self._core.close()
             self._closed = True
+
+
+def _require_display() -> None:
+    """Raise a clear error where a PyBullet window cannot open (Linux without an X or Wayland display)."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError(
+            "render_mode='human' opens a PyBullet window, which needs a display, and DISPLAY is not set; "
+            "use render_mode='rgb_array' (or python -m torchrl_cdd.play, which writes a video)"
+        )
 
 
 def _voice_text(tokens: np.ndarray) -> str:

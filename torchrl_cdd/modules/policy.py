@@ -24,6 +24,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torch import nn
+from torch.profiler import record_function
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import TensorDictPrimer
 
@@ -109,7 +110,8 @@ class CDDActingPolicy(TensorDictSequential):
                 "the acting policy must run in eval mode (BatchNorm uses running statistics while acting, "
                 "reference_code.rst §4.7); call policy.eval() (or world_model.eval()) after the update"
             )
-        return super().forward(tensordict, *args, **kwargs)
+        with record_function("cdd/policy"):  # a torch.profiler label (benchmarks/epoch_profile.py)
+            return super().forward(tensordict, *args, **kwargs)
 
 
 def make_acting_policy(world_model: CDDWorldModel, actor: TensorDictModuleBase) -> CDDActingPolicy:

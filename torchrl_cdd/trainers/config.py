@@ -183,7 +183,7 @@ class OptimConfig:
 @dataclass
 class LoggerConfig:
     backend: Any = _value(
-        "tensorboard", (lambda v: v in ("tensorboard", "none", None), "tensorboard or none"), short="logger"
+        "tensorboard", (lambda v: v in ("tensorboard", "csv", "none", None), "tensorboard, csv or none"), short="logger"
     )
     scalar_every: int = _value(10, NON_NEGATIVE_INT)
     strip_every: int = _value(2000, NON_NEGATIVE_INT)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -63,13 +64,23 @@ def run_episode(
     goal: Goal | None = None,
     deterministic: bool = False,
     max_steps: int = 30,
+    callback: Callable[[EnvBase, TensorDictBase], Any] | None = None,
 ) -> EpisodeOutcome:
-    """Play one episode; ``env`` must already carry the policy's primers (see :class:`Evaluator`)."""
+    """Play one episode; ``env`` must already carry the policy's primers (see :class:`Evaluator`).
+
+    ``callback(env, tensordict)``, when given, is called after the reset and after every step, the last included
+    (:meth:`~torchrl.envs.EnvBase.rollout` skips the last), e.g. to render each frame."""
     td = env.reset() if goal is None else env.reset(goal=goal)
     commanded = _commanded_goal(td)
+    if callback is not None:
+        callback(env, td)
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
     with set_exploration_type(mode):
-        rollout = env.rollout(max_steps, policy, tensordict=td, auto_reset=False, break_when_any_done=True)
+        rollout = env.rollout(
+            max_steps, policy, tensordict=td, auto_reset=False, break_when_any_done=True, callback=callback
+        )
+    if callback is not None:  # rollout calls it after every step but the last
+        callback(env, rollout[-1].get("next"))
     nxt = rollout.get("next")
     success = bool(nxt.get(keys.SUCCESS).any())
     reward = float(nxt.get(keys.REWARD).sum())

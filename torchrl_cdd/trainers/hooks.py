@@ -38,6 +38,8 @@ __all__ = [
     "EpisodeStatistics",
     "EvaluationHook",
     "LossLogger",
+    "CollectionTimer",
+    "TIMED_SECTIONS",
     "CheckpointHook",
     "ProgressHook",
     "episode_records",
@@ -207,6 +209,55 @@ class EpisodeStatistics(TrainerHookBase):
         trainer.register_module(name, self)
 
 
+#: The sections of an epoch that the dashboards time (``time/<section>_s``, seconds per epoch), each the sum of these
+#: TorchRL ``timeit`` names: the Trainer times every hook it runs as ``hook/<name>``, :class:`CollectionTimer`
+#: times the collection and the stepper its update.
+TIMED_SECTIONS: dict[str, tuple[str, ...]] = {
+    "collect": ("collect",),
+    "replay": ("hook/batch_process", "hook/extend", "hook/sample"),
+    "update": ("update",),
+    "evaluation": ("hook/evaluation",),
+    "logging": ("hook/EpisodeStatistics", "hook/LossLogger", "hook/after_epoch"),
+    "checkpoint": ("hook/checkpoint",),
+}
+
+
+class CollectionTimer(TrainerHookBase):
+    """Times each epoch's collection as TorchRL's ``timeit("collect")``: from the end of the previous epoch (or the
+    Trainer's setup) to the batch's arrival at the first ``batch_process`` op. The Trainer iterates the collector
+    itself, so no hook of its own sees the collection; :meth:`register` must come before every other
+    ``batch_process`` op."""
+
+    def __init__(self) -> None:
+        self._timer: timeit | None = None
+
+    def start(self, *_: Any) -> None:
+        self._timer = timeit("collect").start()
+
+    def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        if self._timer is not None:
+            self._timer.__exit__(None, None, None)  # records the elapsed time under "collect"
+            self._timer = None
+        return batch
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        return None
+
+    def register(self, trainer: Trainer, name: str = "collection_timer") -> None:
+        trainer.register_op("setup", self.start)
+        trainer.register_op("batch_process", self)
+        trainer.register_op("post_steps_log", self.start)
+        trainer.register_module(name, self)
+
+
+def _section_totals() -> dict[str, float]:
+    totals = timeit.todict(percall=False)
+    return {section: sum(totals.get(name, 0.0) for name in names) for section, names in TIMED_SECTIONS.items()}
+
+
 class LossLogger(TrainerHookBase):
     """Collects the stepper's metrics; every ``every`` epochs writes their means to TensorBoard and scalars.csv."""
 
@@ -226,6 +277,14 @@ class LossLogger(TrainerHookBase):
         self.every = every
         self._sums: dict[str, float] = {}
         self._count = 0
+        # timeit's totals (process-wide) when the current window of epochs began, and that epoch
+        self._section_start = _section_totals()
+        self._window_start = state.epoch
+
+    def reset_timing_window(self) -> None:
+        """Start the window of the ``time/<section>_s`` averages at the current epoch (the run's start or resume)."""
+        self._section_start = _section_totals()
+        self._window_start = self.state.epoch
 
     @staticmethod
     def tag(name: str) -> str:
@@ -255,8 +314,12 @@ class LossLogger(TrainerHookBase):
             values["time/epoch_s"] = float(np.mean(times))
             steps = self.state.epoch_steps[-len(times) :]
             values["time/steps_per_s"] = float(sum(steps) / sum(times))
-        for k, v in timeit.todict(percall=True, prefix="time").items():
-            values[k.replace("time/hook/", "time/")] = float(v)
+        epochs = epoch - self._window_start
+        if epochs > 0:
+            now = _section_totals()
+            for section, total in now.items():
+                values[f"time/{section}_s"] = (total - self._section_start[section]) / epochs
+            self._section_start, self._window_start = now, epoch
         self.results.scalars(epoch, values)
         if self.logger is not None:
             for tag, v in values.items():
@@ -278,6 +341,7 @@ class LossLogger(TrainerHookBase):
         self._sums, self._count = dict(state_dict["sums"]), int(state_dict["count"])
 
     def register(self, trainer: Trainer, name: str = "loss_logger") -> None:
+        trainer.register_op("setup", self.reset_timing_window)
         trainer.register_op("post_optim_complete_log", self)
         trainer.register_module(name, self)
 

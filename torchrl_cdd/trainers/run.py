@@ -197,7 +197,8 @@ class CDDTrainingRun:
         try:
             self.collector.shutdown()
             self.evaluator.close()
-            if self.logger is not None:
-                self.logger.experiment.flush()
+            flush = getattr(getattr(self.logger, "experiment", None), "flush", None)
+            if flush is not None:  # TensorBoard's writer (TorchRL's CSV experiment writes through)
+                flush()
         finally:
             self._lock.release()

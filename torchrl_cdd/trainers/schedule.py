@@ -3,7 +3,7 @@
 On the Trainer's stages (:class:`~torchrl.trainers.Trainer`): ``pre_steps_log`` records the collected episodes
 (:class:`~torchrl_cdd.trainers.hooks.EpisodeStatistics`), ``post_optim_complete_log`` gathers the update's metrics
 (:class:`~torchrl_cdd.trainers.hooks.LossLogger`), and ``post_steps`` runs, in this order, the epoch count, the
-evaluation (generalisation test every 50 epochs, sweeps, behaviour strips), the log flush, the checkpoint, then the
+evaluation (generalisation test every 50 epochs, sweeps, the behaviour video), the log flush, the checkpoint, then the
 progress bar and the stop request (:class:`~torchrl_cdd.trainers.hooks.ProgressHook`).
 """
 
@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torchrl.record.loggers import CSVLogger
 from torchrl.trainers import Trainer
 
 from torchrl_cdd.language import ExceptionMap, Vocabulary
@@ -24,13 +25,17 @@ from torchrl_cdd.trainers.builders import make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.evaluation import Evaluator
+from torchrl_cdd.trainers.film import film_episode, film_strip
 from torchrl_cdd.trainers.recipes import Recipe
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeReplayTrainer
 from torchrl_cdd.trainers.results import ResultsWriter
-from torchrl_cdd.trainers.strip import behaviour_strip
 from torchrl_cdd.trainers.tensorboard import ResumableTensorboardLogger
+from torchrl_cdd.trainers.video_file import tensorboard_video_supported
 
-__all__ = ["EpochSchedule", "make_evaluator"]
+__all__ = ["EpochSchedule", "make_evaluator", "BEHAVIOUR_FPS"]
+
+#: frames per second of the dashboard's behaviour video (one frame per agent step)
+BEHAVIOUR_FPS = 4
 
 
 def make_evaluator(config: TrainConfig, policy: Any, *, vocabulary: Vocabulary, exceptions: ExceptionMap) -> Evaluator:
@@ -113,7 +118,7 @@ class EpochSchedule:
             sweep_every=e.sweep_every,
             sweep_max_goals=e.sweep_max_goals,
             strip_every=config.logger.strip_every if logger is not None else 0,
-            strip_writer=partial(_write_strip, evaluator, policy, logger, config.env.max_steps),
+            strip_writer=partial(_write_behaviour, evaluator, policy, logger, config.env.max_steps),
         )
         checkpoints = hooks.CheckpointHook(state, checkpointer, gather)
         epoch_end = [evaluation, loss_logger.after_epoch, checkpoints]
@@ -143,6 +148,11 @@ def _trainer_with_replay(
     if config.logger.backend == "tensorboard":
         purge = None if resumed_epoch is None else resumed_epoch + 1
         logger = ResumableTensorboardLogger(exp_name="tb", log_dir=str(run_dir), purge_step=purge)
+    elif config.logger.backend == "csv":
+        # TorchRL's CSVLogger: one CSV file per tag under <run>/csv/scalars/, videos as .pt tensors under
+        # <run>/csv/videos/; it appends, so after a resume the epochs since the checkpoint appear twice there
+        # (scalars.csv, which every run writes, is truncated to the checkpoint instead)
+        logger = CSVLogger(exp_name="csv", log_dir=str(run_dir))
     results = ResultsWriter(run_dir)
     trainer = make_trainer(
         collector,
@@ -156,6 +166,7 @@ def _trainer_with_replay(
     replay_hook = EpisodeReplayTrainer(
         replay, batch_size=config.replay.batch_size, store_after_update=store_after_update
     )
+    hooks.CollectionTimer().register(trainer)  # the first batch_process op: it stops the collection's clock
     trainer.register_op("batch_process", recipe.batch_process)
     trainer.register_op("batch_process", replay_hook.extend)
     trainer.register_op("process_optim_batch", replay_hook.sample)
@@ -164,7 +175,13 @@ def _trainer_with_replay(
     return trainer, logger, results, replay_hook
 
 
-def _write_strip(evaluator: Evaluator, policy: Any, logger: Any, max_steps: int, epoch: int) -> None:
-    """The behaviour strip of one episode on a learned goal, as a TensorBoard image (``behaviour/strip``)."""
-    image = behaviour_strip(evaluator.envs["train"], policy, max_steps=max_steps)
-    logger.experiment.add_image("behaviour/strip", image, global_step=epoch, dataformats="HWC")
+def _write_behaviour(evaluator: Evaluator, policy: Any, logger: Any, max_steps: int, epoch: int) -> None:
+    """One filmed episode on a learned goal (:func:`~torchrl_cdd.trainers.film.film_episode`): a TensorBoard video,
+    ``behaviour/video``, through TorchRL's ``log_video`` where TensorBoard can encode one (moviepy 1.x,
+    :func:`~torchrl_cdd.trainers.video_file.tensorboard_video_supported`), else the same frames as an image strip,
+    ``behaviour/strip``."""
+    film = film_episode(evaluator.envs["train"], policy, max_steps=max_steps)
+    if isinstance(logger, CSVLogger) or tensorboard_video_supported():
+        logger.log_video("behaviour/video", film.video, step=epoch, fps=BEHAVIOUR_FPS)
+    else:
+        logger.experiment.add_image("behaviour/strip", film_strip(film), global_step=epoch, dataformats="HWC")

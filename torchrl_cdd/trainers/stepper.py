@@ -23,6 +23,7 @@ from collections.abc import Mapping
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torch.profiler import record_function
 from torchrl import timeit
 
 from torchrl_cdd import keys
@@ -31,7 +32,14 @@ from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.tensor_ops import masked_mean
 from torchrl_cdd.trainers.builders import CDDLosses
 
-__all__ = ["CDDOptimizationStepper", "DelayedActorStepper"]
+__all__ = ["CDDOptimizationStepper", "DelayedActorStepper", "PROFILE_LABELS"]
+
+#: The ``torch.profiler`` labels of an update's parts (``record_function``; they cost nothing while no profiler
+#: runs): ``benchmarks/epoch_profile.py`` splits an epoch's time by them.
+PROFILE_LABELS: dict[str, str] = {
+    part: f"cdd/{part}"
+    for part in ("world_model_forward", "world_model_backward", "world_model_optimiser", "curiosity", "sac")
+}
 
 
 def _sum_losses(td: TensorDictBase) -> torch.Tensor:
@@ -78,28 +86,34 @@ class CDDOptimizationStepper(DelayedActorStepper):
         world_model = losses.free_energy.world_model
         world_model.train()
         try:
-            fe = losses.free_energy(batch)
-            opt["world_model"].zero_grad(set_to_none=True)
-            _sum_losses(fe).backward()
-            opt["world_model"].step()
+            with record_function(PROFILE_LABELS["world_model_forward"]):
+                fe = losses.free_energy(batch)
+            with record_function(PROFILE_LABELS["world_model_backward"]):
+                opt["world_model"].zero_grad(set_to_none=True)
+                _sum_losses(fe).backward()
+            with record_function(PROFILE_LABELS["world_model_optimiser"]):
+                opt["world_model"].step()
         finally:
             world_model.eval()
 
-        losses.curiosity(batch)
+        with record_function(PROFILE_LABELS["curiosity"]):
+            losses.curiosity(batch)
         actor_step = self.next_update_steps_actor()
-        if self.fidelity == "reference":
-            sac = self._reference_sac_steps(batch, actor_step)
-        else:
-            sac = self._joint_sac_steps(batch, actor_step)
+        with record_function(PROFILE_LABELS["sac"]):
+            if self.fidelity == "reference":
+                sac = self._reference_sac_steps(batch, actor_step)
+            else:
+                sac = self._joint_sac_steps(batch, actor_step)
 
         metrics = self.scalar_metrics(fe, sac)
+        eta = losses.curiosity.eta
         for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
-            metrics.set(f"curiosity_{m}", masked_mean(v.detach(), batch.get(keys.MASK, None)))
+            if eta.get(m, 0.0) > 0:  # a modality with η = 0 adds nothing: its chart would be a flat zero
+                metrics.set(f"curiosity_{m}", masked_mean(v.detach(), batch.get(keys.MASK, None)))
         metrics.set(
             "intrinsic_reward",
             masked_mean(batch.get(("next", keys.INTRINSIC_REWARD)).detach(), batch.get(keys.MASK, None)),
         )
-        metrics.set("actor_updated", torch.tensor(float(actor_step)))
         return metrics
 
     def _joint_sac_steps(self, batch: TensorDictBase, actor_step: bool) -> TensorDictBase:

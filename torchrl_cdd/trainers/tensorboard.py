@@ -1,17 +1,33 @@
-"""TorchRL's :class:`~torchrl.record.loggers.TensorboardLogger` that a resumed run can reopen without duplicates."""
+"""TorchRL's :class:`~torchrl.record.loggers.TensorboardLogger` that a resumed run can reopen without duplicates,
+and whose hyperparameters live in the run's own event file, with the run's success rates as their metrics."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from torch.utils.tensorboard import SummaryWriter
+from torch.utils.tensorboard.summary import hparams as hparams_summaries
 from torchrl.record.loggers import TensorboardLogger
 
-__all__ = ["ResumableTensorboardLogger"]
+__all__ = ["ResumableTensorboardLogger", "HPARAM_METRICS", "hparam_value"]
+
+#: the scalar tags that TensorBoard's HParams tab shows as each run's metrics (their latest values)
+HPARAM_METRICS: tuple[str, ...] = ("train/success", "train/learned", "eval/unlearned")
+
+
+def hparam_value(value: Any) -> bool | int | float | str:
+    """A hyperparameter as TensorBoard's HParams plugin stores it: numbers and booleans as they are (so they sort
+    and filter as numbers), anything else as its text (``None`` as ``"none"``)."""
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    return "none" if value is None else str(value)
 
 
 class ResumableTensorboardLogger(TensorboardLogger):
-    """A :class:`~torchrl.record.loggers.TensorboardLogger` whose writer purges events from ``purge_step`` on.
+    """A :class:`~torchrl.record.loggers.TensorboardLogger` whose writer purges events from ``purge_step`` on, and
+    whose :meth:`log_hparams` writes into the run's own event file.
 
     A run resumed from the checkpoint of epoch N re-runs epochs N+1.. that an interrupted launch may already have
     logged; with ``purge_step=N + 1`` TensorBoard drops those stale events, so every step appears once. (TorchRL's
@@ -24,3 +40,17 @@ class ResumableTensorboardLogger(TensorboardLogger):
 
     def _create_experiment(self) -> SummaryWriter:
         return SummaryWriter(log_dir=str(os.path.join(self.log_dir, self.exp_name)), purge_step=self.purge_step)
+
+    def log_hparams(self, cfg: Mapping[str, Any], metrics: Sequence[str] = HPARAM_METRICS) -> None:
+        """Write ``cfg`` (a flat mapping) as the run's hyperparameters, with ``metrics`` (scalar tags this run logs)
+        as their metrics.
+
+        TorchRL's ``log_hparams`` calls ``SummaryWriter.add_hparams``, which opens a timestamped sub-run beside the
+        run (each run then appears twice, the copy without scalars) and logs no metric. Here the three HParams
+        summaries go into the run's own event file, and TensorBoard reads each metric's value from the run's
+        scalars of that tag.
+        """
+        values = {str(k): hparam_value(v) for k, v in cfg.items()}
+        writer = self.experiment._get_file_writer()
+        for summary in hparams_summaries(values, {tag: 0.0 for tag in metrics}):
+            writer.add_summary(summary)

@@ -1,4 +1,5 @@
-"""Load a trained agent from a training run's checkpoint, for the analyses that run the model (PCA data, planning).
+"""Load a trained agent from a training run's checkpoint: for the analyses that run the model (PCA data, planning) and
+for watching it (``python -m torchrl_cdd.play``).
 
 A checkpoint of :class:`~torchrl_cdd.trainers.CDDTrainingRun` (``run_dir/checkpoints/last.pt`` or
 ``epoch_<N>.pt``, see :mod:`torchrl_cdd.trainers.checkpoint`) holds:
@@ -145,7 +146,7 @@ def load_agent(
     architecture = fingerprint.get("architecture", "cdd")
     if architecture != "cdd":
         raise CheckpointError(
-            f"checkpoint {str(ckpt)!r} is of a {architecture!r} agent; these analyses need the paper's agent ('cdd'), "
+            f"checkpoint {str(ckpt)!r} is of a {architecture!r} agent; loading it needs the paper's agent ('cdd'), "
             "whose world model has command latents and decoders"
         )
     missing = [k for k in ("hidden_size", "agent_voice") if k not in fingerprint]

@@ -1,0 +1,207 @@
+"""Watch a trained robot carry out a typed command: ``python -m torchrl_cdd.play``.
+
+::
+
+    python -m torchrl_cdd.play --checkpoint outputs/smoke/seed0 --command "push left red cone"
+    python -m torchrl_cdd.play --checkpoint outputs/smoke/seed0 --split test
+
+With ``--command``, one episode of the commanded goal is played and filmed (shoulder view, the agent's 16 × 16
+view and its world model's one-step prediction side by side; :func:`~torchrl_cdd.trainers.film.film_episode`), written to
+``--out`` (MP4 or GIF; default ``play_<verb>_<colour>_<shape>.mp4``), and the command prints whether it succeeded,
+in how many steps, and what the robot heard. With ``--split train|test|all``, every goal of that split of the
+checkpoint's vocabulary is played once and a success table is printed; ``--video-dir`` also films each episode.
+
+``--checkpoint`` takes a checkpoint file or a run folder (its ``checkpoints/last.pt``). Errors (an unknown word, a
+command outside the checkpoint's vocabulary, a missing or foreign checkpoint, an output that cannot be written)
+print one line naming the problem and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torchrl.envs import TransformedEnv
+from torchrl.modules.utils import get_env_transforms_from_module
+
+from torchrl_cdd.language import Goal, LanguageError
+from torchrl_cdd.trainers.checkpoint import CheckpointError
+from torchrl_cdd.trainers.film import EpisodeFilm, film_episode
+from torchrl_cdd.trainers.trained_agent import LoadedAgent, load_agent
+from torchrl_cdd.trainers.video_file import VideoError, check_video_path, write_video
+
+__all__ = ["main", "play_goal", "PlayResult", "heard_words"]
+
+
+@dataclass(frozen=True)
+class PlayResult:
+    """One played episode: its goal, its split in the checkpoint's vocabulary, and its film."""
+
+    goal: Goal
+    split: str
+    film: EpisodeFilm
+
+    @property
+    def success(self) -> bool:
+        return self.film.success
+
+    @property
+    def steps(self) -> int:
+        return self.film.steps
+
+
+def heard_words(film: EpisodeFilm) -> list[str]:
+    """The feedback voices heard during the episode, in order, each once per run of equal frames, silence left out
+    (frame 0, the reset, hears nothing the robot did)."""
+    out: list[str] = []
+    previous = None
+    for text in film.heard[1:]:
+        if text != previous and text != "<silence>":
+            out.append(text)
+        previous = text
+    return out
+
+
+def _goal_in_vocabulary(loaded: LoadedAgent, text: str) -> tuple[Goal, str]:
+    goal = Goal.parse(text)  # LanguageError for an unknown word or a bad order
+    try:
+        split = loaded.vocabulary.split_of(goal)
+    except LanguageError as err:
+        words = loaded.vocabulary
+        raise LanguageError(
+            f"{goal.text!r} is outside the checkpoint's vocabulary {words.name!r} (its goals: "
+            f"{len(words.goals('all'))}; `--split all` plays them all)"
+        ) from err
+    return goal, split
+
+
+def play_goal(
+    loaded: LoadedAgent,
+    env: TransformedEnv,
+    goal: Goal,
+    *,
+    deterministic: bool = False,
+    size: int = 160,
+    prediction: bool = True,
+) -> PlayResult:
+    """Play and film one episode of ``goal`` in ``env`` (made by :func:`make_play_env`)."""
+    film = film_episode(
+        env,
+        loaded.policy,
+        goal=goal,
+        deterministic=deterministic,
+        max_steps=loaded.max_steps,
+        world_model=loaded.world_model if prediction else None,
+        size=size,
+    )
+    return PlayResult(goal=goal, split=loaded.vocabulary.split_of(goal), film=film)
+
+
+def make_play_env(loaded: LoadedAgent, *, seed: int) -> TransformedEnv:
+    """The checkpoint's task (every goal of its vocabulary) with the policy's primers."""
+    return TransformedEnv(loaded.make_env(split="all", seed=seed), get_env_transforms_from_module(loaded.policy))
+
+
+def _default_out(goal: Goal) -> Path:
+    return Path("play_" + goal.text.replace(" ", "_") + ".mp4")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_cdd.play",
+        description="Watch a trained robot carry out a typed command (or every goal of a split).",
+    )
+    parser.add_argument("--checkpoint", required=True, help="a checkpoint file or a run folder (checkpoints/last.pt)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--command", help='a three-word command, e.g. "push left red cone"')
+    what.add_argument("--split", choices=("train", "test", "all"), help="play every goal of this split once")
+    parser.add_argument("--out", type=Path, help="the video file (.mp4 or .gif) of --command")
+    parser.add_argument("--video-dir", type=Path, help="with --split: film every episode into this folder")
+    parser.add_argument("--deterministic", action="store_true", help="tanh of the actor's mean instead of a sample")
+    parser.add_argument("--seed", type=int, default=0, help="the arena's and the policy's random seed")
+    parser.add_argument("--size", type=int, default=160, help="each panel's side in pixels")
+    parser.add_argument("--fps", type=float, default=5.0, help="video frames per second")
+    parser.add_argument("--no-prediction", action="store_true", help="leave the world model's prediction out")
+    parser.add_argument("--device", default="cpu")
+    return parser
+
+
+def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
+    goal, _ = _goal_in_vocabulary(loaded, args.command)
+    out = check_video_path(args.out if args.out is not None else _default_out(goal))
+    env = make_play_env(loaded, seed=args.seed)
+    try:
+        result = play_goal(
+            loaded, env, goal, deterministic=args.deterministic, size=args.size, prediction=not args.no_prediction
+        )
+    finally:
+        env.close()
+    write_video(result.film.frames, out, fps=args.fps)
+    outcome = f"success at step {result.film.success_step}" if result.success else "no success"
+    print(f"{goal.text} ({result.split} goal): {outcome}, {result.steps} steps")
+    print("heard: " + ("; ".join(heard_words(result.film)) or "nothing"))
+    print(f"video: {out}")
+    return 0
+
+
+def _play_split(args: argparse.Namespace, loaded: LoadedAgent) -> int:
+    if args.out is not None:
+        raise VideoError("--out names the video of --command; with --split, use --video-dir")
+    if args.video_dir is not None and not args.video_dir.is_dir():
+        raise VideoError(f"--video-dir {str(args.video_dir)!r} is not an existing folder")
+    goals = loaded.vocabulary.goals(args.split)
+    env = make_play_env(loaded, seed=args.seed)
+    rows: list[PlayResult] = []
+    try:
+        for goal in goals:
+            result = play_goal(
+                loaded,
+                env,
+                goal,
+                deterministic=args.deterministic,
+                size=args.size,
+                prediction=args.video_dir is not None and not args.no_prediction,
+            )
+            rows.append(result)
+            if args.video_dir is not None:
+                write_video(result.film.frames, args.video_dir / _default_out(goal).name, fps=args.fps)
+    finally:
+        env.close()
+    width = max(len(r.goal.text) for r in rows)
+    print(f"{'goal':<{width}}  split  success  steps")
+    for r in rows:
+        print(f"{r.goal.text:<{width}}  {r.split:<5}  {'yes' if r.success else 'no':<7}  {r.steps:>5}")
+    for split in ("train", "test"):
+        part = [r for r in rows if r.split == split]
+        if part:
+            wins = sum(r.success for r in part)
+            print(f"{split}: {wins}/{len(part)} goals succeeded ({wins / len(part):.0%})")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.size < 32:
+        print(f"error: --size must be at least 32, got {args.size}", file=sys.stderr)
+        return 2
+    if not args.fps > 0:
+        print(f"error: --fps must be positive, got {args.fps}", file=sys.stderr)
+        return 2
+    if args.video_dir is not None and args.command is not None:
+        print("error: --video-dir goes with --split; --command writes --out", file=sys.stderr)
+        return 2
+    try:
+        torch.manual_seed(args.seed)
+        loaded = load_agent(args.checkpoint, device=args.device)
+        return _play_command(args, loaded) if args.command is not None else _play_split(args, loaded)
+    except (CheckpointError, LanguageError, VideoError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
