@@ -142,7 +142,9 @@ def test_check_env_specs(env):
     spec = env.observation_spec
     assert spec[keys.VISION].shape == (4, 16, 16) and spec[keys.COMMAND].shape == (3,)
     assert spec[keys.COMMAND].dtype == torch.int64 and spec[keys.PROPRIOCEPTION].shape == (4,)
-    assert set(env.full_done_spec.keys()) == {keys.DONE, keys.TERMINATED, keys.TRUNCATED}
+    assert set(env.full_done_spec.keys()) == {keys.DONE, keys.TERMINATED, keys.TRUNCATED, keys.SUCCESS}
+    # the observation is the five modalities: nothing an "every observation" pipeline reads gives the answer away
+    assert set(env.observation_keys) == set(keys.MODALITIES)
     assert not hasattr(env, "frame_skip") and type(env).__name__ == "CDDEnv"
 
 
@@ -150,8 +152,8 @@ def test_reset_observation(env):
     td = env.reset()
     assert td[keys.FEEDBACK].tolist() == [0, 0, 0]  # silence at reset
     assert td[keys.COMMAND].tolist() == list(env.goal.tokens)
-    assert td[keys.GOAL].tolist() == [env.real_goal.verb, env.real_goal.colour, env.real_goal.shape]
-    assert td[keys.GOAL_IS_TRAIN].item() and not td[keys.SUCCESS].item()
+    assert keys.GOAL not in td and keys.GOAL_IS_TRAIN not in td
+    assert env.goal_is_train and not td[keys.SUCCESS].item()
     assert td[keys.VISION].dtype == torch.float32 and 0 <= td[keys.VISION].min() <= td[keys.VISION].max() <= 1
     assert env.step_count == 0 and env.last_outcome is None
 
@@ -328,12 +330,12 @@ def test_test_split_samples_test_goals_and_distractors():
     v = e.vocabulary
     for _ in range(15):
         td = e.reset()
-        assert not td[keys.GOAL_IS_TRAIN].item()
+        assert not e.goal_is_train
         assert e.goal in v.goals("test") and Goal(e.goal.verb, *e.task.objects[1]) in v.goals("test")
     # A training goal can still be commanded explicitly (the evaluation sweep).
     g = v.goals("train")[0]
-    td = e.reset(TensorDict({keys.GOAL: torch.tensor([g.verb, g.colour, g.shape])}, []))
-    assert td[keys.GOAL_IS_TRAIN].item() and e.goal == g
+    e.reset(TensorDict({keys.GOAL: torch.tensor([g.verb, g.colour, g.shape])}, []))
+    assert e.goal_is_train and e.goal == g
     e.close()
 
 
@@ -345,7 +347,6 @@ def test_exceptions_change_the_real_goal_end_to_end():
     td = e.reset(TensorDict({keys.GOAL: torch.tensor([g.verb, g.colour, g.shape])}, []))
     assert e.goal == g and e.real_goal == BE_NEAR_GREEN_POLE
     assert td[keys.COMMAND].tolist() == list(g.tokens)  # the command keeps the literal words
-    assert td[keys.GOAL].tolist() == [1, 1, 1]  # the info carries the real goal
     assert e.task.objects[0] == BE_NEAR_GREEN_POLE.object
     _place(e, (5.0, 0.0))  # be near the green pole
     for k in range(1, 6):

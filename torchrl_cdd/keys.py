@@ -77,8 +77,11 @@ REWARD = "reward"
 DONE = "done"
 TERMINATED = "terminated"
 TRUNCATED = "truncated"
+#: a done entry of CDDEnv (a win), not an observation
 SUCCESS = "success"
+#: a reset input of CDDEnv (the commanded goal's indices); in the gymnasium env's info, the real goal's
 GOAL = "goal"
+#: in the gymnasium env's info (CDDEnv.goal_is_train in TorchRL)
 GOAL_IS_TRAIN = "goal_is_train"
 
 BELIEF = "belief"

@@ -24,7 +24,7 @@ from torchrl_cdd.language import Goal
 
 __all__ = ["goal_reset", "initial_state", "next_state", "play_episode"]
 
-_OBS_KEYS = (*keys.MODALITIES, keys.SUCCESS, keys.GOAL, keys.GOAL_IS_TRAIN, keys.DONE, keys.TERMINATED, keys.TRUNCATED)
+_OBS_KEYS = (*keys.MODALITIES, keys.SUCCESS, keys.DONE, keys.TERMINATED, keys.TRUNCATED)
 
 
 def goal_reset(env: CDDEnv, goal: Goal) -> TensorDictBase:

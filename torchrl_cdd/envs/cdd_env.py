@@ -15,14 +15,20 @@ key                           spec                                             m
 ``proprioception``            Unbounded float32 (4,)                           yaw, pitch, speeds (§1.9; not clipped)
 ``command``                   Categorical(18) int64 (3,)                       the commanded goal's token ids
 ``feedback``                  Categorical(18) int64 (3,)                       what was in progress last step
-``success``                   Categorical(2) bool (1,)                         this step won
-``goal``                      MultiCategorical([6, 6, 5]) int64 (3,)           the *real* goal (verb, colour, shape)
-``goal_is_train``             Categorical(2) bool (1,)                         the commanded goal is a training goal
 ``action``                    Bounded [-1, 1] float32 (4,)                     wheels L/R, arm yaw / pitch speed
 ``reward``                    Unbounded float32 (1,)                           10 * 0.99^(k-1) on a win at step k
 ``done`` / ``terminated`` /   Categorical(2) bool (1,)                         terminated on a win, truncated at
 ``truncated``                                                                  ``max_steps`` (30)
+``success``                   Categorical(2) bool (1,), in the done spec       this step won (the episode's success;
+                                                                               a win terminates, so it equals
+                                                                               ``terminated``)
 ============================  ===============================================  =====================================
+
+The observation spec holds the five modalities only, so a generic "every observation" pipeline (``CatTensors`` over
+``env.observation_keys``) never sees the answer: the success flag is a done entry, and the real goal and its split
+are properties of the env (:attr:`CDDEnv.real_goal`, :attr:`CDDEnv.goal_is_train`, :attr:`CDDEnv.task`), not step
+outputs. A reset still takes a commanded goal from its input tensordict's ``"goal"`` (verb, colour, shape indices)
+or its ``goal=`` keyword.
 
 Bad input: a NaN/inf action, a non-float dtype or a shape other than (4,) raises ``ValueError``; an action outside
 [-1, 1] raises too unless ``clip_actions=True`` (default ``False``: raise).
@@ -37,7 +43,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch.profiler import record_function
-from torchrl.data import Bounded, Categorical, Composite, MultiCategorical, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_cdd import keys
@@ -45,7 +51,7 @@ from torchrl_cdd.envs.arena import Arena
 from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
 from torchrl_cdd.envs.rules import StepOutcome
 from torchrl_cdd.envs.task import EpisodeTask
-from torchrl_cdd.language import COLOURS, NUM_TOKENS, SHAPES, VERBS, VOICE_LENGTH, ExceptionMap, Goal, Split, Vocabulary
+from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, ExceptionMap, Goal, Split, Vocabulary
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack  # PEP 692 (typing.Unpack from Python 3.11)
@@ -111,9 +117,6 @@ class CDDEnv(EnvBase):
                 keys.PROPRIOCEPTION: Unbounded(shape=(PROPRIOCEPTION_SIZE,), dtype=torch.float32),
                 keys.COMMAND: Categorical(NUM_TOKENS, shape=(VOICE_LENGTH,), dtype=torch.int64),
                 keys.FEEDBACK: Categorical(NUM_TOKENS, shape=(VOICE_LENGTH,), dtype=torch.int64),
-                keys.SUCCESS: bool_flag.clone(),
-                keys.GOAL: MultiCategorical(nvec=[len(VERBS), len(COLOURS), len(SHAPES)], dtype=torch.int64),
-                keys.GOAL_IS_TRAIN: bool_flag.clone(),
             },
             shape=(),
         )
@@ -124,6 +127,7 @@ class CDDEnv(EnvBase):
                 keys.DONE: bool_flag.clone(),
                 keys.TERMINATED: bool_flag.clone(),
                 keys.TRUNCATED: bool_flag.clone(),
+                keys.SUCCESS: bool_flag.clone(),
             },
             shape=(),
         )
@@ -143,6 +147,11 @@ class CDDEnv(EnvBase):
     def real_goal(self) -> Goal:
         """The goal that reward and win use (the commanded goal unless it is an exception)."""
         return self._core.real_goal
+
+    @property
+    def goal_is_train(self) -> bool:
+        """Whether the commanded goal is one of the vocabulary's training goals."""
+        return self.task.split == "train"
 
     @property
     def task(self) -> EpisodeTask:
@@ -177,7 +186,7 @@ class CDDEnv(EnvBase):
 
     # -------------------------------------------------------------------------------------------- EnvBase API
     def _to_tensordict(self, obs: dict[str, np.ndarray], extra: dict[str, torch.Tensor] | None = None) -> TensorDict:
-        data = {k: torch.from_numpy(np.array(v, copy=True)) for k, v in obs.items()}
+        data = {k: torch.from_numpy(np.array(obs[k], copy=True)) for k in (*keys.MODALITIES, keys.SUCCESS)}
         if extra:
             data.update(extra)
         return TensorDict(data, batch_size=torch.Size([]), device=self.device)
