@@ -4,8 +4,8 @@ Setting: a small vocabulary (red/green x pillar/pole with the verbs watch and be
 two objects per scene (the distractor is another object of the vocabulary), the full agent with all curiosity and
 every other hyperparameter at the paper's value. ``--verbs`` keeps a subset of the verbs (``--verbs "be near"``: 2
 learned goals, 2 unlearned), ``--alpha-init`` sets the initial entropy temperature (default: the paper's, 1/4 for
-the summed log-prob), ``--curiosity`` the curiosity level (default all) and ``--updates-per-epoch`` the gradient
-updates per episode (the paper: 1).
+the summed log-prob), ``--curiosity`` the curiosity level (default all), ``--updates-per-epoch`` the gradient
+updates per episode (the paper: 1) and ``--precision bf16`` runs the world model's forward under bf16 autocast.
 
 The script trains (resuming from ``--out`` if a run with the same settings is there), then measures a uniformly
 random policy on the same learned goals and environment and prints, per block of epochs, the success rate on the
@@ -104,6 +104,9 @@ def main() -> None:
     parser.add_argument(
         "--fidelity", choices=FIDELITY_MODES, default="reference", help="reference (default) or improved"
     )
+    parser.add_argument(
+        "--precision", choices=("fp32", "bf16"), default="fp32", help="the world model's forward (optim.precision)"
+    )
     parser.add_argument("--report-only", action="store_true", help="do not train: report the run in --out as it is")
     args = parser.parse_args()
     if args.alpha_init is not None and not args.alpha_init > 0:
@@ -127,6 +130,7 @@ def main() -> None:
         updates_per_epoch=args.updates_per_epoch,
         curiosity=args.curiosity,
         fidelity=args.fidelity,
+        precision=args.precision,
         sweep_every=0,
         strip_every=0,
         checkpoint_every=500,
@@ -160,7 +164,7 @@ def report(args: argparse.Namespace, vocabulary: Vocabulary, training: tuple[int
         f"vocabulary {vocabulary.name}: learned goals "
         + ", ".join(g.text for g in vocabulary.goals("train"))
         + f"; curiosity {args.curiosity}, alpha_init {args.alpha_init if args.alpha_init is not None else 'paper (0.25)'}, "
-        f"updates/epoch {args.updates_per_epoch}, seed {args.seed}"
+        f"updates/epoch {args.updates_per_epoch}, precision {args.precision}, seed {args.seed}"
     )
     if training is not None:
         start, end, seconds = training

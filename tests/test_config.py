@@ -57,6 +57,8 @@ def test_the_defaults_match_the_hydra_config_files() -> None:
         ({"verbs": ["watch", "WATCH"]}, r"env\.verbs"),
         ({"fidelity": "paper"}, r"fidelity='paper'"),
         ({"device": "gpu"}, r"device='gpu'"),
+        ({"precision": "fp16"}, r"optim\.precision='fp16'"),
+        ({"logger": "wandb"}, r"logger\.backend='wandb' is invalid: expected tensorboard, csv or none"),
         ({"epochs": True}, r"epochs=True"),
         ({"batch_size": 9, "replay_capacity": 8}, r"batch_size=9 exceeds replay_capacity=8"),
         ({"keep_every": 15, "checkpoint_every": 10}, r"keep_every=15 must be a multiple of checkpoint_every=10"),

@@ -233,3 +233,24 @@ def test_in_a_run_the_first_update_is_at_the_fidelitys_epoch(tmp_path, fidelity:
         assert seen == [(2, 1), (3, 2)]  # update k samples episodes 1..k-1; epoch 1 makes none
     else:
         assert seen == [(1, 1), (2, 2), (3, 3)]
+
+
+def test_bf16_precision_runs_the_world_model_under_autocast_and_keeps_the_rest_fp32() -> None:
+    """``precision="bf16"``: the world model's forward in bf16 autocast; what it leaves for the curiosity and the
+    SAC, every weight and the next update are fp32, and the update is the fp32 one up to bf16 rounding."""
+    results = {}
+    for precision in ("fp32", "bf16"):
+        losses, stepper = _stepper("reference")
+        stepper.precision = precision
+        batch = padded_episodes()
+        metrics = stepper.update(batch)
+        assert all(v.dtype != torch.bfloat16 for v in batch.values(True, True)), precision
+        assert all(p.dtype == torch.float32 for p in losses.free_energy.world_model.parameters())
+        assert all(torch.isfinite(v) for v in metrics.values())
+        results[precision] = metrics
+    fp32, bf16 = results["fp32"], results["bf16"]
+    assert fp32["loss_accuracy_vision"] != bf16["loss_accuracy_vision"]  # really another arithmetic
+    for key in ("loss_accuracy_vision", "loss_accuracy_touch", "loss_qvalue"):
+        assert float(bf16[key]) == pytest.approx(float(fp32[key]), rel=0.05), key
+    with pytest.raises(ValueError, match="precision"):
+        CDDOptimizationStepper(losses, make_optimizers(losses), precision="fp16")

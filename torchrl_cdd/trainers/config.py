@@ -178,6 +178,9 @@ class ReplayConfig:
 class OptimConfig:
     lr: float = _value(3e-4, POSITIVE_FLOAT)
     weight_decay: float = _value(1e-5, NON_NEGATIVE_FLOAT)
+    #: the world model's forward pass in ``"fp32"`` (default) or under bf16 autocast (``"bf16"``; its backward
+    #: follows; weights, optimisers and the SAC stay fp32)
+    precision: str = _value("fp32", _one_of("fp32", "bf16"))
 
 
 @dataclass

@@ -112,7 +112,9 @@ class CDDRecipe(Recipe):
             fidelity=config.fidelity,
         )
         optimizers = make_optimizers(losses, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
-        stepper = CDDOptimizationStepper(losses, optimizers, actor_delay=loss.actor_delay, fidelity=config.fidelity)
+        stepper = CDDOptimizationStepper(
+            losses, optimizers, actor_delay=loss.actor_delay, fidelity=config.fidelity, precision=config.optim.precision
+        )
         return BuiltAgent(agent, losses, optimizers, stepper)
 
 

@@ -32,7 +32,11 @@ from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.tensor_ops import masked_mean
 from torchrl_cdd.trainers.builders import CDDLosses
 
-__all__ = ["CDDOptimizationStepper", "DelayedActorStepper", "PROFILE_LABELS"]
+__all__ = ["CDDOptimizationStepper", "DelayedActorStepper", "PROFILE_LABELS", "PRECISIONS"]
+
+#: The world model's forward-pass precisions: fp32, or bf16 autocast (``torch.autocast``; the backward follows it,
+#: and the weights, the optimisers and the SAC stay fp32).
+PRECISIONS: tuple[str, ...] = ("fp32", "bf16")
 
 #: The ``torch.profiler`` labels of an update's parts (``record_function``; they cost nothing while no profiler
 #: runs): ``benchmarks/epoch_profile.py`` splits an epoch's time by them.
@@ -57,6 +61,8 @@ class CDDOptimizationStepper(DelayedActorStepper):
             soft update, then the actor on the updated critics, then α on a fresh sample of the updated actor.
             ``"improved"`` computes the three SAC terms in one forward pass on the same critics and steps them
             together (one backward pass; TorchRL's SAC detaches what each term must not train).
+        precision: ``"fp32"`` (default) or ``"bf16"``: the world model's forward pass under bf16 autocast (an
+            option for speed on CPUs with bf16 matrix units, and GPUs; not the paper's arithmetic).
     """
 
     required = ("world_model", "critic", "actor", "alpha")
@@ -68,8 +74,12 @@ class CDDOptimizationStepper(DelayedActorStepper):
         *,
         actor_delay: int = 2,
         fidelity: Fidelity = "reference",
+        precision: str = "fp32",
     ) -> None:
         fidelity = check_fidelity(fidelity)
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        self.precision = precision
         # the reference's first update is at epoch 2 (epoch 1 has an empty replay), where its actor steps
         super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=2 if fidelity == "reference" else 1)
         self.losses = losses
@@ -86,8 +96,16 @@ class CDDOptimizationStepper(DelayedActorStepper):
         world_model = losses.free_energy.world_model
         world_model.train()
         try:
-            with record_function(PROFILE_LABELS["world_model_forward"]):
+            device_type = next(world_model.parameters()).device.type
+            with (
+                record_function(PROFILE_LABELS["world_model_forward"]),
+                torch.autocast(device_type, dtype=torch.bfloat16, enabled=self.precision == "bf16"),
+            ):
                 fe = losses.free_energy(batch)
+            if self.precision == "bf16":  # what the world model left for the curiosity and the SAC, back in fp32
+                for key, value in list(batch.items(True, True)):
+                    if value.dtype == torch.bfloat16:
+                        batch.set(key, value.float())
             with record_function(PROFILE_LABELS["world_model_backward"]):
                 opt["world_model"].zero_grad(set_to_none=True)
                 _sum_losses(fe).backward()
