@@ -34,14 +34,19 @@ COLLECTION_LABELS = {"environment step": "cdd/env_step", "policy": "cdd/policy"}
 UPDATE_LABELS = {name.replace("_", " "): label for name, label in PROFILE_LABELS.items()}
 
 
-def matmul_gflops(threads: int, size: int = 1024, repeats: int = 20) -> float:
-    """The best of ``repeats`` fp32 ``size``² products, in GFLOP/s."""
-    a, b = torch.randn(size, size), torch.randn(size, size)
+def matmul_gflops(device: str = "cpu", size: int = 1024, repeats: int = 20) -> float:
+    """The best of ``repeats`` fp32 ``size``² products on ``device`` (at the current thread count), in GFLOP/s."""
+    a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
+    cuda = torch.device(device).type == "cuda"
     torch.mm(a, b)
     best = float("inf")
     for _ in range(repeats):
+        if cuda:
+            torch.cuda.synchronize()
         t0 = time.perf_counter()
         torch.mm(a, b)
+        if cuda:
+            torch.cuda.synchronize()
         best = min(best, time.perf_counter() - t0)
     return 2 * size**3 / best / 1e9
 
@@ -52,20 +57,23 @@ def main() -> None:
     parser.add_argument("--profiled", type=positive_int, default=10, help="epochs under torch.profiler")
     parser.add_argument("--warmup", type=positive_int, default=32, help="untimed epochs that fill the replay first")
     parser.add_argument("--fidelity", choices=("reference", "improved"), default="reference")
+    parser.add_argument("--device", default="cpu", help="where the networks, the replay and the updates run")
+    parser.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="the world model's forward")
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
     apply_threads_and_seed(args)
     threads = torch.get_num_threads()
 
-    collector, episodes, replay, stepper = build(args.seed, args.warmup, args.fidelity)
+    collector, episodes, replay, stepper = build(args.seed, args.warmup, args.fidelity, args.device, args.precision)
     walls = [one_epoch(episodes, replay, stepper) for _ in range(args.epochs)]
     collect, store, update = (statistics.median(w[i] for w in walls) for i in range(3))
-    epoch = statistics.median(sum(w) for w in walls)
+    epoch = statistics.median(sum(w[:3]) for w in walls)
 
-    with profile(activities=[ProfilerActivity.CPU], with_flops=True) as prof:
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if args.device.startswith("cuda") else [])
+    with profile(activities=activities, with_flops=True) as prof:
         prof_walls = [one_epoch(episodes, replay, stepper) for _ in range(args.profiled)]
     batch = replay.sample()
-    with profile(activities=[ProfilerActivity.CPU], with_flops=True) as update_prof:
+    with profile(activities=activities, with_flops=True) as update_prof:
         for _ in range(args.profiled):
             stepper.update(batch.clone())
     collector.shutdown()
@@ -82,10 +90,13 @@ def main() -> None:
     prof_update = sum(w[2] for w in prof_walls)
     collection = share(COLLECTION_LABELS, prof_collect)
     updating = share(UPDATE_LABELS, prof_update)
-    peak = matmul_gflops(threads)
+    peak = matmul_gflops(args.device)
     achieved = flops_per_epoch / update / 1e9
 
-    print(f"epoch_profile: fidelity={args.fidelity}, {threads} thread(s), median of {args.epochs} epochs")
+    print(
+        f"epoch_profile: fidelity={args.fidelity}, precision={args.precision}, device={args.device}, "
+        f"{threads} thread(s), median of {args.epochs} epochs"
+    )
     print(f"{'part':<42}{'s/epoch':>9}{'share':>8}")
     print(f"{'epoch':<42}{epoch:>9.3f}{1:>8.0%}")
     rows = {"collect": collect, "replay (store + sample)": store, "update": update}
@@ -105,6 +116,8 @@ def main() -> None:
             json.dumps(
                 {
                     "fidelity": args.fidelity,
+                    "precision": args.precision,
+                    "device": args.device,
                     "threads": threads,
                     "epoch_s": epoch,
                     "collect_s": collect,

@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
+import torch
 from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 
 from torchrl_cdd.trainers import (
@@ -34,15 +35,17 @@ REFERENCE_PEAK_GB = 1.1
 
 
 def build(
-    seed: int, warmup: int, fidelity: str = "reference"
+    seed: int, warmup: int, fidelity: str = "reference", device: str = "cpu", precision: str = "fp32"
 ) -> tuple[Any, Iterator[Any], Any, CDDOptimizationStepper]:
     """The paper's agent, its collector (and its episode iterator), a replay pre-filled with ``warmup`` episodes and
-    the stepper, after one untimed update (first-call allocations)."""
-    agent = make_agent(fidelity=fidelity)
+    the stepper, after one untimed update (first-call allocations); networks, replay and updates on ``device``,
+    as a training run places them (the arena itself always runs on the CPU)."""
+    agent = make_agent(fidelity=fidelity, device=device)
     losses = make_losses(agent, fidelity=fidelity)
-    stepper = CDDOptimizationStepper(losses, make_optimizers(losses), fidelity=fidelity)
-    collector = make_collector(make_env_factory(seed=seed, fidelity=fidelity), agent.policy)
-    replay = make_replay_buffer(seed=seed)
+    stepper = CDDOptimizationStepper(losses, make_optimizers(losses), fidelity=fidelity, precision=precision)
+    factory = make_env_factory(seed=seed, fidelity=fidelity, device=device)
+    collector = make_collector(factory, agent.policy, device=device)
+    replay = make_replay_buffer(seed=seed, device=device)
     episodes = iter(collector)
     for _ in range(warmup):
         replay.extend(next(episodes))
@@ -59,6 +62,8 @@ def one_epoch(episodes: Iterator[Any], replay: Any, stepper: CDDOptimizationStep
     batch = replay.sample()
     t2 = time.perf_counter()
     stepper.update(batch)
+    if torch.cuda.is_available():
+        torch.cuda.synchronize()  # the update's kernels are done before the clock stops
     t3 = time.perf_counter()
     return t1 - t0, t2 - t1, t3 - t2, int(episode["collector", "mask"].sum())
 

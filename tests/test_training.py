@@ -614,3 +614,18 @@ def test_each_sweep_is_logged_once(tmp_path: Path) -> None:
     )
     flush_epochs = sorted({int(r["epoch"]) for r in _read(tmp_path / "scalars.csv")})
     assert flush_epochs == [2, 4, 6, 8] and sweep_epochs == [4, 8]
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
+    """``device="cuda"``: the collector hands episodes to the GPU, the replay and every update live there, the
+    evaluation acts there, and a checkpoint resumes."""
+    run = CDDTrainingRun(tmp_path, epochs=3, seed=0, checkpoint_every=3, device="cuda", **SMALL)
+    run.train()
+    assert run.replay.sample().device.type == "cuda"
+    assert all(p.is_cuda for p in run.agent.world_model.parameters())
+    resumed = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=4, device="cuda", **SMALL)
+    assert resumed.state.epoch == 3
+    resumed.train()
+    assert resumed.state.epoch == 4

@@ -55,14 +55,12 @@ class PlayResult:
 
 
 def heard_words(film: EpisodeFilm) -> list[str]:
-    """The feedback voices heard during the episode, in order, each once per run of equal frames, silence left out
-    (frame 0, the reset, hears nothing the robot did)."""
+    """The feedback voices heard during the episode, in order, silences left out and a voice repeated (with or
+    without silence between) named once (frame 0, the reset, hears nothing the robot did)."""
     out: list[str] = []
-    previous = None
     for text in film.heard[1:]:
-        if text != previous and text != "<silence>":
+        if text != "<silence>" and (not out or out[-1] != text):
             out.append(text)
-        previous = text
     return out
 
 

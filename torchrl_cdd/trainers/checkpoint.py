@@ -102,7 +102,7 @@ def load_checkpoint(
             checkpoint from before the baseline was the paper's ``architecture="cdd"``).
 
     Raises:
-        CheckpointError: the file is missing, unreadable, truncated, of another format or version, or was written
+        torchrl_cdd.trainers.CheckpointError: the file is missing, unreadable, truncated, of another format or version, or was written
             by a run whose settings differ (the message lists the differing entries).
     """
     path = Path(path)

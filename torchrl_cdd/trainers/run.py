@@ -70,8 +70,13 @@ class CDDTrainingRun:
             seed_everything(config.seed)
             self.agent, self.losses, self.optimizers, self.stepper = self.recipe.build(config, self.device)
             r = config.replay
+            # the replay lives where the updates run (the collector hands over its episodes on that device)
             self.replay = make_replay_buffer(
-                capacity=r.capacity, max_steps=self.max_steps, batch_size=r.batch_size, seed=config.seed + 1
+                capacity=r.capacity,
+                max_steps=self.max_steps,
+                batch_size=r.batch_size,
+                seed=config.seed + 1,
+                device=self.device,
             )
             self._build_collection(checkpoint)
             self._build_trainer(checkpoint)

@@ -134,7 +134,7 @@ def load_agent(
             vocabulary's name, which rebuilds the paper's sets 1-3).
 
     Raises:
-        CheckpointError: the file is missing, corrupt or not a torchrl-cdd checkpoint; its fingerprint lacks the
+        torchrl_cdd.trainers.CheckpointError: the file is missing, corrupt or not a torchrl-cdd checkpoint; its fingerprint lacks the
             agent's settings; or its weights do not fit the rebuilt agent.
     """
     ckpt = resolve_checkpoint(path)

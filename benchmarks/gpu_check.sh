@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The checks for a machine with a CUDA GPU, about 10 minutes, from the repository root after `make test`:
+#   1. the tests marked gpu (a whole training run that evaluates and resumes on cuda, the world model, the policy);
+#   2. the epoch profile on cuda, fp32 and bf16 (benchmarks/epoch_profile.py), on the same warm machine;
+#   3. the projected wall time of Experiment 1 (30 robots x 60,000 epochs) with one robot per process on every core.
+# Population training (many robots in one process) is not built yet, so population_speed is not part of it.
+#   bash benchmarks/gpu_check.sh [OUT_DIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-.venv/bin/python}
+OUT=${1:-gpu_check}
+mkdir -p "$OUT"
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
+timeout 300 "$PY" -m pytest -q -m gpu -p no:cacheprovider 2>&1 | tee "$OUT/gpu_tests.txt"
+for precision in fp32 bf16; do
+    (cd benchmarks && timeout 150 "../$PY" epoch_profile.py --device cuda --threads 2 --epochs 30 --profiled 5 \
+        --precision "$precision" --json "../$OUT/profile_$precision.json") 2>&1 | grep -v INFO | tee "$OUT/profile_$precision.txt"
+done
+"$PY" - "$OUT" <<'PYEOF'
+import json, os, sys
+out = sys.argv[1]
+cores = os.cpu_count() or 1
+for precision in ("fp32", "bf16"):
+    p = json.load(open(os.path.join(out, f"profile_{precision}.json")))
+    hours = 30 * 60_000 * p["epoch_s"] / min(cores, 30) / 3600
+    print(f"Experiment 1 ({precision}): 30 robots x 60,000 epochs at {p['epoch_s']:.3f} s/epoch, "
+          f"{min(cores, 30)} processes at once (no slow-down from sharing assumed): {hours:.1f} h")
+PYEOF
