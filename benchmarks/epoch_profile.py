@@ -10,7 +10,10 @@ One epoch is what :mod:`epoch_speed` times: one training episode through the Tor
    (``cdd/env_step``, ``cdd/policy``, ``torchrl_cdd.trainers.stepper.PROFILE_LABELS``) split collection and update.
    The profiler slows every op down, so the split is reported as shares, applied to pass 1's wall times.
 
-    python benchmarks/epoch_profile.py --threads 2 --epochs 40 --profiled 10 [--fidelity reference] [--json FILE]
+    python benchmarks/epoch_profile.py --threads 2 --epochs 40 --profiled 10 [--precision fp32 bf16] [--json FILE]
+
+With several ``--precision`` values each gets its own fresh set-up, one after the other in the same process, and
+the last lines give each one's speed against the first.
 
 The matmul rate is a 1024 × 1024 fp32 ``torch.mm`` at the same thread count, the best this CPU does on one large
 product; the update's achieved GFLOP/s over it is the share of the update that is arithmetic at that rate.
@@ -18,10 +21,12 @@ product; the update's achieved GFLOP/s over it is the share of the update that i
 
 from __future__ import annotations
 
+import argparse
 import json
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 from _cli import apply_threads_and_seed, benchmark_parser, positive_int
@@ -51,20 +56,9 @@ def matmul_gflops(device: str = "cpu", size: int = 1024, repeats: int = 20) -> f
     return 2 * size**3 / best / 1e9
 
 
-def main() -> None:
-    parser = benchmark_parser(__doc__)
-    parser.add_argument("--epochs", type=positive_int, default=40, help="epochs timed without the profiler")
-    parser.add_argument("--profiled", type=positive_int, default=10, help="epochs under torch.profiler")
-    parser.add_argument("--warmup", type=positive_int, default=32, help="untimed epochs that fill the replay first")
-    parser.add_argument("--fidelity", choices=("reference", "improved"), default="reference")
-    parser.add_argument("--device", default="cpu", help="where the networks, the replay and the updates run")
-    parser.add_argument("--precision", choices=("fp32", "bf16"), default="fp32", help="the world model's forward")
-    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
-    args = parser.parse_args()
-    apply_threads_and_seed(args)
-    threads = torch.get_num_threads()
-
-    collector, episodes, replay, stepper = build(args.seed, args.warmup, args.fidelity, args.device, args.precision)
+def profile_epochs(args: argparse.Namespace, precision: str) -> dict[str, Any]:
+    """Pass 1 (wall times) and pass 2 (profiled shares, FLOPs) for one precision, on a fresh set-up."""
+    collector, episodes, replay, stepper = build(args.seed, args.warmup, args.fidelity, args.device, precision)
     walls = [one_epoch(episodes, replay, stepper) for _ in range(args.epochs)]
     collect, store, update = (statistics.median(w[i] for w in walls) for i in range(3))
     epoch = statistics.median(sum(w[:3]) for w in walls)
@@ -78,7 +72,7 @@ def main() -> None:
             stepper.update(batch.clone())
     collector.shutdown()
     events = {e.key: e for e in prof.key_averages()}
-    flops_per_epoch = sum(e.flops for e in update_prof.key_averages()) / args.profiled
+    flops = sum(e.flops for e in update_prof.key_averages()) / args.profiled
 
     def share(labels: dict[str, str], total: float) -> dict[str, float]:
         return {
@@ -86,52 +80,77 @@ def main() -> None:
             for name, label in labels.items()
         }
 
-    prof_collect = sum(w[0] for w in prof_walls)
-    prof_update = sum(w[2] for w in prof_walls)
-    collection = share(COLLECTION_LABELS, prof_collect)
-    updating = share(UPDATE_LABELS, prof_update)
-    peak = matmul_gflops(args.device)
-    achieved = flops_per_epoch / update / 1e9
+    return {
+        "fidelity": args.fidelity,
+        "precision": precision,
+        "device": args.device,
+        "threads": torch.get_num_threads(),
+        "epochs": args.epochs,
+        "epoch_s": epoch,
+        "collect_s": collect,
+        "replay_s": store,
+        "update_s": update,
+        "collect_shares": share(COLLECTION_LABELS, sum(w[0] for w in prof_walls)),
+        "update_shares": share(UPDATE_LABELS, sum(w[2] for w in prof_walls)),
+        "update_gflop": flops / 1e9,
+        "update_gflops": flops / update / 1e9,
+    }
 
+
+def print_profile(r: dict[str, Any], peak: float) -> None:
     print(
-        f"epoch_profile: fidelity={args.fidelity}, precision={args.precision}, device={args.device}, "
-        f"{threads} thread(s), median of {args.epochs} epochs"
+        f"epoch_profile: fidelity={r['fidelity']}, precision={r['precision']}, device={r['device']}, "
+        f"{r['threads']} thread(s), median of {r['epochs']} epochs"
     )
+    epoch = r["epoch_s"]
     print(f"{'part':<42}{'s/epoch':>9}{'share':>8}")
     print(f"{'epoch':<42}{epoch:>9.3f}{1:>8.0%}")
-    rows = {"collect": collect, "replay (store + sample)": store, "update": update}
-    for name, value in rows.items():
+    rows = {"collect": "collect_s", "replay (store + sample)": "replay_s", "update": "update_s"}
+    for name, key in rows.items():
+        value = r[key]
         print(f"{'  ' + name:<42}{value:>9.3f}{value / epoch:>8.0%}")
-        parts = collection if name == "collect" else updating if name == "update" else {}
+        parts = r["collect_shares"] if name == "collect" else r["update_shares"] if name == "update" else {}
         for part, fraction in parts.items():
             print(f"{'    ' + part:<42}{fraction * value:>9.3f}{fraction * value / epoch:>8.0%}")
         if parts:
             rest = max(0.0, 1 - sum(parts.values()))
             print(f"{'    other (TorchRL, tensordict, Python)':<42}{rest * value:>9.3f}{rest * value / epoch:>8.0%}")
-    print(f"update FLOPs: {flops_per_epoch / 1e9:.1f} GFLOP per update (torch.profiler's count: mm, addmm, conv, ...)")
-    print(f"update rate: {achieved:.1f} GFLOP/s; a 1024x1024 matmul here: {peak:.1f} GFLOP/s")
-    print(f"share of the update at that matmul rate: {achieved / peak:.0%} (the rest is small ops and overhead)")
-    if args.json is not None:
-        args.json.write_text(
-            json.dumps(
-                {
-                    "fidelity": args.fidelity,
-                    "precision": args.precision,
-                    "device": args.device,
-                    "threads": threads,
-                    "epoch_s": epoch,
-                    "collect_s": collect,
-                    "replay_s": store,
-                    "update_s": update,
-                    "collect_shares": collection,
-                    "update_shares": updating,
-                    "update_gflop": flops_per_epoch / 1e9,
-                    "update_gflops": achieved,
-                    "matmul_gflops": peak,
-                },
-                indent=1,
-            )
+    print(f"update FLOPs: {r['update_gflop']:.1f} GFLOP per update (torch.profiler's count: mm, addmm, conv, ...)")
+    print(f"update rate: {r['update_gflops']:.1f} GFLOP/s; a 1024x1024 fp32 matmul here: {peak:.1f} GFLOP/s")
+    print(f"share of the update at that matmul rate: {r['update_gflops'] / peak:.0%} (the rest: small ops, overhead)")
+
+
+def main() -> None:
+    parser = benchmark_parser(__doc__)
+    parser.add_argument("--epochs", type=positive_int, default=40, help="epochs timed without the profiler")
+    parser.add_argument("--profiled", type=positive_int, default=10, help="epochs under torch.profiler")
+    parser.add_argument("--warmup", type=positive_int, default=32, help="untimed epochs that fill the replay first")
+    parser.add_argument("--fidelity", choices=("reference", "improved"), default="reference")
+    parser.add_argument("--device", default="cpu", help="where the networks, the replay and the updates run")
+    parser.add_argument(
+        "--precision",
+        nargs="+",
+        choices=("fp32", "bf16"),
+        default=["fp32"],
+        help="the world model's forward; several are measured one after the other and compared",
+    )
+    parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    args = parser.parse_args()
+    apply_threads_and_seed(args)
+
+    results = [profile_epochs(args, precision) for precision in args.precision]
+    peak = matmul_gflops(args.device)
+    for r in results:
+        print_profile(r, peak)
+        print()
+    base = results[0]
+    for r in results[1:]:
+        print(
+            f"{r['precision']} against {base['precision']}: epoch {base['epoch_s'] / r['epoch_s']:.2f}x faster, "
+            f"update {base['update_s'] / r['update_s']:.2f}x faster"
         )
+    if args.json is not None:
+        args.json.write_text(json.dumps({"matmul_gflops": peak, "runs": results}, indent=1))
 
 
 if __name__ == "__main__":

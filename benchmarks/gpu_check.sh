@@ -8,20 +8,20 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
+PY="$(cd "$(dirname "$PY")" && pwd)/$(basename "$PY")"  # absolute, the venv's link kept (not realpath)
 OUT=${1:-gpu_check}
 mkdir -p "$OUT"
+OUT=$(cd "$OUT" && pwd)
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
 timeout 300 "$PY" -m pytest -q -m gpu -p no:cacheprovider 2>&1 | tee "$OUT/gpu_tests.txt"
-for precision in fp32 bf16; do
-    (cd benchmarks && timeout 150 "../$PY" epoch_profile.py --device cuda --threads 2 --epochs 30 --profiled 5 \
-        --precision "$precision" --json "../$OUT/profile_$precision.json") 2>&1 | grep -v INFO | tee "$OUT/profile_$precision.txt"
-done
+(cd benchmarks && timeout 300 "$PY" epoch_profile.py --device cuda --threads 2 --epochs 30 --profiled 5 \
+    --precision fp32 bf16 --json "$OUT/profile.json") 2>&1 | grep -v INFO | tee "$OUT/profile.txt"
 "$PY" - "$OUT" <<'PYEOF'
 import json, os, sys
 out = sys.argv[1]
 cores = os.cpu_count() or 1
-for precision in ("fp32", "bf16"):
-    p = json.load(open(os.path.join(out, f"profile_{precision}.json")))
+for p in json.load(open(os.path.join(out, "profile.json")))["runs"]:
+    precision = p["precision"]
     hours = 30 * 60_000 * p["epoch_s"] / min(cores, 30) / 3600
     print(f"Experiment 1 ({precision}): 30 robots x 60,000 epochs at {p['epoch_s']:.3f} s/epoch, "
           f"{min(cores, 30)} processes at once (no slow-down from sharing assumed): {hours:.1f} h")

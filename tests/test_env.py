@@ -329,7 +329,7 @@ def test_test_split_samples_test_goals_and_distractors():
     e = CDDEnv(split="test", seed=9, vocabulary=2)
     v = e.vocabulary
     for _ in range(15):
-        td = e.reset()
+        e.reset()
         assert not e.goal_is_train
         assert e.goal in v.goals("test") and Goal(e.goal.verb, *e.task.objects[1]) in v.goals("test")
     # A training goal can still be commanded explicitly (the evaluation sweep).

@@ -629,3 +629,31 @@ def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
     assert resumed.state.epoch == 3
     resumed.train()
     assert resumed.state.epoch == 4
+
+
+def test_progress_is_plain_lines_where_stderr_is_not_a_terminal(capsys) -> None:
+    """No carriage-return bar in a log file: a line at most every PROGRESS_LINE_SECONDS, and one at the last epoch."""
+    from torchrl_cdd.trainers import hooks
+
+    class _Stats:
+        def summary(self) -> dict[str, float]:
+            return {"train/success": 0.25}
+
+    class _Trainer:
+        def request_stop(self, reason: str) -> None:
+            self.reason = reason
+
+    state = hooks.RunState(epochs=5)
+    trainer = _Trainer()
+    progress = hooks.ProgressHook(state, trainer, _Stats(), progress_bar=True)
+    progress.setup()  # pytest's captured stderr is not a terminal
+    try:
+        for _ in range(5):
+            progress.count_epoch()
+            progress.end_epoch()
+    finally:
+        progress.shutdown()
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    assert err.splitlines() == [err.splitlines()[0]] and err.startswith("epoch 5/5: ")
+    assert "train=0.25" in err and trainer.reason == "epochs reached"

@@ -465,6 +465,10 @@ STOP_SIGNALS: tuple[int, ...] = tuple(
 )
 
 
+#: seconds between two progress lines where stderr is not a terminal
+PROGRESS_LINE_SECONDS = 30.0
+
+
 class ProgressHook(TrainerHookBase):
     """The epoch schedule on the Trainer's ``post_steps`` stage: count the epoch, run the epoch-end hooks in order
     (``epoch_end``: evaluation, logging, checkpoint), then update the progress bar (ETA, success rates) and ask the
@@ -490,7 +494,8 @@ class ProgressHook(TrainerHookBase):
         self.epoch_end = tuple(epoch_end)
         self.progress_bar = progress_bar
         self._bar = None
-        self._last = time.monotonic()
+        self._last = self._last_line = time.monotonic()
+        self._line_epoch = state.epoch
         self._previous_handlers: dict[int, Any] = {}
 
     def _on_signal(self, signum: int, frame: Any) -> None:
@@ -511,20 +516,13 @@ class ProgressHook(TrainerHookBase):
                 self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
             except ValueError:  # not the main thread: leave the signals alone
                 break
-        if self.progress_bar:
+        self._bar = None
+        if self.progress_bar and sys.stderr.isatty():
             from tqdm import tqdm
 
-            # not a terminal (a log file, a pipe, SLURM): a line every 30 s instead of one per epoch
-            interval = 0.1 if sys.stderr.isatty() else 30.0
-            self._bar = tqdm(
-                total=self.state.epochs,
-                initial=self.state.epoch,
-                unit="epoch",
-                dynamic_ncols=True,
-                mininterval=interval,
-                maxinterval=max(interval, 10.0),
-            )
-        self._last = time.monotonic()
+            self._bar = tqdm(total=self.state.epochs, initial=self.state.epoch, unit="epoch", dynamic_ncols=True)
+        self._last = self._last_line = time.monotonic()
+        self._line_epoch = self.state.epoch
 
     def shutdown(self) -> None:
         for signum, handler in self._previous_handlers.items():
@@ -547,17 +545,40 @@ class ProgressHook(TrainerHookBase):
         for op in self.epoch_end:
             op()
 
+    def _rates(self) -> dict[str, str]:
+        s = self.statistics.summary()
+        return {
+            k.split("/")[-1] if k != "train/success" else "train": f"{v:.2f}"
+            for k, v in s.items()
+            if k in ("train/success", "train/learned", "eval/unlearned")
+        }
+
+    def _progress_line(self) -> None:
+        """Where stderr is not a terminal (a log file, a pipe, SLURM): a plain line every
+        :data:`PROGRESS_LINE_SECONDS` and at the last epoch, instead of a bar redrawn with carriage returns."""
+        now = time.monotonic()
+        last = self.state.epoch >= self.state.epochs
+        if not last and now - self._last_line < PROGRESS_LINE_SECONDS:
+            return
+        rate = (self.state.epoch - self._line_epoch) / max(now - self._last_line, 1e-9)
+        eta = (self.state.epochs - self.state.epoch) / rate if rate > 0 else float("nan")
+        rates = ", ".join(f"{k}={v}" for k, v in self._rates().items())
+        print(
+            f"epoch {self.state.epoch}/{self.state.epochs}: {rate:.2f} epochs/s, ETA {eta / 3600:.1f} h"
+            + (f", {rates}" if rates else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+        self._last_line, self._line_epoch = now, self.state.epoch
+
     def end_epoch(self) -> None:
-        """The progress bar, and the stop request after the last epoch or a stop signal (last of the ops)."""
+        """The progress bar (or line), and the stop request after the last epoch or a stop signal (last of the
+        ops)."""
         if self._bar is not None:
-            s = self.statistics.summary()
-            post = {
-                k.split("/")[-1] if k != "train/success" else "train": f"{v:.2f}"
-                for k, v in s.items()
-                if k in ("train/success", "train/learned", "eval/unlearned")
-            }
-            self._bar.set_postfix(post, refresh=False)
+            self._bar.set_postfix(self._rates(), refresh=False)
             self._bar.update(1)
+        elif self.progress_bar:
+            self._progress_line()
         if self.state.epoch >= self.state.epochs or self.state.stop_requested:
             self.trainer.request_stop(
                 "epochs reached" if not self.state.stop_requested else signal.Signals(self.state.stop_signal).name
