@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -34,24 +33,7 @@ from torchrl_cdd.trainers.film import EpisodeFilm, film_episode
 from torchrl_cdd.trainers.trained_agent import LoadedAgent, load_agent
 from torchrl_cdd.trainers.video_file import VideoError, check_video_path, write_video
 
-__all__ = ["main", "play_goal", "PlayResult", "heard_words"]
-
-
-@dataclass(frozen=True)
-class PlayResult:
-    """One played episode: its goal, its split in the checkpoint's vocabulary, and its film."""
-
-    goal: Goal
-    split: str
-    film: EpisodeFilm
-
-    @property
-    def success(self) -> bool:
-        return self.film.success
-
-    @property
-    def steps(self) -> int:
-        return self.film.steps
+__all__ = ["main", "play_goal", "heard_words"]
 
 
 def heard_words(film: EpisodeFilm) -> list[str]:
@@ -85,7 +67,7 @@ def play_goal(
     deterministic: bool = False,
     size: int = 160,
     prediction: bool = True,
-) -> PlayResult:
+) -> EpisodeFilm:
     """Play and film one episode of ``goal`` in ``env`` (made by :func:`make_play_env`)."""
     film = film_episode(
         env,
@@ -96,7 +78,7 @@ def play_goal(
         world_model=loaded.world_model if prediction else None,
         size=size,
     )
-    return PlayResult(goal=goal, split=loaded.vocabulary.split_of(goal), film=film)
+    return film
 
 
 def make_play_env(loaded: LoadedAgent, *, seed: int) -> TransformedEnv:
@@ -129,7 +111,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
-    goal, _ = _goal_in_vocabulary(loaded, args.command)
+    goal, split = _goal_in_vocabulary(loaded, args.command)
     out = check_video_path(args.out if args.out is not None else _default_out(goal))
     env = make_play_env(loaded, seed=args.seed)
     try:
@@ -138,10 +120,10 @@ def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
         )
     finally:
         env.close()
-    write_video(result.film.frames, out, fps=args.fps)
-    outcome = f"success at step {result.film.success_step}" if result.success else "no success"
-    print(f"{goal.text} ({result.split} goal): {outcome}, {result.steps} steps")
-    print("heard: " + ("; ".join(heard_words(result.film)) or "nothing"))
+    write_video(result.frames, out, fps=args.fps)
+    outcome = f"success at step {result.success_step}" if result.success else "no success"
+    print(f"{goal.text} ({split} goal): {outcome}, {result.steps} steps")
+    print("heard: " + ("; ".join(heard_words(result)) or "nothing"))
     print(f"video: {out}")
     return 0
 
@@ -153,7 +135,7 @@ def _play_split(args: argparse.Namespace, loaded: LoadedAgent) -> int:
         raise VideoError(f"--video-dir {str(args.video_dir)!r} is not an existing folder")
     goals = loaded.vocabulary.goals(args.split)
     env = make_play_env(loaded, seed=args.seed)
-    rows: list[PlayResult] = []
+    rows: list[EpisodeFilm] = []
     try:
         for goal in goals:
             result = play_goal(
@@ -166,15 +148,16 @@ def _play_split(args: argparse.Namespace, loaded: LoadedAgent) -> int:
             )
             rows.append(result)
             if args.video_dir is not None:
-                write_video(result.film.frames, args.video_dir / _default_out(goal).name, fps=args.fps)
+                write_video(result.frames, args.video_dir / _default_out(goal).name, fps=args.fps)
     finally:
         env.close()
     width = max(len(r.goal.text) for r in rows)
     print(f"{'goal':<{width}}  split  success  steps")
-    for r in rows:
-        print(f"{r.goal.text:<{width}}  {r.split:<5}  {'yes' if r.success else 'no':<7}  {r.steps:>5}")
+    splits = [loaded.vocabulary.split_of(r.goal) for r in rows]
+    for r, split in zip(rows, splits, strict=True):
+        print(f"{r.goal.text:<{width}}  {split:<5}  {'yes' if r.success else 'no':<7}  {r.steps:>5}")
     for split in ("train", "test"):
-        part = [r for r in rows if r.split == split]
+        part = [r for r, s in zip(rows, splits, strict=True) if s == split]
         if part:
             wins = sum(r.success for r in part)
             print(f"{split}: {wins}/{len(part)} goals succeeded ({wins / len(part):.0%})")
