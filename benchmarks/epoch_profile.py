@@ -10,10 +10,14 @@ One epoch is what :mod:`epoch_speed` times: one training episode through the Tor
    (``cdd/env_step``, ``cdd/policy``, ``torchrl_cdd.trainers.stepper.PROFILE_LABELS``) split collection and update.
    The profiler slows every op down, so the split is reported as shares, applied to pass 1's wall times.
 
-    python benchmarks/epoch_profile.py --threads 2 --epochs 40 --profiled 10 [--precision fp32 bf16] [--json FILE]
+    python benchmarks/epoch_profile.py --threads 2 --epochs 40 --profiled 10 [--precision fp32 bf16]
+        [--compile-policy] [--json FILE]
 
-With several ``--precision`` values each gets its own fresh set-up, one after the other in the same process, and
-the last lines give each one's speed against the first.
+With several ``--precision`` values each gets its own fresh set-up in the same process; pass 1 takes their epochs in
+turn (A, B, A, B, ...), so that a slow spell of the machine falls on all of them alike, and the last lines give each
+one's speed against the first. ``--compile-policy`` adds one more set-up: the first
+precision with the acting step compiled (``collector.compile_policy``; it compiles during the warm-up). Its
+``cdd/policy`` label is not recorded inside the compiled graph, so its policy time shows under "other".
 
 The matmul rate is a 1024 × 1024 fp32 ``torch.mm`` at the same thread count, the best this CPU does on one large
 product; the update's achieved GFLOP/s over it is the share of the update that is arithmetic at that rate.
@@ -56,10 +60,21 @@ def matmul_gflops(device: str = "cpu", size: int = 1024, repeats: int = 20) -> f
     return 2 * size**3 / best / 1e9
 
 
-def profile_epochs(args: argparse.Namespace, precision: str) -> dict[str, Any]:
-    """Pass 1 (wall times) and pass 2 (profiled shares, FLOPs) for one precision, on a fresh set-up."""
-    collector, episodes, replay, stepper = build(args.seed, args.warmup, args.fidelity, args.device, precision)
-    walls = [one_epoch(episodes, replay, stepper) for _ in range(args.epochs)]
+def time_interleaved(setups: list[tuple[Any, ...]], epochs: int) -> list[list[tuple[float, float, float, int]]]:
+    """Pass 1: ``epochs`` epochs of each set-up, taken in turn (A, B, A, B, ...), so that the machine's slow spells
+    fall on every set-up alike and their ratio holds even where their absolute times drift."""
+    walls: list[list[tuple[float, float, float, int]]] = [[] for _ in setups]
+    for _ in range(epochs):
+        for i, (_, episodes, replay, stepper) in enumerate(setups):
+            walls[i].append(one_epoch(episodes, replay, stepper))
+    return walls
+
+
+def profile_epochs(
+    args: argparse.Namespace, setup: tuple[Any, ...], walls: list[tuple[float, float, float, int]], label: str
+) -> dict[str, Any]:
+    """Pass 2 (profiled shares, FLOPs) for one set-up, on top of its pass-1 wall times; shuts its collector."""
+    collector, episodes, replay, stepper = setup
     collect, store, update = (statistics.median(w[i] for w in walls) for i in range(3))
     epoch = statistics.median(sum(w[:3]) for w in walls)
 
@@ -82,7 +97,8 @@ def profile_epochs(args: argparse.Namespace, precision: str) -> dict[str, Any]:
 
     return {
         "fidelity": args.fidelity,
-        "precision": precision,
+        "precision": stepper.precision,
+        "setup": label,
         "device": args.device,
         "threads": torch.get_num_threads(),
         "epochs": args.epochs,
@@ -99,7 +115,7 @@ def profile_epochs(args: argparse.Namespace, precision: str) -> dict[str, Any]:
 
 def print_profile(r: dict[str, Any], peak: float) -> None:
     print(
-        f"epoch_profile: fidelity={r['fidelity']}, precision={r['precision']}, device={r['device']}, "
+        f"epoch_profile: fidelity={r['fidelity']}, {r['setup']}, device={r['device']}, "
         f"{r['threads']} thread(s), median of {r['epochs']} epochs"
     )
     epoch = r["epoch_s"]
@@ -134,11 +150,22 @@ def main() -> None:
         default=["fp32"],
         help="the world model's forward; several are measured one after the other and compared",
     )
+    parser.add_argument(
+        "--compile-policy", action="store_true", help="also measure the first precision with the policy compiled"
+    )
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
     apply_threads_and_seed(args)
 
-    results = [profile_epochs(args, precision) for precision in args.precision]
+    choices = [(precision, False) for precision in args.precision]
+    choices += [(args.precision[0], True)] if args.compile_policy else []
+    setups = [
+        build(args.seed, args.warmup, args.fidelity, args.device, precision, compiled)
+        for precision, compiled in choices
+    ]
+    walls = time_interleaved(setups, args.epochs)
+    labels = [precision + (", compiled policy" if compiled else "") for precision, compiled in choices]
+    results = [profile_epochs(args, *item) for item in zip(setups, walls, labels, strict=True)]
     peak = matmul_gflops(args.device)
     for r in results:
         print_profile(r, peak)
@@ -146,8 +173,8 @@ def main() -> None:
     base = results[0]
     for r in results[1:]:
         print(
-            f"{r['precision']} against {base['precision']}: epoch {base['epoch_s'] / r['epoch_s']:.2f}x faster, "
-            f"update {base['update_s'] / r['update_s']:.2f}x faster"
+            f"{r['setup']} against {base['setup']}: epoch {base['epoch_s'] / r['epoch_s']:.2f}x faster, "
+            f"collect {base['collect_s'] / r['collect_s']:.2f}x, update {base['update_s'] / r['update_s']:.2f}x"
         )
     if args.json is not None:
         args.json.write_text(json.dumps({"matmul_gflops": peak, "runs": results}, indent=1))

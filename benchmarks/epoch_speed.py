@@ -35,16 +35,22 @@ REFERENCE_PEAK_GB = 1.1
 
 
 def build(
-    seed: int, warmup: int, fidelity: str = "reference", device: str = "cpu", precision: str = "fp32"
+    seed: int,
+    warmup: int,
+    fidelity: str = "reference",
+    device: str = "cpu",
+    precision: str = "fp32",
+    compile_policy: bool = False,
 ) -> tuple[Any, Iterator[Any], Any, CDDOptimizationStepper]:
     """The paper's agent, its collector (and its episode iterator), a replay pre-filled with ``warmup`` episodes and
     the stepper, after one untimed update (first-call allocations); networks, replay and updates on ``device``,
-    as a training run places them (the arena itself always runs on the CPU)."""
+    as a training run places them (the arena itself always runs on the CPU). With ``compile_policy`` the collector
+    compiles the acting step (``torch.compile``) during the warm-up episodes."""
     agent = make_agent(fidelity=fidelity, device=device)
     losses = make_losses(agent, fidelity=fidelity)
     stepper = CDDOptimizationStepper(losses, make_optimizers(losses), fidelity=fidelity, precision=precision)
     factory = make_env_factory(seed=seed, fidelity=fidelity, device=device)
-    collector = make_collector(factory, agent.policy, device=device)
+    collector = make_collector(factory, agent.policy, device=device, compile_policy=compile_policy)
     replay = make_replay_buffer(seed=seed, device=device)
     episodes = iter(collector)
     for _ in range(warmup):

@@ -58,6 +58,7 @@ def test_the_defaults_match_the_hydra_config_files() -> None:
         ({"fidelity": "paper"}, r"fidelity='paper'"),
         ({"device": "gpu"}, r"device='gpu'"),
         ({"precision": "fp16"}, r"optim\.precision='fp16'"),
+        ({"compile_policy": "yes"}, r"collector\.compile_policy='yes'"),
         ({"logger": "wandb"}, r"logger\.backend='wandb' is invalid: expected tensorboard, csv or none"),
         ({"epochs": True}, r"epochs=True"),
         ({"batch_size": 9, "replay_capacity": 8}, r"batch_size=9 exceeds replay_capacity=8"),

@@ -324,3 +324,30 @@ def test_policy_on_cuda(agent):
     policy = policy.cuda()
     out = policy(_step_td((2,)).cuda())
     assert out[keys.ACTION].is_cuda
+
+
+@pytest.mark.slow
+def test_a_compiled_policy_collects_the_eager_policys_episodes():
+    """``make_collector(compile_policy=True)`` (``collector.compile_policy``): the same seed gives the eager
+    policy's actions and latents to float rounding, the random draws included (inductor's ``fallback_random``)."""
+    from torchrl_cdd.trainers import make_agent, make_collector, make_env_factory
+
+    runs = []
+    for compiled in (False, True):
+        torch.manual_seed(0)
+        agent = make_agent(fidelity="reference")
+        collector = make_collector(
+            make_env_factory(seed=0, fidelity="reference", max_steps=8),
+            agent.policy,
+            max_steps=8,
+            compile_policy=compiled,
+        )
+        try:
+            episodes = iter(collector)
+            runs.append(torch.cat([next(episodes) for _ in range(3)]))
+        finally:
+            collector.shutdown()
+    for key in (keys.ACTION, ("next", keys.BELIEF)):
+        torch.testing.assert_close(runs[1][key], runs[0][key], rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="compile_policy must be True or False"):
+        make_collector(make_env_factory(seed=0), agent.policy, compile_policy="yes")

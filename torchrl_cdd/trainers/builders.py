@@ -187,12 +187,20 @@ def make_collector(
     num_envs: int = 1,
     max_steps: int = 30,
     device: torch.device | str = "cpu",
+    compile_policy: bool = False,
 ) -> Collector:
     """A :class:`~torchrl.collectors.Collector` that yields ``num_envs`` whole episodes per batch, padded, with
     ``("collector", "mask")`` (``trajs_per_batch``, ``traj_format="padded"``), and the policy's primers registered
-    on the environment (``auto_register_policy_transforms=True``)."""
+    on the environment (``auto_register_policy_transforms=True``).
+
+    ``compile_policy=True`` has the collector ``torch.compile`` the acting step (after one eager call). Inductor
+    then draws its random numbers with torch's own generator (``fallback_random``), so a seed gives the same
+    actions as the eager policy, to float rounding.
+    """
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
+    if not isinstance(compile_policy, bool):
+        raise ValueError(f"compile_policy must be True or False, got {compile_policy!r}")
     if isinstance(env_factory, EnvBase) and num_envs > 1:
         if tuple(env_factory.batch_size) != (num_envs,):
             raise ValueError(
@@ -215,6 +223,7 @@ def make_collector(
             max_frames_per_traj=max_steps,
             auto_register_policy_transforms=True,
             device=device,
+            compile_policy={"options": {"fallback_random": True}} if compile_policy else None,
         )
 
 

@@ -164,6 +164,10 @@ class LossConfig:
 @dataclass
 class CollectorConfig:
     updates_per_epoch: int = _value(1, POSITIVE_INT)
+    #: ``torch.compile`` the acting policy (TorchRL's ``Collector(compile_policy=...)``), after 10-40 s of
+    #: compilation; the same actions within float rounding. On the project's CPU it took 7 % off collection and
+    #: nothing off an epoch (docs: Training, Speed)
+    compile_policy: bool = _value(False, BOOLEAN)
 
 
 @dataclass

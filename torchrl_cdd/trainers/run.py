@@ -108,7 +108,12 @@ class CDDTrainingRun:
         self.training_envs = TrainingEnvs(self.config, saved=saved, device=self.device)
         self.train_env, num_envs = self.training_envs.env, self.config.env.num_envs
         self.collector = make_collector(
-            self.train_env, self.agent.policy, num_envs=num_envs, max_steps=self.max_steps, device=self.device
+            self.train_env,
+            self.agent.policy,
+            num_envs=num_envs,
+            max_steps=self.max_steps,
+            device=self.device,
+            compile_policy=self.config.collector.compile_policy,
         )
 
     def _build_trainer(self, checkpoint: Mapping[str, Any] | None) -> None:
