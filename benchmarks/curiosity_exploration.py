@@ -10,6 +10,8 @@ is ``examples/curiosity_in_your_agent.py``'s pipeline (TorchRL's ``GymEnv``, ``C
   buffer, normalised by its running standard deviation;
 * ``kl_fourier``: the same, with the world model's prior fed 128 random Fourier features of (o_t, a_t), so that it
   does not extrapolate into states it has not seen;
+* ``disagreement``: the same transform and keys, fed the variance of an ensemble of five next-observation
+  predictors (``TransitionEnsemble``) instead of a KL;
 * ``rnd``: TorchRL's ``RNDTransform`` / ``RNDLoss``, normalised the same way.
 
 Same budget, same seeds, same networks. Per agent it reports the fraction of seeds that reach the goal, the step of
@@ -39,11 +41,12 @@ from pathlib import Path
 from _cli import benchmark_parser, positive_int
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "curiosity_in_your_agent.py"
-AGENTS = ("sac", "kl", "kl_fourier", "rnd")
+AGENTS = ("sac", "kl", "kl_fourier", "disagreement", "rnd")
 LABELS = {
     "sac": "stock SAC",
     "kl": "SAC + KL curiosity",
     "kl_fourier": "SAC + KL curiosity, Fourier-feature prior",
+    "disagreement": "SAC + ensemble disagreement",
     "rnd": "SAC + RND (TorchRL)",
 }
 
@@ -183,6 +186,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--steps", type=positive_int, default=30_000, help="env steps per run")
     parser.add_argument("--updates-per-step", type=float, default=0.5, help="SAC updates per env step")
     parser.add_argument("--coefficient", type=float, default=1.0, help="bonus weight, in units of its running sd")
+    parser.add_argument(
+        "--normalize-decay",
+        type=float,
+        default=1.0,
+        help="forgetting factor of the world-model bonuses' running scale (KLCuriosity's normalize_decay)",
+    )
     parser.add_argument("--gamma", type=float, default=0.99, help="discount of SAC's value target (every agent)")
     parser.add_argument("--init-random-frames", type=positive_int, default=1000)
     parser.add_argument("--jobs", type=positive_int, default=2, help="runs in parallel (one process each)")
@@ -194,6 +203,8 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error("--updates-per-step must be positive")
     if not 0 < args.gamma <= 1:
         parser.error(f"--gamma must be in (0, 1], got {args.gamma}")
+    if not 0 < args.normalize_decay <= 1:
+        parser.error(f"--normalize-decay must be in (0, 1], got {args.normalize_decay}")
     if not 0 <= args.coefficient < float("inf"):
         parser.error(f"--coefficient must be a finite number >= 0, got {args.coefficient}")
     runs_dir = args.out / "runs"
@@ -205,6 +216,8 @@ def main(argv: list[str] | None = None) -> dict:
         "gamma": args.gamma,
         "init_random_frames": args.init_random_frames,
     }
+    if args.normalize_decay != 1.0:  # only then, so that folders measured before the option still resume
+        settings["normalize_decay"] = args.normalize_decay
     settings_path = args.out / "settings.json"
     if settings_path.exists() and json.loads(settings_path.read_text()) != settings:
         parser.error(f"{settings_path} holds other settings; use a new --out folder")

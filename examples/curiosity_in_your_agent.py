@@ -13,6 +13,10 @@ one of three exploration bonuses:
 * ``kl_fourier``: the same curiosity, with the world model's prior fed random Fourier features of (o_t, a_t)
   (``GaussianTransitionModel(fourier_features=128)``). A smooth prior extrapolates MountainCar's smooth dynamics
   into states it has never seen, so the plain KL hardly rises there; this one does not extrapolate.
+* ``disagreement``: the same transform and reward keys fed by another novelty signal, the variance of an ensemble of
+  five next-observation predictors (:class:`~torchrl_cdd.modules.TransitionEnsemble`, trained by
+  :class:`~torchrl_cdd.losses.TransitionEnsembleLoss`): the members agree where transitions have been seen and
+  disagree elsewhere, whether or not the dynamics are smooth.
 * ``rnd``: TorchRL's own ``RNDTransform`` (in the environment) and ``RNDLoss``, with the same normalisation and
   coefficient.
 
@@ -46,8 +50,13 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator  
 from torchrl.objectives import SACLoss, SoftUpdate  # noqa: E402
 from torchrl.objectives.rnd import RNDLoss  # noqa: E402
 
-from torchrl_cdd.losses import KLCuriosityTransform, TransitionELBOLoss, gaussian_kl  # noqa: E402
-from torchrl_cdd.modules import GaussianTransitionModel  # noqa: E402
+from torchrl_cdd.losses import (  # noqa: E402
+    KLCuriosityTransform,
+    TransitionELBOLoss,
+    TransitionEnsembleLoss,
+    gaussian_kl,
+)
+from torchrl_cdd.modules import GaussianTransitionModel, TransitionEnsemble  # noqa: E402
 
 ENV_NAME = "MountainCarContinuous-v0"
 #: MountainCar's state box (gymnasium): position in [-1.2, 0.6], velocity in [-0.07, 0.07]; goal at 0.45.
@@ -55,7 +64,9 @@ POSITION_RANGE = (-1.2, 0.6)
 VELOCITY_RANGE = (-0.07, 0.07)
 GOAL_POSITION = 0.45
 OBS = "observation_normalized"
-AGENTS = ("sac", "kl", "kl_fourier", "rnd")
+AGENTS = ("sac", "kl", "kl_fourier", "disagreement", "rnd")
+#: The agents whose bonus comes from a world model through ``KLCuriosityTransform``.
+WORLD_MODEL_AGENTS = ("kl", "kl_fourier", "disagreement")
 
 
 # ======================================================================================== agent pieces
@@ -141,6 +152,7 @@ def run(
     steps: int,
     seed: int,
     coefficient: float = 1.0,
+    normalize_decay: float = 1.0,
     frames_per_batch: int = 50,
     updates_per_step: float = 1.0,
     init_random_frames: int = 1000,
@@ -181,18 +193,37 @@ def run(
     optimisers = [torch.optim.Adam(loss.parameters(), lr=3e-4)]
 
     bonus_loss: torch.nn.Module | None = None
-    if agent.startswith("kl"):
+    if agent in ("kl", "kl_fourier"):
         features = 128 if agent == "kl_fourier" else 0
         world_model = GaussianTransitionModel(
             2, env.action_spec.shape[-1], observation_key=OBS, fourier_features=features
         )
         kl_curiosity = KLCuriosityTransform(
-            {"state": 1.0}, world_model=world_model, source="gaussian", normalize=True, coefficient=coefficient
+            {"state": 1.0},
+            world_model=world_model,
+            source="gaussian",
+            normalize=True,
+            normalize_decay=normalize_decay,
+            coefficient=coefficient,
         )
-        buffer.append_transform(kl_curiosity)
         bonus_loss = TransitionELBOLoss(world_model)
+    elif agent == "disagreement":
+        world_model = TransitionEnsemble(2, env.action_spec.shape[-1], observation_key=OBS)
+        # The same transform, reading the ensemble's variance where the KL would be; no clamp on the raw signal.
+        kl_curiosity = KLCuriosityTransform(
+            {"state": 1.0},
+            world_model=world_model,
+            kl_keys={"state": world_model.disagreement_key},
+            dkl_max=None,
+            normalize=True,
+            normalize_decay=normalize_decay,
+            coefficient=coefficient,
+        )
+        bonus_loss = TransitionEnsembleLoss(world_model)
+    if agent in WORLD_MODEL_AGENTS:
+        buffer.append_transform(kl_curiosity)
         optimisers.append(torch.optim.Adam(world_model.parameters(), lr=world_model_lr))
-    elif agent == "rnd":
+    if agent == "rnd":
         buffer.append_transform(AddBonus(coefficient=coefficient))
         optimisers.append(torch.optim.Adam(rnd.predictor_network.parameters(), lr=world_model_lr))
 
@@ -221,8 +252,8 @@ def run(
         seen += data.numel()
         max_position = max(max_position, observations[:, 0].max().item())
         coverage.update(observations)
-        if agent.startswith("kl") and len(buffer) >= init_random_frames:
-            fresh_kl.append(transition_kl(world_model, data).mean())  # before the model has trained on this batch
+        if agent in WORLD_MODEL_AGENTS and len(buffer) >= init_random_frames:
+            fresh_kl.append(novelty(world_model, data).mean())  # before the model has trained on this batch
         if seen % record_every < frames_per_batch:
             point = {"step": seen, "visited_fraction": coverage.fraction, "max_position": max_position}
             if fresh_kl and raw_bonus:
@@ -238,7 +269,7 @@ def run(
             bonus_loss.set_keys(observation=("next", OBS))
         for _ in range(max(1, round(updates_per_step * data.numel()))):
             batch = buffer.sample()  # a bonus transform has just written ("next", "total_reward")
-            if agent.startswith("kl"):
+            if agent in WORLD_MODEL_AGENTS:
                 raw_bonus.append(batch["next", "curiosity", "state"].mean())
             if agent != "sac":
                 scaled_bonus.append((batch["next", "total_reward"] - batch["next", "reward"]).mean())
@@ -254,7 +285,7 @@ def run(
             target_updater.step()
         collector.update_policy_weights_()
     collector.shutdown()
-    statistics = kl_curiosity.curiosity.reward_rms if agent.startswith("kl") else getattr(rnd, "reward_rms", None)
+    statistics = kl_curiosity.curiosity.reward_rms if agent in WORLD_MODEL_AGENTS else getattr(rnd, "reward_rms", None)
     record.update(
         bonus_statistics_count=statistics.count.item() if statistics is not None else 0.0,
         visited_fraction=coverage.fraction,
@@ -267,9 +298,12 @@ def run(
 
 
 @torch.no_grad()
-def transition_kl(world_model: GaussianTransitionModel, data: TensorDictBase) -> torch.Tensor:
-    """The dim-averaged D_KL[q || p] of each transition in ``data`` under ``world_model`` (no training)."""
+def novelty(world_model: GaussianTransitionModel | TransitionEnsemble, data: TensorDictBase) -> torch.Tensor:
+    """The raw novelty signal of each transition in ``data`` (no training): the dim-averaged D_KL[q || p] of a
+    :class:`GaussianTransitionModel`, or the members' variance of a :class:`TransitionEnsemble`."""
     td = world_model(data.select(*world_model.in_keys).copy())
+    if isinstance(world_model, TransitionEnsemble):
+        return td.get(world_model.disagreement_key)
     return gaussian_kl(
         *(
             td.get(world_model.gaussian_key(kind, param))
@@ -295,6 +329,9 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     parser.add_argument("--steps", type=int, default=5000, help="env steps per run (same budget for every agent)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="one run per seed and agent")
     parser.add_argument("--coefficient", type=float, default=1.0, help="bonus weight, in units of its running std")
+    parser.add_argument(
+        "--normalize-decay", type=float, default=1.0, help="forgetting factor of the KL bonus's running scale"
+    )
     parser.add_argument("--init-random-frames", type=int, default=1000, help="uniform-random warm-up steps")
     parser.add_argument("--frames-per-batch", type=int, default=50, help="env steps per collector batch")
     parser.add_argument("--batch-size", type=int, default=256, help="replay sample size per update")
@@ -314,6 +351,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
                 steps=args.steps,
                 seed=seed,
                 coefficient=args.coefficient,
+                normalize_decay=args.normalize_decay,
                 frames_per_batch=args.frames_per_batch,
                 init_random_frames=args.init_random_frames,
                 batch_size=args.batch_size,

@@ -276,22 +276,22 @@ def test_env_pipeline_adds_exactly_two_keys_and_reward_key_and_reward_sum_still_
 
 
 def test_normalized_bonus_is_the_raw_one_over_its_running_std() -> None:
-    """normalize=True divides by the running std of the raw bonus (RunningMeanStd over unpadded steps), then clips
+    """normalize=True divides by the running std of the raw bonus (over every unpadded step so far), then clips
     and weights; update_statistics=False freezes the statistics; they are in the state dict."""
-    from torchrl.envs.transforms.rnd import RunningMeanStd
 
     g = torch.Generator().manual_seed(0)
     kl = [0.05 * torch.rand(6, 4, 1, generator=g) for _ in range(3)]
     mask = torch.ones(6, 4, dtype=torch.bool)
     mask[:, 3] = False  # padded steps: no bonus and no say in the statistics
     cur = KLCuriosity({"state": 2.0}, kl_keys={"state": "kl"}, normalize=True, coefficient=0.5, total_reward_key=None)
-    ref = RunningMeanStd(shape=())
+    seen = []
     for value in kl:
         td = TensorDict({"kl": value, "collector": {"mask": mask}}, [6, 4])
         out = cur(td)["next", "intrinsic_reward"]
         raw = 2.0 * value
-        ref.update(raw[mask])
-        expected = torch.where(mask.unsqueeze(-1), raw, torch.zeros_like(raw)) / ref.var.sqrt()
+        seen.append(raw[mask])
+        std = torch.cat(seen).var(correction=0).sqrt()
+        expected = torch.where(mask.unsqueeze(-1), raw, torch.zeros_like(raw)) / std
         torch.testing.assert_close(out, 0.5 * expected.clamp(max=5.0))
         torch.testing.assert_close(td["next", "curiosity", "state"][mask], raw[mask])  # terms stay raw
     assert out[mask].mean() > 10 * raw[mask].mean()  # the small raw KL is brought to the order of 1
@@ -307,6 +307,67 @@ def test_normalized_bonus_is_the_raw_one_over_its_running_std() -> None:
         KLCuriosity("all", coefficient=-1.0)
     with pytest.raises(ValueError, match="normalized_clip"):
         KLCuriosity("all", normalize=True, normalized_clip=0.0)
+
+
+def test_decaying_statistics_follow_a_bonus_that_shrinks_as_its_model_learns() -> None:
+    """normalize_decay=1 is the exact mean and variance of all values; below 1 the past is discounted before each
+    merge, so after the raw bonus has fallen by orders of magnitude the normalised one stays of order 1."""
+    from torchrl_cdd.losses import DecayingMeanStd
+
+    g = torch.Generator().manual_seed(0)
+    # an early, large bonus (the model's first, untrained predictions), then one 1,000 times smaller
+    batches = [torch.rand(64, 1, generator=g) for _ in range(5)] + [1e-3 * torch.rand(64, 1, generator=g)] * 1000
+    every = DecayingMeanStd(1.0)
+    for value in batches[:20]:
+        every.update(value)
+    torch.testing.assert_close(every.var, torch.cat(batches[:20]).var(correction=0))
+    torch.testing.assert_close(every.mean, torch.cat(batches[:20]).mean())
+
+    late: dict[float, torch.Tensor] = {}
+    for decay in (1.0, 0.98):
+        stats = DecayingMeanStd(decay)
+        for value in batches:
+            stats.update(value)
+        late[decay] = (batches[-1] / stats.var.sqrt()).mean()
+        # the statistics hold about the last batch / (1 - decay) values
+        expected_count = 64 / (1 - decay) if decay < 1 else 64 * len(batches)
+        assert stats.count == pytest.approx(expected_count, rel=0.05)
+    assert late[1.0] < 0.05  # all-time statistics: the early values dominate the scale, the bonus vanishes
+    assert 0.5 < late[0.98] < 5.0  # recent statistics: the bonus keeps its order of 1
+
+    cur = KLCuriosity(
+        {"state": 1.0},
+        kl_keys={"state": "kl"},
+        dkl_max=None,
+        normalize=True,
+        normalize_decay=0.9,
+        total_reward_key=None,
+    )
+    stats = DecayingMeanStd(0.9)
+    for value in batches[:3] + batches[-3:]:
+        out = cur(TensorDict({"kl": value}, [64]))["next", "intrinsic_reward"]
+        stats.update(value)
+        torch.testing.assert_close(out, (value / stats.var.sqrt()).clamp(max=5.0))
+    with pytest.raises(ValueError, match="normalize_decay"):
+        KLCuriosity("all", normalize=True, normalize_decay=0.0)
+    with pytest.raises(ValueError, match="decay"):
+        DecayingMeanStd(1.5)
+
+
+def test_normalisation_imposes_no_unit_a_tiny_bonus_is_scaled_like_a_large_one() -> None:
+    """The same bonus at 10⁻⁶ of the size gives the same normalised bonus: the floor on the divisor is relative to
+    the running mean, not an absolute variance (1e-8 would have capped this one at about 0.01)."""
+    g = torch.Generator().manual_seed(0)
+    values = [torch.rand(64, 1, generator=g) for _ in range(4)]
+    out = {}
+    for size in (1.0, 1e-6):
+        cur = KLCuriosity({"state": 1.0}, kl_keys={"state": "kl"}, dkl_max=None, normalize=True, total_reward_key=None)
+        for value in values:
+            out[size] = cur(TensorDict({"kl": size * value}, [64]))["next", "intrinsic_reward"]
+    torch.testing.assert_close(out[1e-6], out[1.0], rtol=1e-4, atol=1e-5)
+    assert out[1e-6].mean() > 1.0
+    zero = KLCuriosity({"state": 1.0}, kl_keys={"state": "kl"}, normalize=True, total_reward_key=None)
+    assert (zero(TensorDict({"kl": torch.zeros(8, 1)}, [8]))["next", "intrinsic_reward"] == 0).all()
 
 
 def test_normalized_statistics_update_in_a_replay_buffer() -> None:

@@ -34,12 +34,13 @@ def test_example_runs_every_agent_and_reports_exploration(capsys) -> None:
         assert 0.0 < record["visited_fraction"] <= 1.0
         assert -1.2 <= record["max_position"] <= 0.6
         assert [p["step"] for p in record["curve"]] == sorted(p["step"] for p in record["curve"])
-    # Stock SAC reads the task's reward; both bonus agents add a positive bonus to it.
+    # Stock SAC reads the task's reward; the bonus agents add a positive bonus to it.
     assert by_agent["sac"]["mean_scaled_bonus"] == 0.0
     assert by_agent["kl"]["mean_scaled_bonus"] > 0.0 and by_agent["rnd"]["mean_scaled_bonus"] > 0.0
-    assert by_agent["kl"]["mean_raw_bonus"] > 0.0
-    # Both bonuses are normalised by running statistics that really were updated (RND's only in training mode).
-    for agent in ("kl", "kl_fourier"):
+    assert by_agent["kl"]["mean_raw_bonus"] > 0.0 and by_agent["disagreement"]["mean_raw_bonus"] > 0.0
+    assert by_agent["disagreement"]["mean_scaled_bonus"] > 0.0
+    # The bonuses are normalised by running statistics that really were updated (RND's only in training mode).
+    for agent in example.WORLD_MODEL_AGENTS:
         assert by_agent[agent]["bonus_statistics_count"] > 1000
     assert by_agent["rnd"]["bonus_statistics_count"] > 100
 

@@ -5,6 +5,8 @@
   TorchRL loss can read through ``set_keys(reward=...)``.
 * :class:`TransitionELBOLoss` trains :class:`~torchrl_cdd.modules.GaussianTransitionModel`, the one-latent world
   model whose KL feeds the curiosity of other agents.
+* :class:`TransitionEnsembleLoss` trains :class:`~torchrl_cdd.modules.TransitionEnsemble`, whose disagreement feeds
+  the same curiosity keys.
 * :class:`CuriositySACLoss` is TorchRL's ``SACLoss`` on the world model's latents with reward + curiosity.
 """
 
@@ -12,6 +14,7 @@ from torchrl_cdd.losses.bundle import CDDLosses
 from torchrl_cdd.losses.curiosity import (
     DKL_MAX,
     ETA_PRESETS,
+    DecayingMeanStd,
     KLCuriosity,
     KLCuriosityTransform,
     gaussian_kl,
@@ -20,6 +23,7 @@ from torchrl_cdd.losses.curiosity import (
 from torchrl_cdd.losses.free_energy import BETA, LIKELIHOODS, UPSILON, FreeEnergyLoss
 from torchrl_cdd.losses.sac import ACTION_PRIOR_COEF, GAMMA, QVALUE_LOSS_COEF, TARGET_ENTROPY, CuriositySACLoss
 from torchrl_cdd.losses.transition_elbo import TransitionELBOLoss
+from torchrl_cdd.losses.transition_ensemble import TransitionEnsembleLoss
 
 __all__ = [
     "CDDLosses",
@@ -29,12 +33,14 @@ __all__ = [
     "LIKELIHOODS",
     "KLCuriosity",
     "KLCuriosityTransform",
+    "DecayingMeanStd",
     "ETA_PRESETS",
     "DKL_MAX",
     "gaussian_kl",
     "resolve_eta",
     "CuriositySACLoss",
     "TransitionELBOLoss",
+    "TransitionEnsembleLoss",
     "GAMMA",
     "TARGET_ENTROPY",
     "ACTION_PRIOR_COEF",

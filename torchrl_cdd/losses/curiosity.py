@@ -37,6 +37,7 @@ from torchrl_cdd import keys
 from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl
 
 __all__ = [
+    "DecayingMeanStd",
     "ETA_PRESETS",
     "DKL_MAX",
     "gaussian_kl",
@@ -84,6 +85,37 @@ def resolve_eta(eta: str | Mapping[str, float]) -> dict[str, float]:
     return out
 
 
+class DecayingMeanStd(RunningMeanStd):
+    """TorchRL's ``RunningMeanStd`` with a forgetting factor: before each update the past's count is multiplied by
+    ``decay``, so the statistics are an exponentially weighted mean and variance over roughly the last
+    ``batch / (1 - decay)`` values; ``decay=1`` keeps them all. The same buffers, so the same state dict.
+
+    Unlike ``RunningMeanStd``, it starts from no data (count 0) rather than from a variance of 1 with a count of
+    10⁻⁴: that prior is a unit of its own, and it would dominate the statistics of a bonus of order 10⁻⁶ for
+    millions of updates. The first update takes the batch's mean and variance as they are.
+
+    Args:
+        decay: the weight the past keeps at each update, in (0, 1].
+    """
+
+    def __init__(self, decay: float = 1.0) -> None:
+        if not 0 < decay <= 1:
+            raise ValueError(f"decay must be in (0, 1], got {decay}.")
+        super().__init__(shape=())
+        self.count.zero_()
+        self.var.zero_()
+        self.decay = float(decay)
+
+    def update(self, x: torch.Tensor) -> None:
+        """Discount the past by :attr:`decay`, then merge the batch ``x`` (Welford's parallel update)."""
+        if self.decay != 1.0:
+            self.count.mul_(self.decay)
+        super().update(x)
+
+    def extra_repr(self) -> str:
+        return f"decay={self.decay}"
+
+
 class KLCuriosity(TensorDictModuleBase):
     """Intrinsic reward Σ_m η_m·clamp(KL_m, 0, dkl_max) from per-modality KL or Gaussian parameters.
 
@@ -119,13 +151,18 @@ class KLCuriosity(TensorDictModuleBase):
         intrinsic_reward_key, curiosity_key, reward_key, total_reward_key, mask_key: see above.
         check_finite: raise on a NaN/inf KL (a sync per call; default ``True``).
         normalize: divide the intrinsic reward by the running standard deviation of the raw Σ_m η_m·clamp(KL_m)
-            (TorchRL's ``RunningMeanStd``, updated on every call with the unpadded steps while
+            (:class:`DecayingMeanStd`, TorchRL's ``RunningMeanStd`` without its unit prior, updated on every call with the unpadded steps while
             :attr:`update_statistics` is ``True``; not mean-subtracted, so the bonus stays non-negative), as
             ``RNDTransform(normalize_reward=True)`` does. The update does not follow train/eval mode, because a
             replay buffer puts its transforms in eval mode; set ``update_statistics = False`` to freeze them (for
             an evaluation rollout, say).
             Default ``False``: the paper's raw bonus. Use it when the raw KL is small against the task's reward, or
             drifts as the world model learns (docs: "Curiosity in your own TorchRL agent", "The reward's scale").
+        normalize_decay: with ``normalize``, the weight the statistics' past keeps at each update
+            (:class:`DecayingMeanStd`; default 1, all of the past, as ``RunningMeanStd``). Below 1 the scale follows
+            the last ``batch / (1 - normalize_decay)`` values or so: for a bonus whose size falls by orders of
+            magnitude as its model learns, all-time statistics stay dominated by the first, large values and the
+            normalised bonus vanishes (docs: "Curiosity in your own TorchRL agent", "The reward's scale").
         normalized_clip: with ``normalize``, the normalised bonus is clipped to ``[0, normalized_clip]`` (default 5,
             as in ``RNDTransform``); ``None``: no clip. Ignored without ``normalize``.
         coefficient: the bonus's weight in the total reward, applied last (default 1). With ``normalize`` it is the
@@ -159,10 +196,13 @@ class KLCuriosity(TensorDictModuleBase):
         mask_key: NestedKey | None = keys.MASK,
         check_finite: bool = True,
         normalize: bool = False,
+        normalize_decay: float = 1.0,
         normalized_clip: float | None = 5.0,
         coefficient: float = 1.0,
     ) -> None:
         super().__init__()
+        if not 0 < normalize_decay <= 1:
+            raise ValueError(f"normalize_decay must be in (0, 1], got {normalize_decay}.")
         self.eta = resolve_eta(eta)
         if not (coefficient >= 0 and coefficient < float("inf")):
             raise ValueError(f"coefficient must be a finite non-negative number, got {coefficient}.")
@@ -172,7 +212,7 @@ class KLCuriosity(TensorDictModuleBase):
         self.normalize = bool(normalize)
         self.normalized_clip = normalized_clip
         #: Running statistics of the raw bonus (``normalize=True`` only); in the state dict, so a checkpoint keeps them.
-        self.reward_rms: RunningMeanStd | None = RunningMeanStd(shape=()) if self.normalize else None
+        self.reward_rms: DecayingMeanStd | None = DecayingMeanStd(normalize_decay) if self.normalize else None
         #: Whether a call updates :attr:`reward_rms` (``normalize=True`` only).
         self.update_statistics: bool = True
         if dkl_max is not None and not dkl_max > 0:
@@ -284,13 +324,27 @@ class KLCuriosity(TensorDictModuleBase):
                 valid = bonus if mask is None else bonus[broadcast_mask(mask, bonus)]
                 if valid.numel():
                     self.reward_rms.to(bonus.device).update(valid)
-            bonus = bonus / self.reward_rms.var.clamp_min(1e-8).sqrt().to(bonus.dtype)
+            bonus = bonus / self.bonus_scale().to(bonus.dtype)
             if self.normalized_clip is not None:
                 bonus = bonus.clamp(max=self.normalized_clip)
         return bonus * self.coefficient if self.coefficient != 1.0 else bonus
 
+    def bonus_scale(self) -> torch.Tensor:
+        """The divisor of ``normalize``: the running standard deviation, floored relative to the running mean
+        (at 10⁻⁶ of it, and at 10⁻²⁰ where both are 0; 1 before any statistics), so that it imposes no unit of its own: a bonus of order
+        10⁻⁶ is normalised as one of order 1 is. (An absolute floor, such as a variance of at least 10⁻⁸, would
+        silently cap every bonus whose spread is below 10⁻⁴.)"""
+        if self.reward_rms is None:
+            raise RuntimeError("bonus_scale needs normalize=True.")
+        rms = self.reward_rms
+        if not rms.count > 0:  # no statistics yet (update_statistics was False from the start): no scaling
+            return torch.ones_like(rms.var)
+        return rms.var.clamp_min(0.0).sqrt().clamp_min(1e-6 * rms.mean.abs()).clamp_min(1e-20)
+
     def extra_repr(self) -> str:
-        scale = f", normalize=True, normalized_clip={self.normalized_clip}" if self.normalize else ""
+        scale = ""
+        if self.reward_rms is not None:
+            scale = f", normalize=True, normalize_decay={self.reward_rms.decay}, normalized_clip={self.normalized_clip}"
         return f"eta={self.eta}, dkl_max={self.dkl_max}, source={self.source!r}, coefficient={self.coefficient}{scale}"
 
 

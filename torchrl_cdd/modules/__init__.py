@@ -14,6 +14,8 @@ See ``docs/agent.rst`` ("The agent") for the data flow of one step and the key n
 * :mod:`~torchrl_cdd.modules.policy`: :func:`make_acting_policy`, :class:`VRNNCell`.
 * :mod:`~torchrl_cdd.modules.transition_model`: :class:`GaussianTransitionModel`, a one-latent world model for KL
   curiosity in other agents.
+* :mod:`~torchrl_cdd.modules.transition_ensemble`: :class:`TransitionEnsemble`, K next-observation predictors whose
+  disagreement is a novelty signal for the same curiosity keys.
 * :mod:`~torchrl_cdd.modules.params`: :func:`count_parameters`, :func:`agent_parameter_counts`.
 """
 
@@ -30,6 +32,7 @@ from torchrl_cdd.modules.encoders import (
 )
 from torchrl_cdd.modules.params import agent_parameter_counts, count_parameters
 from torchrl_cdd.modules.policy import CDDActingPolicy, VRNNCell, make_acting_policy
+from torchrl_cdd.modules.transition_ensemble import TransitionEnsemble
 from torchrl_cdd.modules.transition_model import GaussianTransitionModel
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
 from torchrl_cdd.modules.world_model import CDDWorldModel
@@ -51,6 +54,7 @@ __all__ = [
     "SCALE_MAX",
     "CDDWorldModel",
     "GaussianTransitionModel",
+    "TransitionEnsemble",
     "ActorNetwork",
     "QNetwork",
     "make_actor",

@@ -20,7 +20,7 @@ from torchrl.modules import MLP
 
 from torchrl_cdd import keys
 
-__all__ = ["GaussianTransitionModel"]
+__all__ = ["GaussianTransitionModel", "read_transition"]
 
 #: The smallest standard deviation a Gaussian of the model may take (keeps the KL finite).
 MIN_SCALE: float = 1e-3
@@ -116,25 +116,9 @@ class GaussianTransitionModel(TensorDictModuleBase):
         loc, raw_scale = params.chunk(2, dim=-1)
         return loc, nn.functional.softplus(raw_scale) + MIN_SCALE
 
-    def _inputs(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        owner = type(self).__name__
-        observation, action, next_observation = (keys.require(tensordict, k, owner) for k in self.in_keys)
-        for key, value, size in zip(
-            self.in_keys,
-            (observation, action, next_observation),
-            (self.observation_dim, self.action_dim, self.observation_dim),
-            strict=True,
-        ):
-            if not value.is_floating_point() or value.shape[-1:] != (size,):
-                raise ValueError(
-                    f"{owner}: {key!r} must be a float tensor with a last dimension of {size}, got "
-                    f"{value.dtype} of shape {tuple(value.shape)}."
-                )
-        return observation, action, next_observation
-
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Write the prior, the posterior, a posterior sample and its reconstruction of o_{t+1}."""
-        observation, action, next_observation = self._inputs(tensordict)
+        observation, action, next_observation = read_transition(self, tensordict)
         cause = torch.cat([observation, action], -1)
         if self.fourier_matrix.numel():
             projection = cause @ self.fourier_matrix
@@ -147,3 +131,24 @@ class GaussianTransitionModel(TensorDictModuleBase):
         tensordict.set(("next", "latent", self.latent), sample)
         tensordict.set(("next", "prediction", self.latent), self.decoder(sample))
         return tensordict
+
+
+def read_transition(
+    model: TensorDictModuleBase, tensordict: TensorDictBase
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """o_t, a_t and o_{t+1} from ``model.in_keys``, checked against ``model``'s ``observation_dim`` / ``action_dim``.
+
+    Raises:
+        KeyError: a key is missing (the message names it and ``model``).
+        ValueError: an entry is not a float tensor with the expected last dimension.
+    """
+    owner = type(model).__name__
+    values = tuple(keys.require(tensordict, k, owner) for k in model.in_keys)
+    sizes = (model.observation_dim, model.action_dim, model.observation_dim)
+    for key, value, size in zip(model.in_keys, values, sizes, strict=True):
+        if not value.is_floating_point() or value.shape[-1:] != (size,):
+            raise ValueError(
+                f"{owner}: {key!r} must be a float tensor with a last dimension of {size}, got "
+                f"{value.dtype} of shape {tuple(value.shape)}."
+            )
+    return values
