@@ -136,7 +136,7 @@ def novelty_table(summary: dict) -> str:
         if agent.startswith("_") or s["novelty_ratio_median"] is None:
             continue
         lines.append(
-            f"| {LABELS.get(agent, agent)} | {s['mean_raw_bonus']:.4f} | {s['mean_scaled_bonus']:.3f} | "
+            f"| {LABELS.get(agent, agent)} | {s['mean_raw_bonus']:.3g} | {s['mean_scaled_bonus']:.3f} | "
             f"{s['novelty_ratio_median']:.2f} | {s['novelty_ratio_max']:.1f} | {100 * s['novelty_ratio_above_3']:.0f} % |"
         )
     return "\n".join(lines)
