@@ -54,7 +54,6 @@ from torchrl_cdd.losses import (  # noqa: E402
     KLCuriosityTransform,
     TransitionELBOLoss,
     TransitionEnsembleLoss,
-    gaussian_kl,
 )
 from torchrl_cdd.modules import GaussianTransitionModel, TransitionEnsemble  # noqa: E402
 
@@ -253,7 +252,7 @@ def run(
         max_position = max(max_position, observations[:, 0].max().item())
         coverage.update(observations)
         if agent in WORLD_MODEL_AGENTS and len(buffer) >= init_random_frames:
-            fresh_kl.append(novelty(world_model, data).mean())  # before the model has trained on this batch
+            fresh_kl.append(novelty(kl_curiosity, data).mean())  # before the model has trained on this batch
         if seen % record_every < frames_per_batch:
             point = {"step": seen, "visited_fraction": coverage.fraction, "max_position": max_position}
             if fresh_kl and raw_bonus:
@@ -298,19 +297,12 @@ def run(
 
 
 @torch.no_grad()
-def novelty(world_model: GaussianTransitionModel | TransitionEnsemble, data: TensorDictBase) -> torch.Tensor:
-    """The raw novelty signal of each transition in ``data`` (no training): the dim-averaged D_KL[q || p] of a
-    :class:`GaussianTransitionModel`, or the members' variance of a :class:`TransitionEnsemble`."""
-    td = world_model(data.select(*world_model.in_keys).copy())
-    if isinstance(world_model, TransitionEnsemble):
-        return td.get(world_model.disagreement_key)
-    return gaussian_kl(
-        *(
-            td.get(world_model.gaussian_key(kind, param))
-            for kind in ("posterior", "prior")
-            for param in ("loc", "scale")
-        )
-    )
+def novelty(transform: KLCuriosityTransform, data: TensorDictBase) -> torch.Tensor:
+    """The raw novelty signal of each transition in ``data`` (no training, no clamp): ``transform``'s world model
+    run on a copy, and the signal its curiosity reads (a :class:`GaussianTransitionModel`'s dim-averaged
+    D_KL[q || p], or a :class:`TransitionEnsemble`'s variance across members)."""
+    world_model = transform.world_model
+    return transform.curiosity.kl(world_model(data.select(*world_model.in_keys).copy()), "state")
 
 
 def describe(record: dict, grid: int = 20) -> str:

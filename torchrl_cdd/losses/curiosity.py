@@ -151,8 +151,9 @@ class KLCuriosity(TensorDictModuleBase):
         intrinsic_reward_key, curiosity_key, reward_key, total_reward_key, mask_key: see above.
         check_finite: raise on a NaN/inf KL (a sync per call; default ``True``).
         normalize: divide the intrinsic reward by the running standard deviation of the raw Σ_m η_m·clamp(KL_m)
-            (:class:`DecayingMeanStd`, TorchRL's ``RunningMeanStd`` without its unit prior, updated on every call with the unpadded steps while
-            :attr:`update_statistics` is ``True``; not mean-subtracted, so the bonus stays non-negative), as
+            (:class:`DecayingMeanStd`, TorchRL's ``RunningMeanStd`` without its unit prior, updated on every call
+            with the unpadded steps while :attr:`update_statistics` is ``True``; not mean-subtracted, so the bonus
+            stays non-negative), as
             ``RNDTransform(normalize_reward=True)`` does. The update does not follow train/eval mode, because a
             replay buffer puts its transforms in eval mode; set ``update_statistics = False`` to freeze them (for
             an evaluation rollout, say).
@@ -330,16 +331,16 @@ class KLCuriosity(TensorDictModuleBase):
         return bonus * self.coefficient if self.coefficient != 1.0 else bonus
 
     def bonus_scale(self) -> torch.Tensor:
-        """The divisor of ``normalize``: the running standard deviation, floored relative to the running mean
-        (at 10⁻⁶ of it, and at 10⁻²⁰ where both are 0; 1 before any statistics), so that it imposes no unit of its own: a bonus of order
-        10⁻⁶ is normalised as one of order 1 is. (An absolute floor, such as a variance of at least 10⁻⁸, would
-        silently cap every bonus whose spread is below 10⁻⁴.)"""
+        """The divisor of ``normalize``: the running standard deviation, floored relative to the running mean (at
+        10⁻⁶ of it, and at 10⁻²⁰ where both are 0; 1 before any statistics), so that it imposes no unit of its own:
+        a bonus of order 10⁻⁶ is normalised as one of order 1 is. (An absolute floor, such as a variance of at least
+        10⁻⁸, would silently cap every bonus whose spread is below 10⁻⁴.)"""
         if self.reward_rms is None:
             raise RuntimeError("bonus_scale needs normalize=True.")
         rms = self.reward_rms
-        if not rms.count > 0:  # no statistics yet (update_statistics was False from the start): no scaling
-            return torch.ones_like(rms.var)
-        return rms.var.clamp_min(0.0).sqrt().clamp_min(1e-6 * rms.mean.abs()).clamp_min(1e-20)
+        scale = rms.var.clamp_min(0.0).sqrt().clamp_min(1e-6 * rms.mean.abs()).clamp_min(1e-20)
+        # no statistics yet (update_statistics was False from the start): no scaling; torch.where, not a host sync
+        return torch.where(rms.count > 0, scale, torch.ones_like(scale))
 
     def extra_repr(self) -> str:
         scale = ""
