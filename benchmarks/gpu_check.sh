@@ -3,7 +3,9 @@
 #   1. the tests marked gpu (a whole training run that evaluates and resumes on cuda, the world model, the policy);
 #   2. the epoch profile on cuda, fp32, bf16 and fp32 with the compiled acting step (benchmarks/epoch_profile.py,
 #      their epochs interleaved), on the same warm machine;
-#   3. the projected wall time of Experiment 1 (30 robots x 60,000 epochs) with one robot per process on every core.
+#   3. the projected wall time of Experiment 1 (30 robots x 60,000 epochs) with one robot per process on every core;
+#   4. the world-model update of 1, 10 and 30 robots stacked under torch.vmap against the same updates one by one
+#      (benchmarks/vmap_update_speed.py): whether a population in one process would pay on this GPU.
 # Population training (many robots in one process) is not built yet, so population_speed is not part of it.
 #   bash benchmarks/gpu_check.sh [OUT_DIR]
 set -euo pipefail
@@ -27,3 +29,5 @@ for p in json.load(open(os.path.join(out, "profile.json")))["runs"]:
     print(f"Experiment 1 ({setup}): 30 robots x 60,000 epochs at {p['epoch_s']:.3f} s/epoch, "
           f"{min(cores, 30)} processes at once (no slow-down from sharing assumed): {hours:.1f} h")
 PYEOF
+(cd benchmarks && timeout 240 "$PY" vmap_update_speed.py --device cuda --threads 2 --robots 1 10 30 --repeats 3) \
+    2>&1 | grep -v Warning | tee "$OUT/vmap_update_speed.txt"

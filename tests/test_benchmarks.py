@@ -71,3 +71,18 @@ def test_prediction_interval_of_one_more_seed() -> None:
     # mean 2, sd 1, t(2 df) = 4.303, sqrt(1 + 1/3)
     assert (lo, hi) == pytest.approx((2 - 4.303 * math.sqrt(4 / 3), 2 + 4.303 * math.sqrt(4 / 3)), rel=1e-4)
     assert all(math.isnan(v) for v in fidelity.prediction_interval([1.0]))
+
+
+def test_vmap_update_speed_prints_its_table() -> None:
+    script = str(ROOT / "benchmarks" / "vmap_update_speed.py")
+    proc = subprocess.run(
+        [sys.executable, script, "--robots", "2", "--repeats", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT / "benchmarks",
+    )
+    assert proc.returncode == 0, proc.stderr
+    row = next(line for line in proc.stdout.splitlines() if line.startswith("| 2 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[1]) > 0 and float(cells[2]) > 0 and cells[-1].endswith("x")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import torch
 
 __all__ = [
+    "can_read_values",
+    "in_functorch_transform",
     "gaussian_kl",
     "standard_normal_kl",
     "broadcast_mask",
@@ -16,6 +18,22 @@ __all__ = [
     "gather_valid",
     "scatter_valid",
 ]
+
+
+def can_read_values() -> bool:
+    """Whether code may read tensor values on the host here (``bool(x.any())``, ``nonzero``, ``tolist``).
+
+    Not while ``torch.compile`` traces, nor inside a ``torch.func`` transform such as ``torch.vmap`` (a population of
+    stacked networks), where data-dependent control flow is not allowed. There the modules skip their value checks
+    (NaN, token range; shapes and dtypes are still checked) and take their branch-free path, which gives the same
+    numbers.
+    """
+    return not torch.compiler.is_compiling() and not in_functorch_transform()
+
+
+def in_functorch_transform() -> bool:
+    """Whether a ``torch.func`` transform (``torch.vmap``, ``grad``) is running."""
+    return torch._C._functorch.peek_interpreter_stack() is not None
 
 
 def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:
@@ -55,6 +73,8 @@ def masked_mean(value: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     if mask is None:
         return value.mean()
     valid = broadcast_mask(mask, value)
+    if not can_read_values():
+        return torch.where(valid, value, torch.zeros_like(value)).sum() / valid.sum().clamp_min(1)
     return value[valid].mean() if valid.any() else value.new_zeros(())
 
 

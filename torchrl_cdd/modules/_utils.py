@@ -14,12 +14,14 @@ import math
 from collections.abc import Mapping, Sequence
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
+from torchrl_cdd.tensor_ops import can_read_values, in_functorch_transform
 
 __all__ = [
     "xavier_init_",
@@ -27,6 +29,7 @@ __all__ = [
     "check_features",
     "check_finite",
     "flatten_batch",
+    "gru_cell",
     "run_gru",
     "SparseDropout",
     "DirectTensorDictModule",
@@ -122,8 +125,9 @@ def _dims(shape: Sequence[int]) -> str:
 
 
 def check_finite(name: str, x: torch.Tensor) -> None:
-    """Raise a :class:`ValueError` if ``x`` holds NaN or infinity (skipped while ``torch.compile`` traces)."""
-    if torch.compiler.is_compiling():
+    """Raise a :class:`ValueError` if ``x`` holds NaN or infinity (skipped where values cannot be read:
+    :func:`~torchrl_cdd.tensor_ops.can_read_values`)."""
+    if not can_read_values():
         return
     if not bool(torch.isfinite(x).all()):
         raise ValueError(f"{name}: the input holds NaN or infinite values")
@@ -135,6 +139,25 @@ def flatten_batch(x: torch.Tensor, feature_dims: int) -> tuple[torch.Tensor, tor
     return x.reshape(-1, *x.shape[x.dim() - feature_dims :]), batch
 
 
+def gru_cell(cell: nn.GRUCell, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """``cell(x, h)``; inside ``torch.vmap`` the same GRU written out from its gates.
+
+    ``torch.vmap`` has no batching rule for ``aten::gru_cell`` and falls back to a Python loop over the stacked
+    networks; the gate form (r, z, n as in :class:`torch.nn.GRUCell`) is batched like any matmul. Outside a transform
+    the fused kernel runs, so a single network's numbers do not change.
+    """
+    if not in_functorch_transform():
+        return cell(x, h)
+    gates_x = F.linear(x, cell.weight_ih, cell.bias_ih)
+    gates_h = F.linear(h, cell.weight_hh, cell.bias_hh)
+    x_r, x_z, x_n = gates_x.chunk(3, -1)
+    h_r, h_z, h_n = gates_h.chunk(3, -1)
+    reset = torch.sigmoid(x_r + h_r)
+    update = torch.sigmoid(x_z + h_z)
+    candidate = torch.tanh(x_n + reset * h_n)
+    return candidate + update * (h - candidate)
+
+
 def run_gru(cell: nn.GRUCell, seq: torch.Tensor) -> torch.Tensor:
     """Run ``cell`` over ``seq`` ``[N, L, input]`` from a zero state; return every state ``[N, L, hidden]``.
 
@@ -143,7 +166,7 @@ def run_gru(cell: nn.GRUCell, seq: torch.Tensor) -> torch.Tensor:
     h = seq.new_zeros(seq.shape[0], cell.hidden_size)
     states = []
     for i in range(seq.shape[1]):
-        h = cell(seq[:, i], h)
+        h = gru_cell(cell, seq[:, i], h)
         states.append(h)
     return torch.stack(states, 1)
 
@@ -178,8 +201,8 @@ class SparseDropout(nn.Dropout):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0.0:
             return x
-        if self.p > 0.01 or self.inplace or torch.compiler.is_compiling():
-            return super().forward(x)
+        if self.p > 0.01 or self.inplace or not can_read_values():
+            return super().forward(x)  # also under torch.vmap: one Bernoulli draw per element and network
         n = x.numel()
         if n == 0:
             return x

@@ -27,6 +27,7 @@ from torchrl_cdd.modules._utils import (
     run_gru,
     xavier_init_,
 )
+from torchrl_cdd.tensor_ops import can_read_values
 
 __all__ = [
     "make_observation_encoders",
@@ -159,7 +160,7 @@ class VoiceEncoder(nn.Module):
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
         check_features(self.name, tokens, (self.sequence_length,), kind="int")
         if (
-            not torch.compiler.is_compiling()
+            can_read_values()
             and tokens.numel()
             and (bool((tokens < 0).any()) or bool((tokens >= self.num_tokens).any()))
         ):

@@ -35,9 +35,9 @@ from torch import nn
 from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, check_fidelity
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
-from torchrl_cdd.modules._utils import check_features, xavier_normal_blocks_
+from torchrl_cdd.modules._utils import check_features, gru_cell, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
-from torchrl_cdd.tensor_ops import gaussian_kl, standard_normal_kl
+from torchrl_cdd.tensor_ops import can_read_values, gaussian_kl, standard_normal_kl
 
 __all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "STATE_MODALITIES", "CORE_ORDER"]
 
@@ -303,7 +303,7 @@ class VRNN(nn.Module):
         latent = post_loc + post_scale * eps
         cmd_z = cmd_loc + cmd_scale * eps_c
         core_in = torch.cat([latent, cmd_z], dim=-1)
-        hidden = self.core(core_in.reshape(-1, core_in.shape[-1]), belief.reshape(-1, self.hidden_size))
+        hidden = gru_cell(self.core, core_in.reshape(-1, core_in.shape[-1]), belief.reshape(-1, self.hidden_size))
         hidden = hidden.reshape(*batch, self.hidden_size)
         return self._outputs(
             belief, hidden, post_loc, post_scale, latent, (cmd_loc, cmd_scale, cmd_z), extra if with_prior else None
@@ -343,8 +343,12 @@ class VRNN(nn.Module):
         if is_init is not None:
             keep = (~is_init.reshape(n, t_len, 1).bool()).to(prev_action.dtype)
             prev_action = prev_action * keep
-            # frames where some row restarts (one host sync here instead of a multiply at every frame)
-            resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
+            # frames where some row restarts (one host sync here instead of a multiply at every frame); where values
+            # cannot be read (torch.vmap), every frame multiplies: by 1 where no row restarts, the same numbers
+            if can_read_values():
+                resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
+            else:
+                resets = set(range(t_len))
         else:
             keep, resets = None, set()
         belief = prev_action.new_zeros(n, self.hidden_size) if initial_belief is None else initial_belief
@@ -370,7 +374,7 @@ class VRNN(nn.Module):
             scale = F.softplus(pre[:, d:]).clamp(self.scale_min, self.scale_max)
             z = loc + scale * eps[:, t]
             beliefs.append(belief)
-            belief = self.core(torch.cat([z, cmd_z[:, t]], dim=-1), belief)
+            belief = gru_cell(self.core, torch.cat([z, cmd_z[:, t]], dim=-1), belief)
             hiddens.append(belief)
             locs.append(loc)
             scales.append(scale)

@@ -18,6 +18,9 @@ for every modality m (reference_code.rst §3.2, §3.3, §4.2):
   frames 0..T-1 at the root and frames 1..T under ``"next"``; the KL is averaged over the latent dimensions;
 * ``("prediction", m)`` ``[B, T, ...]``: the decoders' prediction of ``("next", m)`` from (h_t, enc(a_t)).
 
+Under ``torch.vmap`` (stacked world models, one per robot; ``tests/test_vmap.py``) it needs ``fidelity="reference"``,
+skips the checks that read values, and gives each stacked model its own numbers (docs/training.rst, Scaling).
+
 At padded positions every output is neutral: zeros, except the scales (ones, i.e. the posterior equals the prior
 N(0, I) there and the KL is zero). Sums over time therefore need no mask for the KL; the losses mask anyway.
 """
@@ -38,7 +41,7 @@ from torchrl_cdd.modules._utils import check_episode_batch
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
-from torchrl_cdd.tensor_ops import gather_valid, scatter_valid
+from torchrl_cdd.tensor_ops import can_read_values, gather_valid, in_functorch_transform, scatter_valid
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES"]
 
@@ -215,7 +218,7 @@ class CDDWorldModel(TensorDictModuleBase):
         is_init = td.get(keys.IS_INIT, None)
         if is_init is not None:
             is_init = is_init.reshape(b, t).bool()
-            if not torch.compiler.is_compiling() and bool((is_init[:, 1:] & mask[:, 1:]).any()):
+            if can_read_values() and bool((is_init[:, 1:] & mask[:, 1:]).any()):
                 raise ValueError(
                     "CDDWorldModel expects one episode per row (the collector's padded layout, rows starting at an "
                     "episode start), but 'is_init' is set at a valid step t > 0"
@@ -226,7 +229,13 @@ class CDDWorldModel(TensorDictModuleBase):
 
         # encoders: one batched call per modality, over the valid frames only ("improved") or over every frame,
         # padding included, as the reference (its BatchNorm statistics then include the padded zeros)
-        all_valid = bool(frame_valid.all())
+        if in_functorch_transform() and self.fidelity != "reference":
+            raise ValueError(
+                "CDDWorldModel under torch.vmap needs fidelity='reference': 'improved' packs each network's valid "
+                "frames, whose number differs from network to network"
+            )
+        # unknown where values cannot be read: then mask as if some frame were padded (the same numbers)
+        all_valid = can_read_values() and bool(frame_valid.all())
         every_frame = all_valid or self.fidelity == "reference"
         frame_index = None if every_frame else frame_valid.reshape(-1).nonzero().squeeze(1)
         embeddings = {}
