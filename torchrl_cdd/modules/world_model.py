@@ -19,7 +19,7 @@ for every modality m (reference_code.rst §3.2, §3.3, §4.2):
 * ``("prediction", m)`` ``[B, T, ...]``: the decoders' prediction of ``("next", m)`` from (h_t, enc(a_t)).
 
 Under ``torch.vmap`` (stacked world models, one per robot; ``tests/test_vmap.py``) it needs ``fidelity="reference"``,
-skips the checks that read values, and gives each stacked model its own numbers (docs/training.rst, Scaling).
+skips the checks that read values, and gives each stacked model its own numbers (docs/scaling.rst).
 
 At padded positions every output is neutral: zeros, except the scales (ones, i.e. the posterior equals the prior
 N(0, I) there and the KL is zero). Sums over time therefore need no mask for the KL; the losses mask anyway.
