@@ -37,6 +37,7 @@ from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 from epoch_speed import build, one_epoch
 from torch.profiler import ProfilerActivity, profile
 
+from torchrl_cdd.devices import device_argument
 from torchrl_cdd.trainers.stepper import PROFILE_LABELS
 
 COLLECTION_LABELS = {"environment step": "cdd/env_step", "policy": "cdd/policy"}
@@ -142,7 +143,9 @@ def main() -> None:
     parser.add_argument("--profiled", type=positive_int, default=10, help="epochs under torch.profiler")
     parser.add_argument("--warmup", type=positive_int, default=32, help="untimed epochs that fill the replay first")
     parser.add_argument("--fidelity", choices=("reference", "improved"), default="reference")
-    parser.add_argument("--device", default="cpu", help="where the networks, the replay and the updates run")
+    parser.add_argument(
+        "--device", type=device_argument, default="cpu", help="where the networks, the replay and the updates run"
+    )
     parser.add_argument(
         "--precision",
         nargs="+",

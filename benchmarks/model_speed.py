@@ -36,6 +36,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_cdd import keys
+from torchrl_cdd.devices import device_argument
 from torchrl_cdd.modules import CDDWorldModel, agent_parameter_counts, make_acting_policy, make_actor, make_critic
 
 REFERENCE_UPDATE_S = 0.88  # the reference's whole update (world model, critics, actor, alpha), issue 3
@@ -133,7 +134,7 @@ def main() -> None:
     parser.add_argument("--agent-voice", action="store_true", help="the reference's layer shapes (agent_voice=True)")
     parser.add_argument("--bf16", action="store_true", help="world model under bf16 autocast (not the default)")
     parser.add_argument("--compile", action="store_true", help="also time the torch.compile'd acting step")
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", type=device_argument, default="cpu")
     args = parser.parse_args()
     load_before = os.getloadavg()
     torch.set_num_threads(args.threads)

@@ -22,6 +22,7 @@ import time
 import torch
 from _cli import positive_int
 
+from torchrl_cdd.devices import device_argument
 from torchrl_cdd.trainers import CDDTrainingRun
 from torchrl_cdd.trainers.evaluation import run_episode
 
@@ -81,7 +82,7 @@ def main() -> None:
     )
     parser.add_argument("--eval-episodes", type=positive_int, default=10, help="timed evaluation episodes (10)")
     parser.add_argument("--threads", type=positive_int, default=1, help="torch intra-op threads (1)")
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", type=device_argument, default="cpu")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(f"threads {args.threads}, device {args.device}, load average before {os.getloadavg()}")

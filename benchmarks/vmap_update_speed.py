@@ -30,6 +30,7 @@ from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 from model_speed import episode_batch
 from tensordict import TensorDict
 
+from torchrl_cdd.devices import device_argument
 from torchrl_cdd.losses import FreeEnergyLoss
 from torchrl_cdd.modules import CDDWorldModel
 
@@ -96,7 +97,7 @@ def main() -> None:
     parser = benchmark_parser(__doc__, threads=1)
     parser.add_argument("--robots", type=positive_int, nargs="+", default=[1, 2, 4, 8])
     parser.add_argument("--repeats", type=positive_int, default=5, help="timed updates per form and N")
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", type=device_argument, default="cpu")
     args = parser.parse_args()
     apply_threads_and_seed(args)
     load = os.getloadavg()

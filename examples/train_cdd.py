@@ -36,6 +36,7 @@ import torch  # noqa: E402
 from hydra.core.config_store import ConfigStore  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
+from torchrl_cdd.devices import parse_device  # noqa: E402
 from torchrl_cdd.language import LanguageError  # noqa: E402
 from torchrl_cdd.optimization import NonFiniteError  # noqa: E402
 from torchrl_cdd.trainers import CDDTrainingRun  # noqa: E402
@@ -53,8 +54,10 @@ def validate(cfg: DictConfig) -> TrainConfig:
     """The composed Hydra config as a validated :class:`~torchrl_cdd.trainers.config.TrainConfig`; a bad value
     raises :class:`ConfigError` naming its key."""
     config = TrainConfig.from_mapping(OmegaConf.to_container(cfg, resolve=True))
-    if config.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(f"config value device={config.device!r} is invalid: CUDA is not available on this machine")
+    try:
+        parse_device(config.device, setting="config value device")
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     return config
 
 

@@ -66,6 +66,15 @@ def test_every_experiment_has_a_preset_that_validates(preset: str) -> None:
             train.validate(bad)
 
 
+def test_the_example_refuses_a_device_this_machine_lacks(monkeypatch: pytest.MonkeyPatch) -> None:
+    train = _train_module()
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["preset=smoke", "device=cuda"])
+    with pytest.raises(train.ConfigError, match="config value device is 'cuda', but torch sees no CUDA device"):
+        train.validate(cfg)
+
+
 def _multirun(cwd: Path, *overrides: str, launcher: str = "parallel") -> subprocess.CompletedProcess:
     return subprocess.run(
         [

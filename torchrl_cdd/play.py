@@ -27,6 +27,7 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.modules.utils import get_env_transforms_from_module
 
+from torchrl_cdd.devices import device_argument
 from torchrl_cdd.language import Goal, LanguageError
 from torchrl_cdd.trainers.checkpoint import CheckpointError
 from torchrl_cdd.trainers.film import EpisodeFilm, film_episode
@@ -106,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", type=int, default=160, help="each panel's side in pixels")
     parser.add_argument("--fps", type=float, default=5.0, help="video frames per second")
     parser.add_argument("--no-prediction", action="store_true", help="leave the world model's prediction out")
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", type=device_argument, default="cpu", help="'cpu', 'cuda' or 'cuda:N'")
     return parser
 
 

@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from torchrl_cdd.devices import device_name_is_valid
 from torchrl_cdd.fidelity import FIDELITY_MODES
 from torchrl_cdd.language import (
     VERBS,
@@ -234,10 +235,6 @@ GROUPS: dict[str, type] = {
 }
 
 
-def _device(v: Any) -> bool:
-    return isinstance(v, str) and (v == "cpu" or v == "cuda" or (v.startswith("cuda:") and v[5:].isdigit()))
-
-
 @dataclass
 class TrainConfig:
     """One training run: the top-level keys and one :mod:`dataclasses` instance per group."""
@@ -245,7 +242,7 @@ class TrainConfig:
     epochs: int = _value(60_000, POSITIVE_INT)
     seed: int = _value(0, NON_NEGATIVE_INT)
     fidelity: str = _value("reference", _one_of(*FIDELITY_MODES))
-    device: str = _value("cpu", (_device, "'cpu' or 'cuda[:N]'"))
+    device: str = _value("cpu", (device_name_is_valid, "'cpu' or 'cuda[:N]'"))
     threads: Any = _value(None, _optional(POSITIVE_INT, "torch's default"))
     experiment: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
     preset_name: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))

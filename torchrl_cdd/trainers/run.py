@@ -16,6 +16,7 @@ from typing import Any
 
 import torch
 
+from torchrl_cdd.devices import parse_device
 from torchrl_cdd.trainers.builders import make_collector, make_replay_buffer
 from torchrl_cdd.trainers.checkpoint import (
     Checkpointer,
@@ -60,7 +61,7 @@ class CDDTrainingRun:
         self.config = config = (config or TrainConfig()).replace(**settings)
         self.recipe = RECIPES[config.agent.architecture]
         self.architecture, self.epochs, self.seed = config.agent.architecture, config.epochs, config.seed
-        self.max_steps, self.device = config.env.max_steps, torch.device(config.device)
+        self.max_steps, self.device = config.env.max_steps, parse_device(config.device)
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._lock = RunFolderLock(self.run_dir)

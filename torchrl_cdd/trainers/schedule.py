@@ -15,10 +15,10 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-import torch
 from torchrl.record.loggers import CSVLogger
 from torchrl.trainers import Trainer
 
+from torchrl_cdd.devices import parse_device
 from torchrl_cdd.language import ExceptionMap, Vocabulary
 from torchrl_cdd.trainers import hooks
 from torchrl_cdd.trainers.builders import make_env, make_trainer
@@ -41,7 +41,7 @@ BEHAVIOUR_FPS = 4
 def make_evaluator(config: TrainConfig, policy: Any, *, vocabulary: Vocabulary, exceptions: ExceptionMap) -> Evaluator:
     """The run's :class:`~torchrl_cdd.trainers.evaluation.Evaluator`: one environment per split, seeded apart from
     the training environment (``seed + 1000`` for the learned goals, ``seed + 2000`` for the unlearned)."""
-    kwargs, seed, device = config.env_kwargs(), config.seed, torch.device(config.device)
+    kwargs, seed, device = config.env_kwargs(), config.seed, parse_device(config.device)
 
     def make_split_env(split: str) -> Any:
         return make_env(split=split, seed=seed + (1000 if split == "train" else 2000), device=device, **kwargs)

@@ -27,6 +27,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDWorldModel
@@ -136,7 +137,9 @@ def load_agent(
     Raises:
         torchrl_cdd.trainers.CheckpointError: the file is missing, corrupt or not a torchrl-cdd checkpoint; its fingerprint lacks the
             agent's settings; or its weights do not fit the rebuilt agent.
+        ValueError: ``device`` is not 'cpu', 'cuda' or 'cuda:N', or names a CUDA device this machine lacks.
     """
+    device = parse_device(device)
     ckpt = resolve_checkpoint(path)
     payload = load_checkpoint(ckpt)
     fingerprint = dict(payload["fingerprint"])
@@ -188,5 +191,5 @@ def load_agent(
         exceptions=exceptions,
         max_steps=int(fingerprint.get("max_steps", 30)),
         path=ckpt,
-        device=torch.device(device),
+        device=device,
     )
