@@ -193,6 +193,12 @@ def main(argv: list[str] | None = None) -> dict:
         help="forgetting factor of the world-model bonuses' running scale (KLCuriosity's normalize_decay)",
     )
     parser.add_argument("--gamma", type=float, default=0.99, help="discount of SAC's value target (every agent)")
+    parser.add_argument(
+        "--target-entropy",
+        type=float,
+        default=None,
+        help="SAC's target entropy, every agent (default: TorchRL's, minus the action dimension, i.e. -1)",
+    )
     parser.add_argument("--init-random-frames", type=positive_int, default=1000)
     parser.add_argument("--jobs", type=positive_int, default=2, help="runs in parallel (one process each)")
     parser.add_argument("--replot", action="store_true", help="only rebuild the summary and figure")
@@ -205,6 +211,8 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error(f"--gamma must be in (0, 1], got {args.gamma}")
     if not 0 < args.normalize_decay <= 1:
         parser.error(f"--normalize-decay must be in (0, 1], got {args.normalize_decay}")
+    if args.target_entropy is not None and not math.isfinite(args.target_entropy):
+        parser.error(f"--target-entropy must be a finite number, got {args.target_entropy}")
     if not 0 <= args.coefficient < float("inf"):
         parser.error(f"--coefficient must be a finite number >= 0, got {args.coefficient}")
     runs_dir = args.out / "runs"
@@ -218,6 +226,8 @@ def main(argv: list[str] | None = None) -> dict:
     }
     if args.normalize_decay != 1.0:  # only then, so that folders measured before the option still resume
         settings["normalize_decay"] = args.normalize_decay
+    if args.target_entropy is not None:  # the same
+        settings["target_entropy"] = args.target_entropy
     settings_path = args.out / "settings.json"
     if settings_path.exists() and json.loads(settings_path.read_text()) != settings:
         parser.error(f"{settings_path} holds other settings; use a new --out folder")

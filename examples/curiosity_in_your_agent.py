@@ -159,14 +159,15 @@ def run(
     grid: int = 20,
     alpha_init: float = 1.0,
     gamma: float = 0.99,
+    target_entropy: float | str = "auto",
     world_model_lr: float = 1e-3,
     record_every: int = 1000,
 ) -> dict:
     """Train SAC with ``agent``'s bonus (one of :data:`AGENTS`; ``"sac"``: none) for ``steps`` env steps.
 
     Returns the exploration record: visited fraction and max position (final and every ``record_every`` steps), the
-    step of the first goal (``None`` if never), the number of goals, and the mean raw and scaled bonus of the
-    sampled batches.
+    step of the first goal (``None`` if never), the number of goals, the mean raw and scaled bonus of the sampled
+    batches, SAC's target entropy and its final temperature α. ``target_entropy`` is SACLoss's (``"auto"``: minus the action's dimension, i.e. -1 here).
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}.")
@@ -183,7 +184,7 @@ def run(
     actor, critic = make_actor_critic(env)
 
     # TorchRL's stock SAC loss; the only change a bonus needs is the reward key it reads.
-    loss = SACLoss(actor, critic, loss_function="l2", alpha_init=alpha_init)
+    loss = SACLoss(actor, critic, loss_function="l2", alpha_init=alpha_init, target_entropy=target_entropy)
     loss.make_value_estimator(gamma=gamma)
     if agent != "sac":
         loss.set_keys(reward="total_reward")
@@ -292,6 +293,8 @@ def run(
         curve=curve,
         mean_raw_bonus=torch.stack(raw_bonus).mean().item() if raw_bonus else 0.0,
         mean_scaled_bonus=torch.stack(scaled_bonus).mean().item() if scaled_bonus else 0.0,
+        target_entropy=loss.target_entropy.item(),
+        final_alpha=loss.log_alpha.exp().item(),
     )
     return record
 
@@ -329,6 +332,9 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     parser.add_argument("--batch-size", type=int, default=256, help="replay sample size per update")
     parser.add_argument("--gamma", type=float, default=0.99, help="discount of SAC's value target")
     parser.add_argument("--updates-per-step", type=float, default=1.0, help="gradient updates per env step")
+    parser.add_argument(
+        "--target-entropy", type=float, default=None, help="SAC's target entropy (default: minus the action dimension)"
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -349,6 +355,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
                 batch_size=args.batch_size,
                 updates_per_step=args.updates_per_step,
                 gamma=args.gamma,
+                target_entropy="auto" if args.target_entropy is None else args.target_entropy,
             )
             record["seconds"] = time.perf_counter() - start
             records.append(record)

@@ -45,6 +45,17 @@ def test_example_runs_every_agent_and_reports_exploration(capsys) -> None:
     assert by_agent["rnd"]["bonus_statistics_count"] > 100
 
 
+def test_the_target_entropy_reaches_sac_and_tunes_alpha() -> None:
+    example = _load_example()
+    settings = {"agent": "sac", "steps": 150, "seed": 0, "init_random_frames": 50, "batch_size": 16}
+    default = example.run(**settings)
+    wide = example.run(**settings, target_entropy=0.5)
+    assert default["target_entropy"] == -1.0  # TorchRL's "auto": minus the action's dimension
+    assert wide["target_entropy"] == 0.5
+    # A higher target makes the temperature's loss push alpha up: after the same updates it ends higher.
+    assert wide["final_alpha"] > default["final_alpha"]
+
+
 def test_coverage_by_hand() -> None:
     example = _load_example()
     coverage = example.Coverage(grid=2)
@@ -71,7 +82,7 @@ def test_benchmark_summarises_and_resumes_from_its_run_files(tmp_path: Path) -> 
     assert run_file.stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):
         curiosity_exploration.main([*argv[:-2], "--steps", "300", "--jobs", "1"])  # other settings, same folder
-    for bad in (["--gamma", "1.5"], ["--coefficient", "-1"], ["--updates-per-step", "0"]):
+    for bad in (["--gamma", "1.5"], ["--coefficient", "-1"], ["--updates-per-step", "0"], ["--target-entropy", "nan"]):
         with pytest.raises(SystemExit):  # refused before anything runs or is written
             curiosity_exploration.main(["--out", str(tmp_path / "bad"), *argv[2:], *bad])
         assert not (tmp_path / "bad").exists()
