@@ -29,6 +29,7 @@ Run (the measured table is in docs/curiosity_tutorial.rst)::
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import json
 import math
 import statistics
@@ -85,6 +86,7 @@ def summarise(records: list[dict], agents: list[str], steps: int) -> dict:
         firsts = [r["first_goal_step"] for r in runs if r["first_goal_step"] is not None]
         # KL agents: the raw KL of each newly collected batch over that of replayed batches, every 1,000 steps.
         ratios = [p["fresh_kl"] / p["replay_kl"] for r in runs for p in r["curve"] if p.get("replay_kl")]
+        growing, flat = novelty_by_growth(runs)
         coverage = [r["visited_fraction"] for r in runs]
         summary[agent] = {
             "seeds": [r["seed"] for r in runs],
@@ -103,9 +105,29 @@ def summarise(records: list[dict], agents: list[str], steps: int) -> dict:
             "novelty_ratio_median": statistics.median(ratios) if ratios else None,
             "novelty_ratio_max": max(ratios) if ratios else None,
             "novelty_ratio_above_3": sum(x > 3 for x in ratios) / len(ratios) if ratios else None,
+            "novelty_ratio_growing_median": statistics.median(growing) if growing else None,
+            "novelty_ratio_flat_median": statistics.median(flat) if flat else None,
+            "flat_share": len(flat) / (len(flat) + len(growing)) if ratios else None,
         }
     summary["_steps"] = steps
     return summary
+
+
+def novelty_by_growth(runs: list[dict]) -> tuple[list[float], list[float]]:
+    """The fresh / replayed KL ratio of each 1,000-step window, split by whether the window visited a new cell.
+
+    A curve point's ``fresh_kl`` is the mean over the batches collected since the previous point, so it pairs with
+    the coverage gained between the two points. Where the bonus flags novelty, the windows that grew have the
+    larger ratio; where the agent meets nothing new, the ratio sits near 1 whatever the signal could do.
+    """
+    growing: list[float] = []
+    flat: list[float] = []
+    for run in runs:
+        for before, point in itertools.pairwise(run["curve"]):
+            if point.get("replay_kl"):
+                grew = point["visited_fraction"] > before["visited_fraction"]
+                (growing if grew else flat).append(point["fresh_kl"] / point["replay_kl"])
+    return growing, flat
 
 
 def table(summary: dict) -> str:
@@ -129,17 +151,24 @@ def table(summary: dict) -> str:
 def novelty_table(summary: dict) -> str:
     """Why the KL does or does not point at new states: raw bonus, scaled bonus and the fresh / replayed KL ratio."""
     lines = [
-        "| agent | raw bonus per step | scaled bonus per step | fresh / replayed KL: median | max | share > 3 |",
-        "|---|---|---|---|---|---|",
+        "| agent | raw bonus per step | scaled bonus per step | fresh / replayed KL: median | max | share > 3 "
+        "| median where coverage grew | where it did not | windows without a new cell |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for agent, s in summary.items():
         if agent.startswith("_") or s["novelty_ratio_median"] is None:
             continue
         lines.append(
             f"| {LABELS.get(agent, agent)} | {s['mean_raw_bonus']:.3g} | {s['mean_scaled_bonus']:.3f} | "
-            f"{s['novelty_ratio_median']:.2f} | {s['novelty_ratio_max']:.1f} | {100 * s['novelty_ratio_above_3']:.0f} % |"
+            f"{s['novelty_ratio_median']:.2f} | {s['novelty_ratio_max']:.1f} | {100 * s['novelty_ratio_above_3']:.0f} % | "
+            f"{_ratio(s.get('novelty_ratio_growing_median'))} | {_ratio(s.get('novelty_ratio_flat_median'))} | "
+            f"{100 * s.get('flat_share', math.nan):.0f} % |"
         )
     return "\n".join(lines)
+
+
+def _ratio(value: float | None) -> str:
+    return "—" if value is None else f"{value:.2f}"
 
 
 def plot(records: list[dict], agents: list[str], path: Path) -> None:

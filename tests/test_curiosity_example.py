@@ -95,9 +95,9 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
     assert curiosity_exploration.AGENTS == _load_example().AGENTS
 
     curve = [
-        {"step": 1000},
-        {"step": 2000, "fresh_kl": 0.8, "replay_kl": 0.1},
-        {"step": 3000, "fresh_kl": 0.1, "replay_kl": 0.1},
+        {"step": 1000, "visited_fraction": 0.2},
+        {"step": 2000, "fresh_kl": 0.8, "replay_kl": 0.1, "visited_fraction": 0.3},  # grew
+        {"step": 3000, "fresh_kl": 0.1, "replay_kl": 0.1, "visited_fraction": 0.3},  # flat
     ]
     records = [
         {"agent": "kl", "seed": s, "first_goal_step": f, "visited_fraction": v, "max_position": 0.5, "goals": 1}
@@ -112,3 +112,6 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
     # the novelty ratios: 8 and 1 -> median 4.5, max 8, half of the checkpoints above 3
     assert summary["kl"]["novelty_ratio_median"] == 4.5 and summary["kl"]["novelty_ratio_max"] == 8.0
     assert "| 4.50 | 8.0 | 50 % |" in curiosity_exploration.novelty_table(summary)
+    # split by whether the window visited a new cell: 8 where coverage grew, 1 where it did not, half flat
+    assert summary["kl"]["novelty_ratio_growing_median"] == 8.0 and summary["kl"]["novelty_ratio_flat_median"] == 1.0
+    assert "| 8.00 | 1.00 | 50 % |" in curiosity_exploration.novelty_table(summary)
