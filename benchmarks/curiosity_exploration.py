@@ -228,6 +228,13 @@ def main(argv: list[str] | None = None) -> dict:
         default=None,
         help="SAC's target entropy, every agent (default: TorchRL's, minus the action dimension, i.e. -1)",
     )
+    parser.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        help="sd of temporally correlated (Ornstein-Uhlenbeck) noise on the collected actions, every agent; 0: none",
+    )
+    parser.add_argument("--noise-steps", type=float, default=25.0, help="the noise's correlation time, env steps")
     parser.add_argument("--init-random-frames", type=positive_int, default=1000)
     parser.add_argument("--jobs", type=positive_int, default=2, help="runs in parallel (one process each)")
     parser.add_argument("--replot", action="store_true", help="only rebuild the summary and figure")
@@ -242,6 +249,10 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error(f"--normalize-decay must be in (0, 1], got {args.normalize_decay}")
     if args.target_entropy is not None and not math.isfinite(args.target_entropy):
         parser.error(f"--target-entropy must be a finite number, got {args.target_entropy}")
+    if not 0 <= args.action_noise < float("inf"):
+        parser.error(f"--action-noise must be a finite number >= 0, got {args.action_noise}")
+    if not 1 <= args.noise_steps < float("inf"):
+        parser.error(f"--noise-steps must be a finite number >= 1, got {args.noise_steps}")
     if not 0 <= args.coefficient < float("inf"):
         parser.error(f"--coefficient must be a finite number >= 0, got {args.coefficient}")
     runs_dir = args.out / "runs"
@@ -257,6 +268,8 @@ def main(argv: list[str] | None = None) -> dict:
         settings["normalize_decay"] = args.normalize_decay
     if args.target_entropy is not None:  # the same
         settings["target_entropy"] = args.target_entropy
+    if args.action_noise > 0:  # the same
+        settings["action_noise"], settings["noise_steps"] = args.action_noise, args.noise_steps
     settings_path = args.out / "settings.json"
     if settings_path.exists() and json.loads(settings_path.read_text()) != settings:
         parser.error(f"{settings_path} holds other settings; use a new --out folder")

@@ -40,13 +40,19 @@ os.environ.setdefault("RL_WARNINGS", "0")
 
 import torch  # noqa: E402
 from tensordict import TensorDictBase  # noqa: E402
-from tensordict.nn import NormalParamExtractor, TensorDictModule  # noqa: E402
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential  # noqa: E402
 from torch import nn  # noqa: E402
 from torchrl.collectors import Collector  # noqa: E402
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer  # noqa: E402
-from torchrl.envs import GymEnv, ObservationNorm, TransformedEnv  # noqa: E402
+from torchrl.envs import GymEnv, InitTracker, ObservationNorm, TransformedEnv  # noqa: E402
 from torchrl.envs.transforms import RNDTransform, Transform  # noqa: E402
-from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator  # noqa: E402
+from torchrl.modules import (  # noqa: E402
+    MLP,
+    OrnsteinUhlenbeckProcessModule,
+    ProbabilisticActor,
+    TanhNormal,
+    ValueOperator,
+)
 from torchrl.objectives import SACLoss, SoftUpdate  # noqa: E402
 from torchrl.objectives.rnd import RNDLoss  # noqa: E402
 
@@ -105,6 +111,27 @@ def make_actor_critic(env: TransformedEnv, width: int = 64) -> tuple[Probabilist
     return actor, critic
 
 
+def correlated_noise(env: TransformedEnv, std: float, steps: float) -> OrnsteinUhlenbeckProcessModule:
+    """TorchRL's Ornstein-Uhlenbeck exploration noise, added to the policy's action while collecting.
+
+    With ``dt = 1`` the noise is the AR(1) process n_{t+1} = (1 - θ) n_t + σ ε_t, θ = 1 / ``steps``; σ is chosen so
+    that its stationary standard deviation is ``std`` (σ² = std² · (2θ - θ²)), and its correlation decays by e in
+    ``steps`` env steps. It restarts from 0 at every episode's first step (the env's ``InitTracker``), is not
+    annealed, and the noisy action is projected onto the action's bounds ([-1, 1]), as the module does.
+    """
+    if not std > 0 or not steps >= 1:
+        raise ValueError(f"correlated noise needs std > 0 and steps >= 1, got std={std}, steps={steps}")
+    theta = 1.0 / steps
+    return OrnsteinUhlenbeckProcessModule(
+        spec=env.action_spec,
+        eps_init=1.0,
+        eps_end=1.0,
+        theta=theta,
+        sigma=std * (2 * theta - theta**2) ** 0.5,
+        dt=1.0,
+    )
+
+
 class AddBonus(Transform):
     """Replay-buffer transform: ``("next", "total_reward")`` = reward + ``coefficient`` · a stored bonus.
 
@@ -160,6 +187,8 @@ def run(
     alpha_init: float = 1.0,
     gamma: float = 0.99,
     target_entropy: float | str = "auto",
+    action_noise: float = 0.0,
+    noise_steps: float = 25.0,
     world_model_lr: float = 1e-3,
     record_every: int = 1000,
 ) -> dict:
@@ -167,16 +196,20 @@ def run(
 
     Returns the exploration record: visited fraction and max position (final and every ``record_every`` steps), the
     step of the first goal (``None`` if never), the number of goals, the mean raw and scaled bonus of the sampled
-    batches, SAC's target entropy and its final temperature α. ``target_entropy`` is SACLoss's (``"auto"``: minus the action's dimension, i.e. -1 here).
+    batches, SAC's target entropy and its final temperature α. ``target_entropy`` is SACLoss's (``"auto"``: minus
+    the action's dimension, i.e. -1 here). ``action_noise > 0`` adds :func:`correlated_noise` (stationary sd
+    ``action_noise``, correlation time ``noise_steps`` env steps) to the actions collected, for every agent alike.
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}.")
+    if not action_noise >= 0:
+        raise ValueError(f"action_noise must be >= 0 (0: none), got {action_noise}")
     torch.manual_seed(seed)
     rnd = None
     if agent == "rnd":
         target, predictor = (MLP(in_features=2, out_features=32, num_cells=[64, 64]) for _ in range(2))
         rnd = RNDTransform(target, predictor, in_keys=[OBS])
-    env = make_env(seed, *([rnd] if rnd is not None else []))
+    env = make_env(seed, *([rnd] if rnd is not None else []), *([InitTracker()] if action_noise > 0 else []))
     if rnd is not None:
         # TransformedEnv puts every transform it is given in eval mode, and RNDTransform updates its running
         # statistics in training mode only: without this, its normalize_reward / normalize_obs never take effect.
@@ -227,9 +260,12 @@ def run(
         buffer.append_transform(AddBonus(coefficient=coefficient))
         optimisers.append(torch.optim.Adam(rnd.predictor_network.parameters(), lr=world_model_lr))
 
+    policy = (
+        actor if action_noise == 0 else TensorDictSequential(actor, correlated_noise(env, action_noise, noise_steps))
+    )
     collector = Collector(
         env,
-        actor,
+        policy,
         frames_per_batch=frames_per_batch,
         total_frames=steps,
         init_random_frames=init_random_frames,
@@ -335,6 +371,8 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     parser.add_argument(
         "--target-entropy", type=float, default=None, help="SAC's target entropy (default: minus the action dimension)"
     )
+    parser.add_argument("--action-noise", type=float, default=0.0, help="sd of correlated (OU) action noise; 0: none")
+    parser.add_argument("--noise-steps", type=float, default=25.0, help="the noise's correlation time, env steps")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -356,6 +394,8 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
                 updates_per_step=args.updates_per_step,
                 gamma=args.gamma,
                 target_entropy="auto" if args.target_entropy is None else args.target_entropy,
+                action_noise=args.action_noise,
+                noise_steps=args.noise_steps,
             )
             record["seconds"] = time.perf_counter() - start
             records.append(record)

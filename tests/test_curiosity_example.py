@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "curiosity_in_your_agent.py"
@@ -56,6 +57,33 @@ def test_the_target_entropy_reaches_sac_and_tunes_alpha() -> None:
     assert wide["final_alpha"] > default["final_alpha"]
 
 
+def test_correlated_noise_has_the_stated_sd_and_correlation_time() -> None:
+    example = _load_example()
+    env = example.make_env(0)
+    noise = example.correlated_noise(env, std=0.3, steps=10.0)
+    torch.manual_seed(0)
+    td = TensorDict({"action": torch.zeros(4096, 1), "is_init": torch.ones(4096, 1, dtype=torch.bool)}, [4096])
+    trace = []
+    for _ in range(60):  # 4,096 independent chains, from 0 at the episode's first step
+        td["action"] = torch.zeros(4096, 1)
+        td = noise(td)
+        td["is_init"] = torch.zeros(4096, 1, dtype=torch.bool)
+        trace.append(td["action"].clone())
+    x = torch.stack(trace)  # (step, chain, 1)
+    late = x[40:]  # near stationarity: sd 0.3, lag-10 correlation (1 - 1/10)^10 = 0.35
+    assert abs(late.std().item() - 0.3) < 0.02
+    lagged = torch.corrcoef(torch.stack([x[40:50].reshape(-1), x[50:60].reshape(-1)]))[0, 1].item()
+    assert abs(lagged - 0.9**10) < 0.05
+    assert x[0].abs().max() < x[40:].abs().max()  # it starts from 0, not from its stationary spread
+    td["is_init"] = torch.ones(4096, 1, dtype=torch.bool)  # a new episode: the chain restarts from 0,
+    td["action"] = torch.zeros(4096, 1)  # so its first step has the innovation's sd alone, 0.3 * (2/10 - 1/100)^0.5
+    assert abs(noise(td)["action"].std().item() - 0.3 * 0.19**0.5) < 0.01
+    with pytest.raises(ValueError, match="std > 0 and steps >= 1"):
+        example.correlated_noise(env, std=0.3, steps=0.5)
+    with pytest.raises(ValueError, match="action_noise must be >= 0"):
+        example.run(agent="sac", steps=100, seed=0, action_noise=-1.0)
+
+
 def test_coverage_by_hand() -> None:
     example = _load_example()
     coverage = example.Coverage(grid=2)
@@ -82,7 +110,8 @@ def test_benchmark_summarises_and_resumes_from_its_run_files(tmp_path: Path) -> 
     assert run_file.stat().st_mtime_ns == stamp
     with pytest.raises(SystemExit):
         curiosity_exploration.main([*argv[:-2], "--steps", "300", "--jobs", "1"])  # other settings, same folder
-    for bad in (["--gamma", "1.5"], ["--coefficient", "-1"], ["--updates-per-step", "0"], ["--target-entropy", "nan"]):
+    bad_values = (["--gamma", "1.5"], ["--coefficient", "-1"], ["--updates-per-step", "0"], ["--target-entropy", "nan"])
+    for bad in (*bad_values, ["--action-noise", "-0.1"], ["--action-noise", "0.5", "--noise-steps", "0.5"]):
         with pytest.raises(SystemExit):  # refused before anything runs or is written
             curiosity_exploration.main(["--out", str(tmp_path / "bad"), *argv[2:], *bad])
         assert not (tmp_path / "bad").exists()
