@@ -108,6 +108,7 @@ def summarise(records: list[dict], agents: list[str], steps: int) -> dict:
             "novelty_ratio_growing_median": statistics.median(growing) if growing else None,
             "novelty_ratio_flat_median": statistics.median(flat) if flat else None,
             "flat_share": len(flat) / (len(flat) + len(growing)) if ratios else None,
+            **temperature_by_outcome(runs),
         }
     summary["_steps"] = steps
     return summary
@@ -128,6 +129,48 @@ def novelty_by_growth(runs: list[dict]) -> tuple[list[float], list[float]]:
                 grew = point["visited_fraction"] > before["visited_fraction"]
                 (growing if grew else flat).append(point["fresh_kl"] / point["replay_kl"])
     return growing, flat
+
+
+#: a run that reached the goal at least this often is counted as exploiting it (the measured runs reached it either
+#: at most twice or over fifty times)
+EXPLOITED_GOALS = 10
+
+
+def temperature_by_outcome(runs: list[dict]) -> dict:
+    """SAC's final temperature α per run, and its median over the runs that exploited the goal and over the rest.
+
+    Records written before the run kept α have none and are left out.
+    """
+    kept = [r for r in runs if r.get("final_alpha") is not None]
+    exploited = [r["final_alpha"] for r in kept if r["goals"] >= EXPLOITED_GOALS]
+    other = [r["final_alpha"] for r in kept if r["goals"] < EXPLOITED_GOALS]
+    return {
+        "final_alpha": [r.get("final_alpha") for r in runs],
+        "alpha_exploited_median": statistics.median(exploited) if exploited else None,
+        "alpha_other_median": statistics.median(other) if other else None,
+        "exploited_runs": len(exploited),
+        "other_runs": len(other),
+    }
+
+
+def temperature_table(summary: dict) -> str:
+    """SAC's final α, median, where the run exploited the goal against where it did not (see ``EXPLOITED_GOALS``)."""
+    lines = [
+        f"| agent | runs with ≥ {EXPLOITED_GOALS} goals | their final α (median) | other runs | their final α (median) |",
+        "|---|---|---|---|---|",
+    ]
+    for agent, s in summary.items():
+        if agent.startswith("_") or not s["exploited_runs"] + s["other_runs"]:
+            continue
+        lines.append(
+            f"| {LABELS.get(agent, agent)} | {s['exploited_runs']} | {_alpha(s['alpha_exploited_median'])} | "
+            f"{s['other_runs']} | {_alpha(s['alpha_other_median'])} |"
+        )
+    return "\n".join(lines)
+
+
+def _alpha(value: float | None) -> str:
+    return "—" if value is None else f"{value:.3g}"
 
 
 def table(summary: dict) -> str:
@@ -301,6 +344,9 @@ def main(argv: list[str] | None = None) -> dict:
     novelty = novelty_table(summary)
     if novelty.count("\n") > 1:
         text += "\n\n" + novelty
+    temperature = temperature_table(summary)
+    if temperature.count("\n") > 1:
+        text += "\n\n" + temperature
     (args.out / "summary.md").write_text(text + "\n")
     plot(records, args.agents, args.out / "coverage.png")
     print(f"\nMountainCarContinuous-v0, {args.steps:,} env steps per run, seeds {args.seeds}:\n{text}")

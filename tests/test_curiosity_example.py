@@ -129,9 +129,9 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
         {"step": 3000, "fresh_kl": 0.1, "replay_kl": 0.1, "visited_fraction": 0.3},  # flat
     ]
     records = [
-        {"agent": "kl", "seed": s, "first_goal_step": f, "visited_fraction": v, "max_position": 0.5, "goals": 1}
-        | {"curve": curve if s == 0 else [], "mean_raw_bonus": 0.01, "mean_scaled_bonus": 0.2}
-        for s, f, v in ((0, 4000, 0.5), (1, None, 0.3), (2, 8000, 0.7))
+        {"agent": "kl", "seed": s, "first_goal_step": f, "visited_fraction": v, "max_position": 0.5, "goals": g}
+        | {"curve": curve if s == 0 else [], "mean_raw_bonus": 0.01, "mean_scaled_bonus": 0.2, "final_alpha": a}
+        for s, f, v, g, a in ((0, 4000, 0.5, 80, 0.05), (1, None, 0.3, 0, 1.6e-4), (2, 8000, 0.7, 2, 1.8e-4))
     ]
     summary = curiosity_exploration.summarise(records, ["kl"], 10_000)
     assert summary["kl"]["reached"] == 2 and summary["kl"]["runs"] == 3
@@ -144,3 +144,10 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
     # split by whether the window visited a new cell: 8 where coverage grew, 1 where it did not, half flat
     assert summary["kl"]["novelty_ratio_growing_median"] == 8.0 and summary["kl"]["novelty_ratio_flat_median"] == 1.0
     assert "| 8.00 | 1.00 | 50 % |" in curiosity_exploration.novelty_table(summary)
+    # SAC's final temperature: the run with 80 goals exploited the goal; the one with 2 did not, with the one with 0
+    assert summary["kl"]["alpha_exploited_median"] == 0.05 and summary["kl"]["alpha_other_median"] == pytest.approx(
+        1.7e-4
+    )
+    assert "| SAC + KL curiosity | 1 | 0.05 | 2 | 0.00017 |" in curiosity_exploration.temperature_table(summary)
+    records[0].pop("final_alpha")  # a record written before α was kept
+    assert curiosity_exploration.summarise(records, ["kl"], 10_000)["kl"]["exploited_runs"] == 0
