@@ -163,14 +163,10 @@ def temperature_table(summary: dict) -> str:
         if agent.startswith("_") or not s["exploited_runs"] + s["other_runs"]:
             continue
         lines.append(
-            f"| {LABELS.get(agent, agent)} | {s['exploited_runs']} | {_alpha(s['alpha_exploited_median'])} | "
-            f"{s['other_runs']} | {_alpha(s['alpha_other_median'])} |"
+            f"| {LABELS.get(agent, agent)} | {s['exploited_runs']} | {_cell(s['alpha_exploited_median'], '.3g')} | "
+            f"{s['other_runs']} | {_cell(s['alpha_other_median'], '.3g')} |"
         )
     return "\n".join(lines)
-
-
-def _alpha(value: float | None) -> str:
-    return "—" if value is None else f"{value:.3g}"
 
 
 def table(summary: dict) -> str:
@@ -204,14 +200,15 @@ def novelty_table(summary: dict) -> str:
         lines.append(
             f"| {LABELS.get(agent, agent)} | {s['mean_raw_bonus']:.3g} | {s['mean_scaled_bonus']:.3f} | "
             f"{s['novelty_ratio_median']:.2f} | {s['novelty_ratio_max']:.1f} | {100 * s['novelty_ratio_above_3']:.0f} % | "
-            f"{_ratio(s.get('novelty_ratio_growing_median'))} | {_ratio(s.get('novelty_ratio_flat_median'))} | "
+            f"{_cell(s.get('novelty_ratio_growing_median'))} | {_cell(s.get('novelty_ratio_flat_median'))} | "
             f"{100 * s.get('flat_share', math.nan):.0f} % |"
         )
     return "\n".join(lines)
 
 
-def _ratio(value: float | None) -> str:
-    return "—" if value is None else f"{value:.2f}"
+def _cell(value: float | None, spec: str = ".2f") -> str:
+    """A table cell: the value in ``spec``, or a dash where there is none."""
+    return "—" if value is None else format(value, spec)
 
 
 def plot(records: list[dict], agents: list[str], path: Path) -> None:
@@ -341,12 +338,9 @@ def main(argv: list[str] | None = None) -> dict:
         summary["_wall_seconds"] = json.loads(previous.read_text()).get("_wall_seconds", summary["_wall_seconds"])
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     text = table(summary)
-    novelty = novelty_table(summary)
-    if novelty.count("\n") > 1:
-        text += "\n\n" + novelty
-    temperature = temperature_table(summary)
-    if temperature.count("\n") > 1:
-        text += "\n\n" + temperature
+    for extra in (novelty_table(summary), temperature_table(summary)):
+        if extra.count("\n") > 1:  # a header alone: no agent has the figures
+            text += "\n\n" + extra
     (args.out / "summary.md").write_text(text + "\n")
     plot(records, args.agents, args.out / "coverage.png")
     print(f"\nMountainCarContinuous-v0, {args.steps:,} env steps per run, seeds {args.seeds}:\n{text}")
