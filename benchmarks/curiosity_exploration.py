@@ -269,6 +269,9 @@ def main(argv: list[str] | None = None) -> dict:
         help="SAC's target entropy, every agent (default: TorchRL's, minus the action dimension, i.e. -1)",
     )
     parser.add_argument(
+        "--alpha-init", type=float, default=1.0, help="SAC's initial temperature α, every agent (TorchRL's default: 1)"
+    )
+    parser.add_argument(
         "--action-noise",
         type=float,
         default=0.0,
@@ -289,6 +292,8 @@ def main(argv: list[str] | None = None) -> dict:
         parser.error(f"--normalize-decay must be in (0, 1], got {args.normalize_decay}")
     if args.target_entropy is not None and not math.isfinite(args.target_entropy):
         parser.error(f"--target-entropy must be a finite number, got {args.target_entropy}")
+    if not 0 < args.alpha_init < float("inf"):
+        parser.error(f"--alpha-init must be a finite number > 0, got {args.alpha_init}")
     if not 0 <= args.action_noise < float("inf"):
         parser.error(f"--action-noise must be a finite number >= 0, got {args.action_noise}")
     if not 1 <= args.noise_steps < float("inf"):
@@ -308,6 +313,8 @@ def main(argv: list[str] | None = None) -> dict:
         settings["normalize_decay"] = args.normalize_decay
     if args.target_entropy is not None:  # the same
         settings["target_entropy"] = args.target_entropy
+    if args.alpha_init != 1.0:  # the same
+        settings["alpha_init"] = args.alpha_init
     if args.action_noise > 0:  # the same
         settings["action_noise"], settings["noise_steps"] = args.action_noise, args.noise_steps
     settings_path = args.out / "settings.json"

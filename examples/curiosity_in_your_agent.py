@@ -196,8 +196,10 @@ def run(
 
     Returns the exploration record: visited fraction and max position (final and every ``record_every`` steps), the
     step of the first goal (``None`` if never), the number of goals, the mean raw and scaled bonus of the sampled
-    batches, SAC's target entropy and its final temperature α. ``target_entropy`` is SACLoss's (``"auto"``: minus
-    the action's dimension, i.e. -1 here). ``action_noise > 0`` adds :func:`correlated_noise` (stationary sd
+    batches, SAC's target entropy and its final temperature α; once updates have begun, each curve point also holds
+    α and SAC's estimate of the policy's entropy (the mean of -log π over the last ``record_every`` steps' updates).
+    ``alpha_init`` is SACLoss's initial temperature (TorchRL's default, 1). ``target_entropy`` is SACLoss's
+    (``"auto"``: minus the action's dimension, i.e. -1 here). ``action_noise > 0`` adds :func:`correlated_noise` (stationary sd
     ``action_noise``, correlation time ``noise_steps`` env steps) to the actions collected, for every agent alike.
     """
     if agent not in AGENTS:
@@ -276,7 +278,8 @@ def run(
     coverage = Coverage(grid)
     record: dict = {"agent": agent, "seed": seed, "steps": steps, "first_goal_step": None, "goals": 0}
     curve: list[dict[str, float]] = []
-    raw_bonus, scaled_bonus, fresh_kl = [], [], []
+    raw_bonus, scaled_bonus, fresh_kl, entropy = [], [], [], []
+    window = max(1, round(record_every * updates_per_step))  # the updates between two curve points
     seen, max_position = 0, float("-inf")
     for data in collector:
         data = data.reshape(-1)
@@ -295,7 +298,11 @@ def run(
             if fresh_kl and raw_bonus:
                 # The raw KL of the newest transitions against that of replayed ones: > 1 means it flags novelty.
                 point["fresh_kl"] = torch.stack(fresh_kl[-record_every // frames_per_batch :]).mean().item()
-                point["replay_kl"] = torch.stack(raw_bonus[-record_every:]).mean().item()
+                point["replay_kl"] = torch.stack(raw_bonus[-window:]).mean().item()
+            if entropy:
+                # SAC's temperature now, and its estimate of the policy's entropy over the window's updates.
+                point["alpha"] = loss.log_alpha.exp().item()
+                point["entropy"] = torch.stack(entropy[-window:]).mean().item()
             curve.append(point)
         buffer.extend(data)
         if len(buffer) < init_random_frames:
@@ -310,6 +317,7 @@ def run(
             if agent != "sac":
                 scaled_bonus.append((batch["next", "total_reward"] - batch["next", "reward"]).mean())
             losses = loss(batch)
+            entropy.append(losses["entropy"])
             total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
             if bonus_loss is not None:
                 total = total + sum(bonus_loss(batch).values())
@@ -371,6 +379,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     parser.add_argument(
         "--target-entropy", type=float, default=None, help="SAC's target entropy (default: minus the action dimension)"
     )
+    parser.add_argument("--alpha-init", type=float, default=1.0, help="SAC's initial temperature α (TorchRL's: 1)")
     parser.add_argument("--action-noise", type=float, default=0.0, help="sd of correlated (OU) action noise; 0: none")
     parser.add_argument("--noise-steps", type=float, default=25.0, help="the noise's correlation time, env steps")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
@@ -378,6 +387,8 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     torch.set_num_threads(args.threads)
     if not 0 < args.init_random_frames <= args.steps:
         parser.error("--init-random-frames must be in [1, --steps]")
+    if not 0 < args.alpha_init < float("inf"):
+        parser.error(f"--alpha-init must be a finite number > 0, got {args.alpha_init}")
     records = []
     for seed in args.seeds:
         for agent in args.agents:
@@ -393,6 +404,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
                 batch_size=args.batch_size,
                 updates_per_step=args.updates_per_step,
                 gamma=args.gamma,
+                alpha_init=args.alpha_init,
                 target_entropy="auto" if args.target_entropy is None else args.target_entropy,
                 action_noise=args.action_noise,
                 noise_steps=args.noise_steps,

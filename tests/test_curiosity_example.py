@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -55,6 +56,21 @@ def test_the_target_entropy_reaches_sac_and_tunes_alpha() -> None:
     assert wide["target_entropy"] == 0.5
     # A higher target makes the temperature's loss push alpha up: after the same updates it ends higher.
     assert wide["final_alpha"] > default["final_alpha"]
+
+
+def test_the_initial_temperature_reaches_sac_and_the_curve_tracks_alpha_and_entropy() -> None:
+    example = _load_example()
+    settings = {"agent": "sac", "steps": 200, "seed": 0, "init_random_frames": 50, "batch_size": 16}
+    cold = example.run(**settings, alpha_init=0.1, record_every=50)
+    # 200 updates of log(alpha) at Adam's 3e-4 move it by at most ~6 %: it ends near where it started.
+    assert 0.093 < cold["final_alpha"] < 0.107
+    tracked = [p for p in cold["curve"] if "alpha" in p]
+    assert [p["step"] for p in tracked] == [100, 150, 200]  # every point after the first updates
+    # A point is taken before its batch's 50 updates, so the last one is at most 50 Adam steps from the end.
+    assert abs(math.log(cold["final_alpha"] / tracked[-1]["alpha"])) <= 50 * 3e-4 * 1.01
+    assert all(0.09 < p["alpha"] < 0.11 and -5.0 < p["entropy"] < 1.0 for p in tracked)  # tanh-Normal on [-1, 1]
+    with pytest.raises(SystemExit):
+        example.main(["--alpha-init", "0", "--steps", "100"])
 
 
 def test_correlated_noise_has_the_stated_sd_and_correlation_time() -> None:
@@ -111,6 +127,7 @@ def test_benchmark_summarises_and_resumes_from_its_run_files(tmp_path: Path) -> 
     with pytest.raises(SystemExit):
         curiosity_exploration.main([*argv[:-2], "--steps", "300", "--jobs", "1"])  # other settings, same folder
     bad_values = (["--gamma", "1.5"], ["--coefficient", "-1"], ["--updates-per-step", "0"], ["--target-entropy", "nan"])
+    bad_values += (["--alpha-init", "0"],)
     for bad in (*bad_values, ["--action-noise", "-0.1"], ["--action-noise", "0.5", "--noise-steps", "0.5"]):
         with pytest.raises(SystemExit):  # refused before anything runs or is written
             curiosity_exploration.main(["--out", str(tmp_path / "bad"), *argv[2:], *bad])
