@@ -137,34 +137,47 @@ EXPLOITED_GOALS = 10
 
 
 def temperature_by_outcome(runs: list[dict]) -> dict:
-    """SAC's final temperature α per run, and its median over the runs that exploited the goal and over the rest.
+    """SAC's final temperature α and policy entropy per run, with their medians over the runs that exploited the goal
+    and over the rest.
 
-    Records written before the run kept α have none and are left out.
+    The entropy is SAC's estimate (the mean of -log π) over the updates before the last curve point. Records written
+    before the run kept α, or the entropy, have none of it and are left out of its medians.
     """
-    kept = [r for r in runs if r.get("final_alpha") is not None]
-    exploited = [r["final_alpha"] for r in kept if r["goals"] >= EXPLOITED_GOALS]
-    other = [r["final_alpha"] for r in kept if r["goals"] < EXPLOITED_GOALS]
+    alphas = [r.get("final_alpha") for r in runs]
+    entropies = [next((p["entropy"] for p in reversed(r["curve"]) if "entropy" in p), None) for r in runs]
+    exploited = [r["goals"] >= EXPLOITED_GOALS for r in runs]
+
+    def median(values: list[float | None], wanted: bool) -> float | None:
+        kept = [v for v, e in zip(values, exploited, strict=True) if v is not None and e == wanted]
+        return statistics.median(kept) if kept else None
+
     return {
-        "final_alpha": [r.get("final_alpha") for r in runs],
-        "alpha_exploited_median": statistics.median(exploited) if exploited else None,
-        "alpha_other_median": statistics.median(other) if other else None,
-        "exploited_runs": len(exploited),
-        "other_runs": len(other),
+        "final_alpha": alphas,
+        "final_entropy": entropies,
+        "alpha_exploited_median": median(alphas, True),
+        "alpha_other_median": median(alphas, False),
+        "entropy_exploited_median": median(entropies, True),
+        "entropy_other_median": median(entropies, False),
+        "exploited_runs": sum(a is not None and e for a, e in zip(alphas, exploited, strict=True)),
+        "other_runs": sum(a is not None and not e for a, e in zip(alphas, exploited, strict=True)),
     }
 
 
 def temperature_table(summary: dict) -> str:
-    """SAC's final α, median, where the run exploited the goal against where it did not (see ``EXPLOITED_GOALS``)."""
+    """SAC's final α and policy entropy, median, where the run exploited the goal against where it did not (see
+    ``EXPLOITED_GOALS``). A tanh-squashed policy on [-1, 1] has at most the uniform distribution's entropy, log 2."""
     lines = [
-        f"| agent | runs with ≥ {EXPLOITED_GOALS} goals | their final α (median) | other runs | their final α (median) |",
-        "|---|---|---|---|---|",
+        f"| agent | runs with ≥ {EXPLOITED_GOALS} goals | their final α (median) | their entropy (median) | other runs | "
+        "their final α (median) | their entropy (median) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for agent, s in summary.items():
         if agent.startswith("_") or not s["exploited_runs"] + s["other_runs"]:
             continue
         lines.append(
             f"| {LABELS.get(agent, agent)} | {s['exploited_runs']} | {_cell(s['alpha_exploited_median'], '.3g')} | "
-            f"{s['other_runs']} | {_cell(s['alpha_other_median'], '.3g')} |"
+            f"{_cell(s.get('entropy_exploited_median'))} | {s['other_runs']} | "
+            f"{_cell(s['alpha_other_median'], '.3g')} | {_cell(s.get('entropy_other_median'))} |"
         )
     return "\n".join(lines)
 

@@ -150,6 +150,10 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
         | {"curve": curve if s == 0 else [], "mean_raw_bonus": 0.01, "mean_scaled_bonus": 0.2, "final_alpha": a}
         for s, f, v, g, a in ((0, 4000, 0.5, 80, 0.05), (1, None, 0.3, 0, 1.6e-4), (2, 8000, 0.7, 2, 1.8e-4))
     ]
+    for record, entropy in zip(
+        records, (-1.0, 0.68, 0.5), strict=True
+    ):  # SAC's entropy estimate, kept from the first updates
+        record["curve"] = [*record["curve"], {"step": 4000, "visited_fraction": 0.3, "alpha": 0.1, "entropy": entropy}]
     summary = curiosity_exploration.summarise(records, ["kl"], 10_000)
     assert summary["kl"]["reached"] == 2 and summary["kl"]["runs"] == 3
     assert summary["kl"]["median_first_goal"] == 6000
@@ -165,6 +169,13 @@ def test_benchmark_table_counts_seeds_that_reach_the_goal() -> None:
     assert summary["kl"]["alpha_exploited_median"] == 0.05 and summary["kl"]["alpha_other_median"] == pytest.approx(
         1.7e-4
     )
-    assert "| SAC + KL curiosity | 1 | 0.05 | 2 | 0.00017 |" in curiosity_exploration.temperature_table(summary)
+    # and the policy's entropy at the last point that has one: -1.0 where it exploited, 0.68 and 0.5 elsewhere
+    assert summary["kl"]["final_entropy"] == [-1.0, 0.68, 0.5]
+    assert summary["kl"]["entropy_other_median"] == pytest.approx(0.59)
+    row = "| SAC + KL curiosity | 1 | 0.05 | -1.00 | 2 | 0.00017 | 0.59 |"
+    assert row in curiosity_exploration.temperature_table(summary)
     records[0].pop("final_alpha")  # a record written before α was kept
-    assert curiosity_exploration.summarise(records, ["kl"], 10_000)["kl"]["exploited_runs"] == 0
+    records[2]["curve"] = []  # and one written before the entropy was
+    summary = curiosity_exploration.summarise(records, ["kl"], 10_000)["kl"]
+    assert summary["exploited_runs"] == 0 and summary["other_runs"] == 2
+    assert summary["entropy_exploited_median"] == -1.0 and summary["entropy_other_median"] == 0.68
