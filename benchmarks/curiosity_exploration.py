@@ -10,6 +10,8 @@ is ``examples/curiosity_in_your_agent.py``'s pipeline (TorchRL's ``GymEnv``, ``C
   buffer, normalised by its running standard deviation;
 * ``kl_fourier``: the same, with the world model's prior fed 128 random Fourier features of (o_t, a_t), so that it
   does not extrapolate into states it has not seen;
+* ``kl_fourier_state``: the same, with the features computed from o_t alone and a_t appended as it is, so that an
+  action rarely taken in a familiar state is not novel (``fourier_action=False``);
 * ``disagreement``: the same transform and keys, fed the variance of an ensemble of five next-observation
   predictors (``TransitionEnsemble``) instead of a KL;
 * ``rnd``: TorchRL's ``RNDTransform`` / ``RNDLoss``, normalised the same way.
@@ -42,11 +44,12 @@ from pathlib import Path
 from _cli import benchmark_parser, positive_int
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "curiosity_in_your_agent.py"
-AGENTS = ("sac", "kl", "kl_fourier", "disagreement", "rnd")
+AGENTS = ("sac", "kl", "kl_fourier", "kl_fourier_state", "disagreement", "rnd")
 LABELS = {
     "sac": "stock SAC",
     "kl": "SAC + KL curiosity",
     "kl_fourier": "SAC + KL curiosity, Fourier-feature prior",
+    "kl_fourier_state": "SAC + KL curiosity, Fourier features of o_t only",
     "disagreement": "SAC + ensemble disagreement",
     "rnd": "SAC + RND (TorchRL)",
 }

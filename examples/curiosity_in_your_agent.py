@@ -13,6 +13,9 @@ one of three exploration bonuses:
 * ``kl_fourier``: the same curiosity, with the world model's prior fed random Fourier features of (o_t, a_t)
   (``GaussianTransitionModel(fourier_features=128)``). A smooth prior extrapolates MountainCar's smooth dynamics
   into states it has never seen, so the plain KL hardly rises there; this one does not extrapolate.
+* ``kl_fourier_state``: the same, with the features computed from o_t alone and a_t appended as it is
+  (``fourier_action=False``): the model then generalises across actions, so an action rarely taken in a familiar
+  state is not novel, and the bonus does not pay the policy for acting at random.
 * ``disagreement``: the same transform and reward keys fed by another novelty signal, the variance of an ensemble of
   five next-observation predictors (:class:`~torchrl_cdd.modules.TransitionEnsemble`, trained by
   :class:`~torchrl_cdd.losses.TransitionEnsembleLoss`): the members agree where transitions have been seen and
@@ -69,9 +72,9 @@ POSITION_RANGE = (-1.2, 0.6)
 VELOCITY_RANGE = (-0.07, 0.07)
 GOAL_POSITION = 0.45
 OBS = "observation_normalized"
-AGENTS = ("sac", "kl", "kl_fourier", "disagreement", "rnd")
+AGENTS = ("sac", "kl", "kl_fourier", "kl_fourier_state", "disagreement", "rnd")
 #: The agents whose bonus comes from a world model through ``KLCuriosityTransform``.
-WORLD_MODEL_AGENTS = ("kl", "kl_fourier", "disagreement")
+WORLD_MODEL_AGENTS = ("kl", "kl_fourier", "kl_fourier_state", "disagreement")
 
 
 # ======================================================================================== agent pieces
@@ -228,10 +231,13 @@ def run(
     optimisers = [torch.optim.Adam(loss.parameters(), lr=3e-4)]
 
     bonus_loss: torch.nn.Module | None = None
-    if agent in ("kl", "kl_fourier"):
-        features = 128 if agent == "kl_fourier" else 0
+    if agent in ("kl", "kl_fourier", "kl_fourier_state"):
         world_model = GaussianTransitionModel(
-            2, env.action_spec.shape[-1], observation_key=OBS, fourier_features=features
+            2,
+            env.action_spec.shape[-1],
+            observation_key=OBS,
+            fourier_features=0 if agent == "kl" else 128,
+            fourier_action=agent != "kl_fourier_state",
         )
         kl_curiosity = KLCuriosityTransform(
             {"state": 1.0},

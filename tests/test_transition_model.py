@@ -102,3 +102,43 @@ def test_fourier_features_keep_unvisited_states_novel() -> None:
     assert ratios[128] > 3 * ratios[0], ratios
     with pytest.raises(ValueError, match="fourier_features"):
         GaussianTransitionModel(2, 1, fourier_features=3)
+
+
+def test_state_only_fourier_features_flag_new_states_but_not_new_actions() -> None:
+    """Trained where the policy only ever took small actions, features of (o_t, a_t) make a large action in a familiar
+    state novel, which pays a curious policy for acting at random; features of o_t alone do not, and still flag
+    unvisited states."""
+
+    def batch(n: int, generator: torch.Generator, low: float, actions: tuple[float, float]) -> TensorDict:
+        observation = torch.rand(n, 2, generator=generator) + low  # [low, low + 1] per dimension
+        action = torch.rand(n, 1, generator=generator) * (actions[1] - actions[0]) + actions[0]
+        return TensorDict(
+            {"observation": observation, "action": action, "next": {"observation": observation + 0.1 * action}}, [n]
+        )
+
+    def kl(model: GaussianTransitionModel, td: TensorDict) -> float:
+        with torch.no_grad():
+            out = model(td.clone())
+        keys = [("next", k, "state", p) for k in ("posterior", "prior") for p in ("loc", "scale")]
+        return gaussian_kl(*(out[key] for key in keys)).mean().item()
+
+    new_action, new_state = {}, {}
+    for fourier_action in (True, False):
+        torch.manual_seed(0)
+        g = torch.Generator().manual_seed(1)
+        model = GaussianTransitionModel(2, 1, fourier_features=128, fourier_action=fourier_action)
+        loss = TransitionELBOLoss(model)
+        optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
+        for _ in range(300):
+            terms = loss(batch(64, g, -1.0, (-0.2, 0.2)))
+            optimiser.zero_grad()
+            (terms["loss_reconstruction"] + terms["loss_kl"]).backward()
+            optimiser.step()
+        familiar = kl(model, batch(512, g, -1.0, (-0.2, 0.2)))
+        new_action[fourier_action] = kl(model, batch(512, g, -1.0, (0.6, 1.0))) / familiar
+        new_state[fourier_action] = kl(model, batch(512, g, 0.0, (-0.2, 0.2))) / familiar
+    assert new_action[True] > 2.0 and new_action[False] < 1.3, new_action  # measured: 2.8 and 0.98
+    assert new_state[False] > 3.0, new_state  # measured: 31
+    assert GaussianTransitionModel(2, 1, fourier_features=8, fourier_action=False).fourier_matrix.shape == (2, 4)
+    with pytest.raises(ValueError, match="fourier_action"):
+        GaussianTransitionModel(2, 1, fourier_features=8, fourier_action="no")

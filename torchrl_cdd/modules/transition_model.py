@@ -53,6 +53,10 @@ class GaussianTransitionModel(TensorDictModuleBase):
             short-wavelength features generalise less, so an unvisited region keeps a large KL until it is visited
             (docs: "Curiosity in your own TorchRL agent").
         fourier_scale: the standard deviation of B (default 10, for inputs of order 1).
+        fourier_action: whether the features take in a_t as well (default ``True``: B·[o_t, a_t]). ``False`` computes
+            them from o_t alone and appends a_t as it is, so the model generalises smoothly across actions: an action
+            rarely taken in a familiar state then has a small KL, and the bonus marks new states rather than
+            new actions (docs: "Curiosity in your own TorchRL agent").
 
     Examples:
         >>> import torch
@@ -76,6 +80,7 @@ class GaussianTransitionModel(TensorDictModuleBase):
         latent: str = "state",
         fourier_features: int = 0,
         fourier_scale: float = 10.0,
+        fourier_action: bool = True,
     ) -> None:
         super().__init__()
         if not (isinstance(fourier_features, int) and fourier_features >= 0 and fourier_features % 2 == 0):
@@ -90,11 +95,15 @@ class GaussianTransitionModel(TensorDictModuleBase):
             if not (isinstance(value, int) and value > 0):
                 raise ValueError(f"{name} must be a positive integer, got {value!r}.")
         self.observation_dim, self.action_dim, self.latent_dim = observation_dim, action_dim, latent_dim
+        if not isinstance(fourier_action, bool):
+            raise ValueError(f"fourier_action must be a bool, got {fourier_action!r}.")
         cells = list(num_cells)
         inputs = observation_dim + action_dim
-        # Empty (inputs x 0) without features, so the state dict has the same keys either way.
-        self.register_buffer("fourier_matrix", fourier_scale * torch.randn(inputs, fourier_features // 2))
-        prior_in = fourier_features or inputs
+        self.fourier_action = fourier_action
+        featured = inputs if fourier_action else observation_dim  # what the features are computed from
+        # Empty (featured x 0) without features, so the state dict has the same keys either way.
+        self.register_buffer("fourier_matrix", fourier_scale * torch.randn(featured, fourier_features // 2))
+        prior_in = fourier_features + inputs - featured if fourier_features else inputs
         self.prior = MLP(in_features=prior_in, out_features=2 * latent_dim, num_cells=cells)
         self.posterior = MLP(in_features=prior_in + observation_dim, out_features=2 * latent_dim, num_cells=cells)
         self.decoder = MLP(in_features=latent_dim, out_features=observation_dim, num_cells=cells)
@@ -121,8 +130,8 @@ class GaussianTransitionModel(TensorDictModuleBase):
         observation, action, next_observation = read_transition(self, tensordict)
         cause = torch.cat([observation, action], -1)
         if self.fourier_matrix.numel():
-            projection = cause @ self.fourier_matrix
-            cause = torch.cat([projection.sin(), projection.cos()], -1)
+            projection = (cause if self.fourier_action else observation) @ self.fourier_matrix
+            cause = torch.cat([projection.sin(), projection.cos(), *([] if self.fourier_action else [action])], -1)
         p_loc, p_scale = self._gaussian(self.prior(cause))
         q_loc, q_scale = self._gaussian(self.posterior(torch.cat([cause, next_observation], -1)))
         sample = q_loc + q_scale * torch.randn_like(q_scale)
