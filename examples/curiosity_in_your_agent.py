@@ -15,7 +15,7 @@ one of three exploration bonuses:
   into states it has never seen, so the plain KL hardly rises there; this one does not extrapolate.
 * ``kl_fourier_state``: the same, with the features computed from o_t alone and a_t appended as it is
   (``fourier_action=False``): the model then generalises across actions, so an action rarely taken in a familiar
-  state is not novel, and the bonus does not pay the policy for acting at random.
+  state is not novel. On MountainCar it flags new states far less online and does worse (docs: the tutorial).
 * ``disagreement``: the same transform and reward keys fed by another novelty signal, the variance of an ensemble of
   five next-observation predictors (:class:`~torchrl_cdd.modules.TransitionEnsemble`, trained by
   :class:`~torchrl_cdd.losses.TransitionEnsembleLoss`): the members agree where transitions have been seen and
@@ -202,8 +202,9 @@ def run(
     batches, SAC's target entropy and its final temperature α; once updates have begun, each curve point also holds
     α and SAC's estimate of the policy's entropy (the mean of -log π over the last ``record_every`` steps' updates).
     ``alpha_init`` is SACLoss's initial temperature (TorchRL's default, 1). ``target_entropy`` is SACLoss's
-    (``"auto"``: minus the action's dimension, i.e. -1 here). ``action_noise > 0`` adds :func:`correlated_noise` (stationary sd
-    ``action_noise``, correlation time ``noise_steps`` env steps) to the actions collected, for every agent alike.
+    (``"auto"``: minus the action's dimension, i.e. -1 here). ``action_noise > 0`` adds :func:`correlated_noise`
+    (stationary sd ``action_noise``, correlation time ``noise_steps`` env steps) to the actions collected, for every
+    agent alike.
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}.")
