@@ -298,24 +298,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--jobs", type=positive_int, default=2, help="runs in parallel (one process each)")
     parser.add_argument("--replot", action="store_true", help="only rebuild the summary and figure")
     args = parser.parse_args(argv)
-    if args.init_random_frames > args.steps:
-        parser.error("--init-random-frames must not exceed --steps")
-    if not args.updates_per_step > 0:
-        parser.error("--updates-per-step must be positive")
-    if not 0 < args.gamma <= 1:
-        parser.error(f"--gamma must be in (0, 1], got {args.gamma}")
-    if not 0 < args.normalize_decay <= 1:
-        parser.error(f"--normalize-decay must be in (0, 1], got {args.normalize_decay}")
-    if args.target_entropy is not None and not math.isfinite(args.target_entropy):
-        parser.error(f"--target-entropy must be a finite number, got {args.target_entropy}")
-    if not 0 < args.alpha_init < float("inf"):
-        parser.error(f"--alpha-init must be a finite number > 0, got {args.alpha_init}")
-    if not 0 <= args.action_noise < float("inf"):
-        parser.error(f"--action-noise must be a finite number >= 0, got {args.action_noise}")
-    if not 1 <= args.noise_steps < float("inf"):
-        parser.error(f"--noise-steps must be a finite number >= 1, got {args.noise_steps}")
-    if not 0 <= args.coefficient < float("inf"):
-        parser.error(f"--coefficient must be a finite number >= 0, got {args.coefficient}")
+    example = load_example()
+    example.check_cli_settings(parser, args)
     runs_dir = args.out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     settings = {
@@ -341,7 +325,6 @@ def main(argv: list[str] | None = None) -> dict:
     start = time.perf_counter()
     todo = [(a, s) for s in args.seeds for a in args.agents if not (runs_dir / f"{a}_seed{s}.json").exists()]
     if todo and not args.replot:
-        example = load_example()
         with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
             futures = {
                 pool.submit(

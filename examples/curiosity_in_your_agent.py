@@ -35,6 +35,8 @@ Run::
 from __future__ import annotations
 
 import argparse
+import inspect
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -175,6 +177,62 @@ class Coverage:
 
 
 # ============================================================================================ training
+def check_settings(
+    *,
+    steps: int,
+    init_random_frames: int,
+    updates_per_step: float,
+    gamma: float,
+    normalize_decay: float,
+    alpha_init: float,
+    target_entropy: float | str,
+    action_noise: float,
+    noise_steps: float,
+    coefficient: float,
+) -> None:
+    """Raise a ``ValueError`` that names the first setting of :func:`run` out of its range (NaN included)."""
+    finite = float("inf")
+    checks = (
+        ("steps", steps, isinstance(steps, int) and steps > 0, "an int > 0"),
+        (
+            "init_random_frames",
+            init_random_frames,
+            isinstance(init_random_frames, int) and 0 < init_random_frames <= steps,
+            "an int in [1, steps]",
+        ),
+        ("updates_per_step", updates_per_step, 0 < updates_per_step < finite, "a finite number > 0"),
+        ("gamma", gamma, 0 < gamma <= 1, "in (0, 1]"),
+        ("normalize_decay", normalize_decay, 0 < normalize_decay <= 1, "in (0, 1]"),
+        ("alpha_init", alpha_init, 0 < alpha_init < finite, "a finite number > 0"),
+        (
+            "target_entropy",
+            target_entropy,
+            target_entropy == "auto" or (isinstance(target_entropy, float | int) and math.isfinite(target_entropy)),
+            'a finite number or "auto"',
+        ),
+        ("action_noise", action_noise, 0 <= action_noise < finite, "a finite number >= 0 (0: none)"),
+        ("noise_steps", noise_steps, 1 <= noise_steps < finite, "a finite number >= 1"),
+        ("coefficient", coefficient, 0 <= coefficient < finite, "a finite number >= 0"),
+    )
+    for name, value, ok, expected in checks:
+        if not ok:
+            raise ValueError(f"{name} must be {expected}, got {value!r}")
+
+
+def check_cli_settings(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """:func:`check_settings` on a CLI's parsed ``args`` (``target_entropy=None``: "auto"); a bad value exits
+    through ``parser.error`` with the flag's name."""
+    names = inspect.signature(check_settings).parameters
+    settings = {name: getattr(args, name) for name in names}
+    if settings["target_entropy"] is None:
+        settings["target_entropy"] = "auto"
+    try:
+        check_settings(**settings)
+    except ValueError as error:
+        name, _, rest = str(error).partition(" ")
+        parser.error(f"--{name.replace('_', '-')} {rest}")
+
+
 def run(
     *,
     agent: str,
@@ -208,8 +266,18 @@ def run(
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}.")
-    if not action_noise >= 0:
-        raise ValueError(f"action_noise must be >= 0 (0: none), got {action_noise}")
+    check_settings(
+        steps=steps,
+        init_random_frames=init_random_frames,
+        updates_per_step=updates_per_step,
+        gamma=gamma,
+        normalize_decay=normalize_decay,
+        alpha_init=alpha_init,
+        target_entropy=target_entropy,
+        action_noise=action_noise,
+        noise_steps=noise_steps,
+        coefficient=coefficient,
+    )
     torch.manual_seed(seed)
     rnd = None
     if agent == "rnd":
@@ -392,10 +460,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    if not 0 < args.init_random_frames <= args.steps:
-        parser.error("--init-random-frames must be in [1, --steps]")
-    if not 0 < args.alpha_init < float("inf"):
-        parser.error(f"--alpha-init must be a finite number > 0, got {args.alpha_init}")
+    check_cli_settings(parser, args)
     records = []
     for seed in args.seeds:
         for agent in args.agents:

@@ -73,6 +73,36 @@ def test_the_initial_temperature_reaches_sac_and_the_curve_tracks_alpha_and_entr
         example.main(["--alpha-init", "0", "--steps", "100"])
 
 
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("alpha_init", -0.1),
+        ("alpha_init", float("nan")),
+        ("gamma", 0.0),
+        ("normalize_decay", 1.5),
+        ("updates_per_step", float("inf")),
+        ("target_entropy", float("nan")),
+        ("target_entropy", "high"),
+        ("coefficient", -1.0),
+        ("action_noise", float("nan")),
+        ("noise_steps", 0.5),
+        ("init_random_frames", 500),
+        ("steps", 0),
+    ],
+)
+def test_run_refuses_a_setting_out_of_range_naming_it(name: str, value: object, capsys) -> None:
+    example = _load_example()
+    settings = {"agent": "sac", "steps": 200, "seed": 0, "init_random_frames": 100} | {name: value}
+    with pytest.raises(ValueError, match=rf"^{name} must be .*got {value!r}"):
+        example.run(**settings)  # refused before any env is made
+    if isinstance(value, str):
+        return  # the CLI's float type refuses it already
+    flag = "--" + name.replace("_", "-")
+    with pytest.raises(SystemExit):
+        example.main(["--steps", "200", "--init-random-frames", "100", flag, str(value)])
+    assert f"{flag} must be" in capsys.readouterr().err
+
+
 def test_correlated_noise_has_the_stated_sd_and_correlation_time() -> None:
     example = _load_example()
     env = example.make_env(0)
