@@ -21,9 +21,15 @@ the first goal, and the state coverage (visited cells of a 20 × 20 position × 
 ``<out>/runs/<agent>_seed<seed>.json`` as it ends, so a stopped benchmark resumes where it was. The summary goes to
 ``<out>/summary.json`` and ``<out>/summary.md``, the figure to ``<out>/coverage.png``.
 
-Run (the measured table is in docs/curiosity_tutorial.rst)::
+Run (the measured tables are in docs/curiosity_tutorial.rst)::
 
     python benchmarks/curiosity_exploration.py --out <folder> --jobs 2
+
+The setting under which KL curiosity met the 4-of-5 target on held-out seeds (tutorial, "Fifteen seeds with α from
+0.1")::
+
+    python benchmarks/curiosity_exploration.py --out <folder> --agents kl_fourier sac rnd --seeds 10 11 12 13 14 \
+        --updates-per-step 1.0 --normalize-decay 0.99 --alpha-init 0.1 --threads 1 --jobs 2
 
 ``--replot`` rebuilds the summary and figure from the run files.
 """

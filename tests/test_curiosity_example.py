@@ -126,8 +126,8 @@ def test_correlated_noise_has_the_stated_sd_and_correlation_time() -> None:
     assert abs(noise(td)["action"].std().item() - 0.3 * 0.19**0.5) < 0.01
     with pytest.raises(ValueError, match="std > 0 and steps >= 1"):
         example.correlated_noise(env, std=0.3, steps=0.5)
-    with pytest.raises(ValueError, match="action_noise must be >= 0"):
-        example.run(agent="sac", steps=100, seed=0, action_noise=-1.0)
+    with pytest.raises(ValueError, match="action_noise must be a finite number >= 0"):
+        example.run(agent="sac", steps=100, seed=0, init_random_frames=50, action_noise=-1.0)
 
 
 def test_coverage_by_hand() -> None:
