@@ -191,7 +191,7 @@ def check_settings(
     coefficient: float,
 ) -> None:
     """Raise a ``ValueError`` that names the first setting of :func:`run` out of its range (NaN included)."""
-    finite = float("inf")
+    inf = float("inf")
     checks = (
         ("steps", steps, isinstance(steps, int) and steps > 0, "an int > 0"),
         (
@@ -200,19 +200,19 @@ def check_settings(
             isinstance(init_random_frames, int) and 0 < init_random_frames <= steps,
             "an int in [1, steps]",
         ),
-        ("updates_per_step", updates_per_step, 0 < updates_per_step < finite, "a finite number > 0"),
+        ("updates_per_step", updates_per_step, 0 < updates_per_step < inf, "a finite number > 0"),
         ("gamma", gamma, 0 < gamma <= 1, "in (0, 1]"),
         ("normalize_decay", normalize_decay, 0 < normalize_decay <= 1, "in (0, 1]"),
-        ("alpha_init", alpha_init, 0 < alpha_init < finite, "a finite number > 0"),
+        ("alpha_init", alpha_init, 0 < alpha_init < inf, "a finite number > 0"),
         (
             "target_entropy",
             target_entropy,
             target_entropy == "auto" or (isinstance(target_entropy, float | int) and math.isfinite(target_entropy)),
             'a finite number or "auto"',
         ),
-        ("action_noise", action_noise, 0 <= action_noise < finite, "a finite number >= 0 (0: none)"),
-        ("noise_steps", noise_steps, 1 <= noise_steps < finite, "a finite number >= 1"),
-        ("coefficient", coefficient, 0 <= coefficient < finite, "a finite number >= 0"),
+        ("action_noise", action_noise, 0 <= action_noise < inf, "a finite number >= 0 (0: none)"),
+        ("noise_steps", noise_steps, 1 <= noise_steps < inf, "a finite number >= 1"),
+        ("coefficient", coefficient, 0 <= coefficient < inf, "a finite number >= 0"),
     )
     for name, value, ok, expected in checks:
         if not ok:
