@@ -378,12 +378,19 @@ def make_sac_gru_losses(
 
 
 def make_sac_gru_optimizers(
-    agent: SACGRUAgent, losses: SACGRULosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
+    agent: SACGRUAgent,
+    losses: SACGRULosses,
+    *,
+    lr: float = 3e-4,
+    weight_decay: float = 1e-5,
+    alpha_lr: float | None = None,
 ) -> dict[str, torch.optim.Optimizer]:
     """Adam (lr 3e-4, weight decay 1e-5; reference_code.rst §4.7) for the critics (their recurrent encoder and the twin Q
-    heads), the actor (its recurrent encoder and head) and α (:func:`~torchrl_cdd.optimization.make_adam`)."""
+    heads), the actor (its recurrent encoder and head) and α (:func:`~torchrl_cdd.optimization.make_adam`); α's
+    learning rate is ``alpha_lr`` where given."""
     groups = parameter_groups(agent, losses)
-    return {name: make_adam(params, lr=lr, weight_decay=weight_decay) for name, params in groups.items()}
+    rates = {name: lr for name in groups} | ({"alpha": alpha_lr} if alpha_lr is not None else {})
+    return {name: make_adam(params, lr=rates[name], weight_decay=weight_decay) for name, params in groups.items()}
 
 
 def parameter_groups(agent: SACGRUAgent, losses: SACGRULosses) -> dict[str, list[torch.Tensor]]:

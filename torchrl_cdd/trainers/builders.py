@@ -162,20 +162,20 @@ def make_losses(
 
 # ============================================================================================== optimisers
 def make_optimizers(
-    losses: CDDLosses, *, lr: float = 3e-4, weight_decay: float = 1e-5
+    losses: CDDLosses, *, lr: float = 3e-4, weight_decay: float = 1e-5, alpha_lr: float | None = None
 ) -> dict[str, torch.optim.Optimizer]:
     """Adam with lr 3e-4 and weight decay 1e-5 for each of world model, critics, actor and α (reference_code.rst §4.7;
-    :func:`~torchrl_cdd.optimization.make_adam`)."""
+    :func:`~torchrl_cdd.optimization.make_adam`); ``alpha_lr`` gives α its own learning rate (``None``: ``lr``)."""
     sac = losses.sac
 
-    def adam(params) -> torch.optim.Adam:
-        return make_adam(params, lr=lr, weight_decay=weight_decay)
+    def adam(params, rate: float = lr) -> torch.optim.Adam:
+        return make_adam(params, lr=rate, weight_decay=weight_decay)
 
     return {
         "world_model": adam(losses.free_energy.world_model.parameters()),
         "critic": adam(sac.qvalue_network_params.values(True, True)),
         "actor": adam(sac.actor_network_params.values(True, True)),
-        "alpha": adam([sac.log_alpha]),
+        "alpha": adam([sac.log_alpha], lr if alpha_lr is None else alpha_lr),
     }
 
 

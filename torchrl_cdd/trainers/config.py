@@ -63,7 +63,7 @@ RESUME_FIXED: tuple[str, ...] = (
     *("agent.architecture", "fidelity", "env.clip_actions", "env.reference_control_feedback", "loss.dkl_max"),
     *("loss.gamma", "loss.tau", "loss.actor_delay", "loss.target_entropy_per_dim", "loss.alpha_init"),
     *("loss.action_prior_coef", "collector.updates_per_epoch", "optim.lr", "optim.weight_decay"),
-    "eval.rolling_window",
+    *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr"),
 )
 
 
@@ -177,11 +177,16 @@ class ReplayConfig:
 
     capacity: int = _value(256, POSITIVE_INT, short="replay_capacity")
     batch_size: int = _value(32, POSITIVE_INT)
+    #: the chance that a sampled episode which completed a learned goal other than its command is replayed as if
+    #: commanded that goal (:class:`~torchrl_cdd.trainers.hindsight.FeedbackHindsight`); 0, the paper's, never
+    hindsight: float = _value(0.0, (lambda v: _finite(v) and 0 <= v <= 1, "a number in [0, 1]"))
 
 
 @dataclass
 class OptimConfig:
     lr: float = _value(3e-4, POSITIVE_FLOAT)
+    #: the entropy temperature's own learning rate (null: ``lr``, the paper's)
+    alpha_lr: Any = _value(None, _optional(POSITIVE_FLOAT, "optim.lr"))
     weight_decay: float = _value(1e-5, NON_NEGATIVE_FLOAT)
     #: the world model's forward pass in ``"fp32"`` (default) or under bf16 autocast (``"bf16"``; its backward
     #: follows; weights, optimisers and the SAC stay fp32)
@@ -367,6 +372,12 @@ class TrainConfig:
             raise ConfigError(
                 f"config value checkpoint.keep_every={keep} is invalid: keep_every={keep} must be a multiple of "
                 f"checkpoint_every={every} (the kept checkpoints are copies of the periodic ones)"
+            )
+        if self.replay.hindsight > 0 and exception_map(self.env.exceptions).goals:
+            raise ConfigError(
+                f"config value replay.hindsight={self.replay.hindsight!r} is invalid: hindsight relabelling needs "
+                f"env.exceptions=none (got {self.env.exceptions!r}; with exceptions the feedback voice depends on the "
+                "command)"
             )
         if self.agent.architecture == "sac_gru":
             if self.loss.curiosity != "none":

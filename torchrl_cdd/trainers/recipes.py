@@ -111,7 +111,8 @@ class CDDRecipe(Recipe):
             action_prior_coef=loss.action_prior_coef,
             fidelity=config.fidelity,
         )
-        optimizers = make_optimizers(losses, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
+        o = config.optim
+        optimizers = make_optimizers(losses, lr=o.lr, weight_decay=o.weight_decay, alpha_lr=o.alpha_lr)
         stepper = CDDOptimizationStepper(
             losses, optimizers, actor_delay=loss.actor_delay, fidelity=config.fidelity, precision=config.optim.precision
         )
@@ -137,7 +138,8 @@ class SACGRURecipe(Recipe):
             fidelity=config.fidelity,
             **({} if loss.alpha_init is None else {"alpha_init": loss.alpha_init}),
         )
-        optimizers = make_sac_gru_optimizers(agent, losses, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
+        o = config.optim
+        optimizers = make_sac_gru_optimizers(agent, losses, lr=o.lr, weight_decay=o.weight_decay, alpha_lr=o.alpha_lr)
         stepper = SACGRUOptimizationStepper(
             agent,
             losses,

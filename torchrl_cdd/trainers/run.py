@@ -28,6 +28,7 @@ from torchrl_cdd.trainers.checkpoint import (
 )
 from torchrl_cdd.trainers.collection import TrainingEnvs
 from torchrl_cdd.trainers.config import ARCHITECTURES, TrainConfig
+from torchrl_cdd.trainers.hindsight import FeedbackHindsight
 from torchrl_cdd.trainers.recipes import RECIPES
 from torchrl_cdd.trainers.run_folder import RunFolderLock, prepare_fresh_start, record_launch
 from torchrl_cdd.trainers.schedule import EpochSchedule
@@ -36,7 +37,7 @@ __all__ = ["CDDTrainingRun", "seed_everything", "ARCHITECTURES"]
 
 
 #: Fingerprint entries that older checkpoints lack: every checkpoint from before the baseline is the paper's model.
-LEGACY = {"architecture": "cdd"}
+LEGACY = {"architecture": "cdd", "hindsight": 0.0, "alpha_lr": None}
 
 
 class CDDTrainingRun:
@@ -79,6 +80,10 @@ class CDDTrainingRun:
                 seed=config.seed + 1,
                 device=self.device,
             )
+            if r.hindsight > 0:
+                self.replay.append_transform(
+                    FeedbackHindsight(self.vocabulary, probability=r.hindsight, exceptions=self.exceptions)
+                )
             self._build_collection(checkpoint)
             self._build_trainer(checkpoint)
             if checkpoint is not None:
