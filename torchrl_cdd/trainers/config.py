@@ -63,7 +63,7 @@ RESUME_FIXED: tuple[str, ...] = (
     *("agent.architecture", "fidelity", "env.clip_actions", "env.reference_control_feedback", "loss.dkl_max"),
     *("loss.gamma", "loss.tau", "loss.actor_delay", "loss.target_entropy_per_dim", "loss.alpha_init"),
     *("loss.action_prior_coef", "collector.updates_per_epoch", "optim.lr", "optim.weight_decay"),
-    *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr"),
+    *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr", "loss.sac_updates"),
 )
 
 
@@ -160,6 +160,8 @@ class LossConfig:
     target_entropy_per_dim: float = _value(-1.5, (_finite, "a finite number"))
     alpha_init: Any = _value(None, _optional(POSITIVE_FLOAT, "1 / action size"))
     action_prior_coef: float = _value(0.05, NON_NEGATIVE_FLOAT)
+    #: SAC steps per update on the one batch's world-model latents (1: the paper's)
+    sac_updates: int = _value(1, POSITIVE_INT)
 
 
 @dataclass

@@ -114,7 +114,12 @@ class CDDRecipe(Recipe):
         o = config.optim
         optimizers = make_optimizers(losses, lr=o.lr, weight_decay=o.weight_decay, alpha_lr=o.alpha_lr)
         stepper = CDDOptimizationStepper(
-            losses, optimizers, actor_delay=loss.actor_delay, fidelity=config.fidelity, precision=config.optim.precision
+            losses,
+            optimizers,
+            actor_delay=loss.actor_delay,
+            fidelity=config.fidelity,
+            precision=config.optim.precision,
+            sac_updates=loss.sac_updates,
         )
         return BuiltAgent(agent, losses, optimizers, stepper)
 

@@ -63,6 +63,9 @@ class CDDOptimizationStepper(DelayedActorStepper):
             together (one backward pass; TorchRL's SAC detaches what each term must not train).
         precision: ``"fp32"`` (default) or ``"bf16"``: the world model's forward pass under bf16 autocast (an
             option for speed on CPUs with bf16 matrix units, and GPUs; not the paper's arithmetic).
+        sac_updates: SAC steps per update on the world model's latents of the one batch (default 1, the paper's).
+            Each repeats the critics', α's and, on every ``actor_delay``-th SAC step, the actor's step; the world
+            model's pass (two thirds of an update's time) is not repeated.
     """
 
     required = ("world_model", "critic", "actor", "alpha")
@@ -75,11 +78,15 @@ class CDDOptimizationStepper(DelayedActorStepper):
         actor_delay: int = 2,
         fidelity: Fidelity = "reference",
         precision: str = "fp32",
+        sac_updates: int = 1,
     ) -> None:
         fidelity = check_fidelity(fidelity)
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+        if isinstance(sac_updates, bool) or not isinstance(sac_updates, int) or sac_updates < 1:
+            raise ValueError(f"sac_updates must be a positive int, got {sac_updates!r}")
         self.precision = precision
+        self.sac_updates = sac_updates
         # the reference's first update is at epoch 2 (epoch 1 has an empty replay), where its actor steps
         super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=2 if fidelity == "reference" else 1)
         self.losses = losses
@@ -117,11 +124,15 @@ class CDDOptimizationStepper(DelayedActorStepper):
         with record_function(PROFILE_LABELS["curiosity"]):
             losses.curiosity(batch)
         actor_step = self.next_update_steps_actor()
+        epoch, per_update = self.updates + self.first_update_epoch - 1, self.sac_updates
         with record_function(PROFILE_LABELS["sac"]):
-            if self.fidelity == "reference":
-                sac = self._reference_sac_steps(batch, actor_step)
-            else:
-                sac = self._joint_sac_steps(batch, actor_step)
+            for k in range(per_update):
+                if per_update > 1:  # the actor steps on every actor_delay-th SAC step; with one, on those epochs
+                    actor_step = ((epoch - 1) * per_update + k + 1) % self.actor_delay == 0
+                if self.fidelity == "reference":
+                    sac = self._reference_sac_steps(batch, actor_step)
+                else:
+                    sac = self._joint_sac_steps(batch, actor_step)
 
         metrics = self.scalar_metrics(fe, sac)
         eta = losses.curiosity.eta
