@@ -194,6 +194,10 @@ def test_bad_settings_are_refused_naming_them() -> None:
         TrainConfig().replace(alpha_lr=0)
     with pytest.raises(ConfigError, match="loss.sac_updates=0"):
         TrainConfig().replace(sac_updates=0)
+    with pytest.raises(
+        ConfigError, match="loss.td_lambda=0 is invalid: expected null \\(TD\\(0\\)\\) or a number in \\(0, 1\\]"
+    ):
+        TrainConfig().replace(td_lambda=0)
 
 
 # ------------------------------------------------------------------------------ SAC steps per update, α's rate

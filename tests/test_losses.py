@@ -12,7 +12,8 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictModuleBase
 from torchrl.data import Bounded
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.objectives import SACLoss
+from torchrl.objectives.utils import SoftUpdate, ValueEstimators
 
 import torchrl_cdd.losses.sac as sac_module
 from torchrl_cdd import keys
@@ -154,6 +155,33 @@ def test_eta_zero_equals_torchrl_sacloss_values_and_gradients(qvalue_loss_coef: 
         torch.testing.assert_close(
             ours.qvalue_network_params.get(name).grad, qvalue_loss_coef * p.grad, rtol=1e-5, atol=1e-8
         )
+
+
+@pytest.mark.parametrize("lmbda", [0.5, 1.0])
+def test_td_lambda_targets_equal_torchrl_sacloss_with_the_same_estimator(lmbda: float) -> None:
+    """make_value_estimator(TDLambda) reaches the critics' target (it is not only γ), as in stock SACLoss."""
+    ours, stock = _twin_losses(curiosity=KLCuriosity("none"), action_prior_coef=0.0, qvalue_loss_coef=1.0)
+    for loss in (ours, stock):
+        loss.make_value_estimator(ValueEstimators.TDLambda, gamma=0.9, lmbda=lmbda)
+    data = sac_batch()
+
+    def target_of(loss: CuriositySACLoss) -> torch.Tensor:
+        td = data.clone()
+        loss.intrinsic_reward(td)  # η = 0: zero curiosity
+        torch.manual_seed(5)
+        return loss.q_target(td)
+
+    target = target_of(ours)
+    torch.manual_seed(5)
+    expected = stock._compute_target_v2(data.clone())
+    torch.testing.assert_close(target, expected, rtol=1e-6, atol=1e-6)
+    td0 = target_of(_twin_losses(curiosity=KLCuriosity("none"), action_prior_coef=0.0)[0])
+    # λ > 0 carries the later rewards back, so the targets differ from TD(0)'s before the episodes' ends, and at
+    # each episode's last valid step they are TD(0)'s (nothing later to carry)
+    assert not torch.allclose(target[0, :-1], td0[0, :-1])
+    last = data.get(keys.MASK).sum(-1) - 1
+    rows = torch.arange(data.shape[0])
+    torch.testing.assert_close(target[rows, last], td0[rows, last], rtol=1e-6, atol=1e-6)
 
 
 def test_defaults_are_the_reference_values() -> None:

@@ -274,9 +274,12 @@ class CuriositySACLoss(SACLoss):
         * d_{t+1}: ``("next", terminated)``; with ``fidelity="reference"`` the run points it at ``done``, so the
           target also stops at the 30-step limit (:doc:`/differences`).
 
-        The numerics are TorchRL's (:class:`~torchrl.objectives.SACLoss`'s twin-Q evaluation and its TD(0)
-        estimator's γ and key names); the equation is assembled here. Returns ``y`` without its trailing feature
-        dimension, as TorchRL's SAC v2 target.
+        The numerics are TorchRL's: :class:`~torchrl.objectives.SACLoss`'s twin-Q evaluation and the loss's value
+        estimator, which reads the summed reward and the soft value (``value_estimate(..., next_value=...)``).
+        With the default TD(0) estimator that is the equation above; ``make_value_estimator(ValueEstimators.
+        TDLambda, lmbda=...)`` gives the TD(λ) return of the same soft values along the episode's time dimension
+        (the last batch dimension). Returns ``y`` without its trailing feature dimension, as TorchRL's SAC v2
+        target.
         """
         extrinsic = keys.require(tensordict, keys.next_key(self.tensor_keys.extrinsic_reward), "CuriositySACLoss")
         curiosity = keys.require(tensordict, keys.next_key(self.tensor_keys.intrinsic_reward), "CuriositySACLoss")
@@ -295,11 +298,10 @@ class CuriositySACLoss(SACLoss):
         if target_q.shape[-next_log_prob.dim() :] != next_log_prob.shape:
             next_log_prob = next_log_prob.unsqueeze(-1)
         soft_value = (target_q - self._alpha * next_log_prob).min(0)[0]  # min_i Q̄_i − α log π
-        estimator = self.value_estimator
-        done = tensordict.get(("next", estimator.tensor_keys.done))
-        terminated = tensordict.get(("next", estimator.tensor_keys.terminated), default=done)
-        not_terminated = (~terminated).int()
-        return (reward + estimator.gamma.to(reward.device) * not_terminated * soft_value).squeeze(-1)
+        # the value estimator turns the soft value of h_{t+1} into the target: TD(0) (the paper's) gives
+        # r + γ (1 − d) V exactly as written above; TD(λ) (make_value_estimator(ValueEstimators.TDLambda)) mixes
+        # the n-step returns along each [B, T] episode, stopping at its done steps
+        return self.value_estimator.value_estimate(tensordict, next_value=soft_value).squeeze(-1)
 
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
         """SACLoss's target hook: :meth:`q_target` (paper Eq. 4)."""

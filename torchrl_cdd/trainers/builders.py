@@ -17,6 +17,7 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ParallelEnv
 from torchrl.objectives import SoftUpdate
+from torchrl.objectives.utils import ValueEstimators
 from torchrl.trainers import Trainer
 
 from torchrl_cdd import keys
@@ -119,6 +120,7 @@ def make_losses(
     target_entropy_per_dim: float = -1.5,
     action_prior_coef: float = 0.05,
     alpha_init: float | None = None,
+    td_lambda: float | None = None,
     fidelity: Fidelity = "reference",
 ) -> CDDLosses:
     """Free energy (paper Eq. 1), KL curiosity (Eq. 3, Table S9) and SAC with the Q target of Eq. 4.
@@ -134,6 +136,9 @@ def make_losses(
     complexity and critic losses averaged over padded steps too (reference_code.rst quirk #8), and the critic target
     multiplied by (1 − done), so it stops at the 30-step limit as well as at a win (reference_code.rst §4.4).
     ``"improved"`` averages over valid steps only and bootstraps through the time limit (``truncated``).
+
+    ``td_lambda=None`` (the paper's) gives the critics TD(0) targets (paper Eq. 4); a λ in (0, 1] gives them TorchRL's
+    TD(λ) return of the same soft values along each episode (``ValueEstimators.TDLambda``).
     """
     fidelity = check_fidelity(fidelity)
     reference = fidelity == "reference"
@@ -141,6 +146,8 @@ def make_losses(
         raise ValueError(f"tau must be in (0, 1], got {tau}")
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    if td_lambda is not None and not 0.0 < td_lambda <= 1.0:
+        raise ValueError(f"td_lambda must be None (TD(0)) or in (0, 1], got {td_lambda}")
     free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=reference)
     # the curiosity writes r^int only: CuriositySACLoss.q_target sums it with the reward, once (Eq. 4)
     kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max, total_reward_key=None)
@@ -156,7 +163,10 @@ def make_losses(
     )
     if reference:
         sac.set_keys(terminated=keys.DONE)
-    sac.make_value_estimator(gamma=gamma)
+    if td_lambda is None:
+        sac.make_value_estimator(gamma=gamma)
+    else:
+        sac.make_value_estimator(ValueEstimators.TDLambda, gamma=gamma, lmbda=td_lambda)
     return CDDLosses(free_energy, kl_curiosity, sac, SoftUpdate(sac, tau=tau))
 
 

@@ -63,7 +63,7 @@ RESUME_FIXED: tuple[str, ...] = (
     *("agent.architecture", "fidelity", "env.clip_actions", "env.reference_control_feedback", "loss.dkl_max"),
     *("loss.gamma", "loss.tau", "loss.actor_delay", "loss.target_entropy_per_dim", "loss.alpha_init"),
     *("loss.action_prior_coef", "collector.updates_per_epoch", "optim.lr", "optim.weight_decay"),
-    *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr", "loss.sac_updates"),
+    *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr", "loss.sac_updates", "loss.td_lambda"),
 )
 
 
@@ -162,6 +162,10 @@ class LossConfig:
     action_prior_coef: float = _value(0.05, NON_NEGATIVE_FLOAT)
     #: SAC steps per update on the one batch's world-model latents (1: the paper's)
     sac_updates: int = _value(1, POSITIVE_INT)
+    #: the critics' target: null, the paper's TD(0), or TorchRL's TD(λ) with this λ
+    td_lambda: Any = _value(
+        None, (lambda v: v is None or (_finite(v) and 0 < v <= 1), "null (TD(0)) or a number in (0, 1]")
+    )
 
 
 @dataclass

@@ -109,6 +109,7 @@ class CDDRecipe(Recipe):
             target_entropy_per_dim=loss.target_entropy_per_dim,
             alpha_init=loss.alpha_init,
             action_prior_coef=loss.action_prior_coef,
+            td_lambda=loss.td_lambda,
             fidelity=config.fidelity,
         )
         o = config.optim

@@ -37,7 +37,7 @@ __all__ = ["CDDTrainingRun", "seed_everything", "ARCHITECTURES"]
 
 
 #: Fingerprint entries that older checkpoints lack: every checkpoint from before the baseline is the paper's model.
-LEGACY = {"architecture": "cdd", "hindsight": 0.0, "alpha_lr": None, "sac_updates": 1}
+LEGACY = {"architecture": "cdd", "hindsight": 0.0, "alpha_lr": None, "sac_updates": 1, "td_lambda": None}
 
 
 class CDDTrainingRun:

@@ -8,3 +8,4 @@ target_entropy_per_dim: -1.5   # the reference's per-dimension target; the summe
 alpha_init: null               # initial entropy temperature; null: 1 / action_size = 0.25 (the reference's 1 on a mean log-prob)
 action_prior_coef: 0.05        # the reference's normal_alpha (policy prior N(0, I) on the action)
 sac_updates: 1                 # SAC steps per update on the batch's world-model latents (1: the paper's)
+td_lambda: null                # the critics' target: null = TD(0) (the paper's), or TD(lambda) with this lambda

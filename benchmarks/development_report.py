@@ -1,0 +1,278 @@
+"""The development of several presets side by side: success per block, the sweeps, a random policy, the cost.
+
+Reads a folder laid out as ``<root>/<preset>/seed<N>/`` (each a run's ``episodes.csv`` and ``scalars.csv``, plain
+or gzip-compressed, and the ``time.txt`` that ``/usr/bin/time -v`` wrote for the run's one command), and writes
+``<root>/development.md`` and ``<root>/development.png``:
+
+* per run and per block of ``--block`` epochs (default 1,000): the training-episode success on the **learned**
+  goals with its 95% Wilson interval, and the every-50-epochs test on the **unlearned** goals;
+* per run, at each full sweep (every goal once; epochs 5,000 and 10,000 by default): learned and unlearned
+  success, deterministic and stochastic, with intervals;
+* a uniformly random policy's success on the same learned and unlearned goals, in each preset's arena (the
+  fidelity modes render differently), measured once and kept in ``<root>/random_policy.json``;
+* per run: wall time, CPU time and epochs per second (from ``time.txt``), and the first block whose learned-goal
+  success reaches 50% with the core-hours that took at the run's own speed.
+
+``--pack RUN --preset NAME --seed N`` first copies a run folder's CSVs (gzip-compressed), its ``config.yaml`` and
+its ``time.txt`` into ``<root>/NAME/seedN/``.
+
+    python benchmarks/development_report.py docs/_static/development --pack <run folder> --preset fast --seed 0
+    python benchmarks/development_report.py docs/_static/development
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import re
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from _cli import nonnegative_int, positive_int
+from learning_check import random_policy_success, wilson_interval
+from paper_run_report import read_rows
+
+from torchrl_cdd.language import vocabulary
+
+#: The presets in the order the report shows them, with the arena (fidelity) each runs in.
+PRESET_FIDELITY = {"fast": "improved", "fast_no_curiosity": "improved", "paper": "reference"}
+
+
+@dataclass
+class Run:
+    """One run's results, read from its folder."""
+
+    preset: str
+    seed: int
+    rows: list[dict[str, str]]
+    wall_s: float | None = None
+    cpu_s: float | None = None
+    epochs: int = 0
+    blocks: list[dict] = field(default_factory=list)
+    sweeps: dict[int, dict[str, tuple[int, int]]] = field(default_factory=dict)
+
+
+def rate(wins: int, n: int) -> str:
+    """``0.412 (0.37-0.45, n=600)``: a success rate with its 95% Wilson interval."""
+    if n == 0:
+        return "–"
+    lo, hi = wilson_interval(wins, n)
+    return f"{wins / n:.3f} ({max(lo, 0.0):.2f}-{min(hi, 1.0):.2f}, n={n})"
+
+
+def parse_time_file(path: Path) -> tuple[float | None, float | None]:
+    """(wall seconds, user + system seconds) from ``/usr/bin/time -v`` output."""
+    if not path.exists():
+        return None, None
+    text = path.read_text()
+    wall = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): ([\d:.]+)", text)
+    user = re.search(r"User time \(seconds\): ([\d.]+)", text)
+    system = re.search(r"System time \(seconds\): ([\d.]+)", text)
+    wall_s = None
+    if wall:
+        parts = [float(p) for p in wall.group(1).split(":")]
+        wall_s = sum(p * 60**i for i, p in enumerate(reversed(parts)))
+    cpu_s = float(user.group(1)) + float(system.group(1)) if user and system else None
+    return wall_s, cpu_s
+
+
+def read_run(folder: Path, preset: str, seed: int, block: int) -> Run:
+    rows = read_rows(folder, "episodes.csv")
+    run = Run(preset, seed, rows)
+    run.wall_s, run.cpu_s = parse_time_file(folder / "time.txt")
+    train = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "train" and r["is_exception"] == "0"]
+    run.epochs = max(e for e, _ in train)
+    tests = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "test"]
+    for start in range(0, run.epochs, block):
+        end = min(start + block, run.epochs)
+        b = [s for e, s in train if start < e <= end]
+        t = [s for e, s in tests if start < e <= end]
+        run.blocks.append({"start": start + 1, "end": end, "learned": (sum(b), len(b)), "test": (sum(t), len(t))})
+    for r in rows:
+        if r["phase"].startswith("sweep_"):
+            epoch, mode = int(r["epoch"]), r["phase"].removeprefix("sweep_")
+            entry = run.sweeps.setdefault(epoch, {})
+            key = f"{'learned' if r['split'] == 'train' else 'unlearned'}_{mode}"
+            wins, n = entry.get(key, (0, 0))
+            entry[key] = (wins + int(r["success"]), n + 1)
+    return run
+
+
+def first_block_at(run: Run, level: float) -> dict | None:
+    return next((b for b in run.blocks if b["learned"][1] and b["learned"][0] / b["learned"][1] >= level), None)
+
+
+def random_rates(root: Path, fidelities: Sequence[str], episodes: int, seed: int) -> dict[str, dict[str, float]]:
+    """A random policy's success per fidelity and split (learned = the training goals), kept in a JSON file."""
+    path = root / "random_policy.json"
+    saved = json.loads(path.read_text()) if path.exists() else {}
+    vocab = vocabulary(3)
+    for fidelity in fidelities:
+        entry = saved.get(fidelity)
+        if entry is not None and entry.get("episodes") == episodes and entry.get("seed") == seed:
+            continue
+        rates = {}
+        for i, split in enumerate(("train", "test")):
+            per_verb = random_policy_success(
+                episodes, seed=seed + 7 + i, vocabulary=vocab, fidelity=fidelity, split=split
+            )
+            rates[split] = float(np.mean(list(per_verb.values())))  # the verbs are sampled uniformly
+        saved[fidelity] = {"episodes": episodes, "seed": seed, **rates}
+        path.write_text(json.dumps(saved, indent=1) + "\n")
+    return saved
+
+
+def pack(run_dir: Path, target: Path) -> None:
+    """Copy a run's CSVs (gzip), config and time file into ``target``."""
+    target.mkdir(parents=True, exist_ok=True)
+    for name in ("episodes.csv", "scalars.csv"):
+        src = run_dir / name
+        if not src.exists():
+            raise FileNotFoundError(f"{str(src)!r} is missing")
+        with src.open("rb") as f_in, gzip.open(target / f"{name}.gz", "wb", compresslevel=9) as f_out:
+            shutil.copyfileobj(f_in, f_out)
+    for name in ("config.yaml", "time.txt"):
+        if (run_dir / name).exists():
+            shutil.copyfile(run_dir / name, target / name)
+
+
+def report(runs: list[Run], random: dict[str, dict[str, float]], block: int) -> str:
+    lines = ["# Development per preset", ""]
+    lines.append("A uniformly random policy on the same goals (its arena per fidelity):")
+    lines.append("")
+    for fidelity, r in random.items():
+        n = r["episodes"]
+        lines.append(
+            f"- {fidelity}: learned goals {rate(round(r['train'] * n), n)}, unlearned goals {rate(round(r['test'] * n), n)}"
+        )
+    lines += ["", f"## Success on the learned goals per {block:,}-epoch block (training episodes)", ""]
+    ends = sorted({b["end"] for run in runs for b in run.blocks})
+    header = "| epochs | " + " | ".join(f"{run.preset} seed {run.seed}" for run in runs) + " |"
+    lines += [header, "|---" * (len(runs) + 1) + "|"]
+    for end in ends:
+        cells = []
+        for run in runs:
+            b = next((b for b in run.blocks if b["end"] == end), None)
+            cells.append(rate(*b["learned"]) if b else "")
+        start = next(b["start"] for run in runs for b in run.blocks if b["end"] == end)
+        lines.append(f"| {start:,}-{end:,} | " + " | ".join(cells) + " |")
+    lines += ["", f"## The unlearned goals' test (one episode every 50 epochs) per {block:,}-epoch block", ""]
+    lines += [header, "|---" * (len(runs) + 1) + "|"]
+    for end in ends:
+        cells = []
+        for run in runs:
+            b = next((b for b in run.blocks if b["end"] == end), None)
+            cells.append(f"{b['test'][0]}/{b['test'][1]}" if b else "")
+        start = next(b["start"] for run in runs for b in run.blocks if b["end"] == end)
+        lines.append(f"| {start:,}-{end:,} | " + " | ".join(cells) + " |")
+    lines += ["", "## Sweeps: every goal once", ""]
+    lines += [
+        "| run | epoch | learned, deterministic | learned, stochastic | unlearned, deterministic | unlearned, stochastic |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run in runs:
+        for epoch, s in sorted(run.sweeps.items()):
+            cells = [
+                rate(*s.get(k, (0, 0)))
+                for k in (
+                    "learned_deterministic",
+                    "learned_stochastic",
+                    "unlearned_deterministic",
+                    "unlearned_stochastic",
+                )
+            ]
+            lines.append(f"| {run.preset} seed {run.seed} | {epoch:,} | " + " | ".join(cells) + " |")
+    lines += ["", "## Cost", ""]
+    lines += [
+        "| run | epochs | wall time | CPU time | epochs/s | first block at ≥ 50% learned | core-hours to it |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for run in runs:
+        eps = run.epochs / run.wall_s if run.wall_s else None
+        hit = first_block_at(run, 0.5)
+        reached = f"{hit['start']:,}-{hit['end']:,}" if hit else "not reached"
+        core_h = hit["end"] * (run.cpu_s / run.epochs) / 3600 if hit and run.cpu_s else None
+        lines.append(
+            f"| {run.preset} seed {run.seed} | {run.epochs:,} | "
+            f"{f'{run.wall_s / 3600:.2f} h' if run.wall_s else '–'} | {f'{run.cpu_s / 3600:.2f} h' if run.cpu_s else '–'} | "
+            f"{f'{eps:.2f}' if eps else '–'} | {reached} | "
+            f"{f'{core_h:.1f}' if core_h else '–'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def figure(runs: list[Run], random: dict[str, dict[str, float]], block: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    presets = [p for p in PRESET_FIDELITY if any(r.preset == p for r in runs)]
+    presets += sorted({r.preset for r in runs} - set(presets))
+    fig, axes = plt.subplots(1, len(presets), figsize=(4.2 * len(presets), 3.8), sharey=True, squeeze=False)
+    for ax, preset in zip(axes[0], presets, strict=True):
+        for i, run in enumerate(r for r in runs if r.preset == preset):
+            ends = [b["end"] for b in run.blocks]
+            learned = [b["learned"][0] / max(1, b["learned"][1]) for b in run.blocks]
+            test = [b["test"][0] / max(1, b["test"][1]) for b in run.blocks]
+            ax.plot(ends, learned, "o-", color=f"C{i}", ms=3, label=f"seed {run.seed}: learned goals")
+            ax.plot(ends, test, "s:", color=f"C{i}", ms=3, alpha=0.7, label=f"seed {run.seed}: unlearned (test)")
+            for epoch, s in sorted(run.sweeps.items()):
+                wins, n = s.get("unlearned_deterministic", (0, 0))
+                if n:
+                    ax.plot([epoch], [wins / n], "*", color=f"C{i}", ms=10)
+        fidelity = PRESET_FIDELITY.get(preset)
+        if fidelity in random:
+            ax.axhline(random[fidelity]["train"], color="grey", ls="--", lw=1, label="random policy, learned")
+        ax.set_title(f"{preset} ({fidelity})", fontsize=10)
+        ax.set_xlabel("epoch (end of block)")
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel(f"success per {block:,}-epoch block")
+    axes[0][-1].legend(fontsize=7, loc="upper left")
+    fig.text(0.5, 0.005, "stars: deterministic sweep of the unlearned goals", ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("root", type=Path, help="the folder of <preset>/seed<N>/ runs")
+    parser.add_argument("--block", type=positive_int, default=1000)
+    parser.add_argument("--random-episodes", type=positive_int, default=600)
+    parser.add_argument("--random-seed", type=nonnegative_int, default=0)
+    parser.add_argument("--pack", type=Path, default=None, help="a run folder to copy into the layout first")
+    parser.add_argument("--preset", default=None, help="with --pack: the preset's folder name")
+    parser.add_argument("--seed", type=nonnegative_int, default=None, help="with --pack: the run's seed")
+    args = parser.parse_args()
+    if args.pack is not None:
+        if args.preset is None or args.seed is None:
+            parser.error("--pack needs --preset and --seed")
+        if not args.pack.is_dir():
+            parser.error(f"no run folder {str(args.pack)!r}")
+        pack(args.pack, args.root / args.preset / f"seed{args.seed}")
+    folders = sorted(args.root.glob("*/seed*"))
+    if not folders:
+        parser.error(f"no <preset>/seed<N>/ folders under {str(args.root)!r}")
+    order = {p: i for i, p in enumerate(PRESET_FIDELITY)}
+    runs = [
+        read_run(f, f.parent.name, int(f.name.removeprefix("seed")), args.block)
+        for f in sorted(folders, key=lambda f: (order.get(f.parent.name, 99), f.parent.name, f.name))
+    ]
+    fidelities = sorted({PRESET_FIDELITY.get(r.preset, "improved") for r in runs})
+    random = random_rates(args.root, fidelities, args.random_episodes, args.random_seed)
+    random = {f: random[f] for f in fidelities}
+    text = report(runs, random, args.block)
+    print(text)
+    (args.root / "development.md").write_text(text)
+    figure(runs, random, args.block, args.root / "development.png")
+    print(f"wrote {args.root / 'development.md'} and {args.root / 'development.png'}")
+
+
+if __name__ == "__main__":
+    main()
