@@ -19,6 +19,7 @@ See ``docs/agent.rst`` ("The agent") for the data flow of one step and the key n
 * :mod:`~torchrl_cdd.modules.params`: :func:`count_parameters`, :func:`agent_parameter_counts`.
 """
 
+from torchrl_cdd.modules.acting_step import LeanActingStep
 from torchrl_cdd.modules.actor_critic import ActorNetwork, QNetwork, make_actor, make_critic
 from torchrl_cdd.modules.agent import CDDAgent
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
@@ -62,6 +63,7 @@ __all__ = [
     "VRNNCell",
     "CDDActingPolicy",
     "make_acting_policy",
+    "LeanActingStep",
     "count_parameters",
     "agent_parameter_counts",
 ]

@@ -175,6 +175,9 @@ class CollectorConfig:
     #: compilation; the same actions within float rounding. On the project's CPU it took 7 % off collection and
     #: nothing off an epoch (docs: Training, Speed)
     compile_policy: bool = _value(False, BOOLEAN)
+    #: act with :class:`~torchrl_cdd.modules.LeanActingStep` where one environment trains (the same actions as the
+    #: full policy, in a third of its time); false: the full TensorDict policy
+    lean_policy: bool = _value(True, BOOLEAN)
 
 
 @dataclass

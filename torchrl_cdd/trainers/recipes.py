@@ -28,6 +28,7 @@ from torchrl_cdd.baselines import (
     make_sac_gru_losses,
     make_sac_gru_optimizers,
 )
+from torchrl_cdd.modules.acting_step import LeanActingStep
 from torchrl_cdd.trainers.builders import make_agent, make_losses, make_optimizers
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.replay import drop_acting_extras
@@ -83,6 +84,10 @@ class Recipe:
         """The collected batch without what the acting policy wrote that every update recomputes."""
         return drop_acting_extras(batch)
 
+    def collector_policy(self, agent: Any, config: TrainConfig) -> tuple[nn.Module, bool]:
+        """The policy the training collector acts with, and whether the collector should ``torch.compile`` it."""
+        return agent.policy, config.collector.compile_policy
+
 
 class CDDRecipe(Recipe):
     """The paper's agent: :func:`~torchrl_cdd.trainers.make_agent`, :func:`~torchrl_cdd.trainers.make_losses`,
@@ -123,6 +128,15 @@ class CDDRecipe(Recipe):
             sac_updates=loss.sac_updates,
         )
         return BuiltAgent(agent, losses, optimizers, stepper)
+
+    def collector_policy(self, agent: Any, config: TrainConfig) -> tuple[nn.Module, bool]:
+        """:class:`~torchrl_cdd.modules.LeanActingStep` for one training environment (``collector.lean_policy``,
+        the same actions as the full policy; it compiles itself with ``collector.compile_policy``), otherwise the
+        full policy."""
+        c = config.collector
+        if c.lean_policy and config.env.num_envs == 1:
+            return LeanActingStep(agent.world_model, agent.actor, compile=c.compile_policy), False
+        return super().collector_policy(agent, config)
 
 
 class SACGRURecipe(Recipe):

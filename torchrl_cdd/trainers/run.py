@@ -113,13 +113,14 @@ class CDDTrainingRun:
         saved = None if checkpoint is None else checkpoint["state"]
         self.training_envs = TrainingEnvs(self.config, saved=saved, device=self.device)
         self.train_env, num_envs = self.training_envs.env, self.config.env.num_envs
+        policy, compile_policy = self.recipe.collector_policy(self.agent, self.config)
         self.collector = make_collector(
             self.train_env,
-            self.agent.policy,
+            policy,
             num_envs=num_envs,
             max_steps=self.max_steps,
             device=self.device,
-            compile_policy=self.config.collector.compile_policy,
+            compile_policy=compile_policy,
         )
 
     def _build_trainer(self, checkpoint: Mapping[str, Any] | None) -> None:
