@@ -85,5 +85,7 @@ def test_bad_input_and_misuse_are_refused_naming_the_problem() -> None:
 def test_the_compiled_step_draws_the_same_actions() -> None:
     agent = make_agent(fidelity="improved")
     eager = _episode(LeanActingStep(agent.world_model, agent.actor), "improved", ExplorationType.RANDOM)
-    compiled = _episode(LeanActingStep(agent.world_model, agent.actor, compile=True), "improved", ExplorationType.RANDOM)
+    compiled = _episode(
+        LeanActingStep(agent.world_model, agent.actor, compile=True), "improved", ExplorationType.RANDOM
+    )
     torch.testing.assert_close(compiled.get(keys.ACTION), eager.get(keys.ACTION), rtol=0, atol=1e-5)
