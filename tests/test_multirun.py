@@ -37,6 +37,8 @@ EXPERIMENTS = {
     "exp2_set3": {"loss.curiosity": "all", "env.vocabulary": 3},
     "exp3_exceptions": {"env.exceptions": "exceptions", "loss.curiosity": "all"},
     "exp3_control": {"env.exceptions": "pseudo_exceptions", "loss.curiosity": "all"},
+    "fast": {"fidelity": "improved", "loss.curiosity": "all", "replay.hindsight": 1.0, "loss.sac_updates": 8},
+    "fast_no_curiosity": {"fidelity": "improved", "loss.curiosity": "none", "replay.hindsight": 1.0},
     "baseline_sac_gru": {"agent.architecture": "sac_gru", "loss.curiosity": "none", "env.verbs": None},
     "baseline_sac_gru_three": {
         "agent.architecture": "sac_gru",
