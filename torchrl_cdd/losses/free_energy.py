@@ -27,6 +27,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import LossModule
 
 from torchrl_cdd import keys
+from torchrl_cdd.kernels import binary_cross_entropy
 
 __all__ = ["FreeEnergyLoss", "BETA", "UPSILON", "LIKELIHOODS", "Likelihood"]
 
@@ -269,10 +270,8 @@ class FreeEnergyLoss(LossModule):
                 f"{tuple(target.shape)}."
             )
         target = target.to(prediction.dtype)
-        if likelihood == "bernoulli":
-            nll = F.binary_cross_entropy(prediction, target, reduction="none")
-        else:
-            nll = (prediction - target).pow(2)
+        # binary_cross_entropy: F.binary_cross_entropy's formulas, vectorised (torchrl_cdd.kernels)
+        nll = binary_cross_entropy(prediction, target) if likelihood == "bernoulli" else (prediction - target).pow(2)
         return nll.flatten(batch_dims).mean(-1)
 
     # -------------------------------------------------------------------------------------------- forward
