@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 from tensordict import TensorDict
 
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint, make_replay_buffer, save_checkpoint
@@ -356,6 +357,22 @@ def test_train_cli_smoke_preset(tmp_path: Path) -> None:
     assert "[torchrl][INFO]" not in proc.stdout + proc.stderr  # TorchRL's INFO lines are off in the script
     assert (tmp_path / "config.yaml").exists()
     assert len([r for r in _read(tmp_path / "episodes.csv") if r["phase"] == "train"]) == 4
+
+
+@pytest.mark.parametrize("preset", ["fast", "fast_no_curiosity"])
+def test_the_fast_presets_run_20_epochs_relabelling_and_stepping_sac_eight_times(tmp_path: Path, preset: str) -> None:
+    """A 20-epoch run of each fast preset (docs: Developing faster), end to end through the CLI."""
+    proc = _train_cli(f"preset={preset}", "epochs=20", "logger.progress_bar=false", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    config = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    assert config["fidelity"] == "improved" and config["replay"]["hindsight"] == 1.0
+    assert config["loss"]["sac_updates"] == 8
+    assert config["loss"]["curiosity"] == ("all" if preset == "fast" else "none")
+    rows = _read(tmp_path / "episodes.csv")
+    assert len([r for r in rows if r["phase"] == "train"]) == 20
+    state = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)["state"]
+    assert state["stepper"]["updates"] == 20  # improved timing: an update on every epoch, 8 SAC steps each
+    assert state["stepper"]["optimizers"]["critic"]["state"][0]["step"].item() == 160
 
 
 def test_alpha_starts_where_the_reference_entropy_weight_starts() -> None:
