@@ -9,7 +9,8 @@ every update sees a full batch of 32 × 30 steps, as in the bulk of a run.
 ``--against <git-ref>`` times this checkout against another commit on the same machine: it checks the commit out
 in a temporary ``git worktree``, then runs a fresh worker process per side and round, alternating (A B A B, at
 least 3 rounds), each timing ``--epochs`` epochs at ``--threads`` threads (default 1 there) with the same code (this
-file's worker, on each side's package). It prints each side's median collect, policy and update times, the
+file's worker, on each side's package). It prints each side's median CPU seconds (the process's CPU time, which
+other processes on a busy machine do not add to) of the epoch and its collect, policy and update parts, the
 update's GFLOP/s against this CPU's 1024² matmul rate, and last the ratio::
 
     python benchmarks/epoch_speed.py --against 343956d --epochs 30 --rounds 3
@@ -47,6 +48,10 @@ from torchrl_cdd.trainers import (
     make_optimizers,
     make_replay_buffer,
 )
+
+#: the clock of :func:`one_epoch` and :class:`TimedPolicy`: wall time, or (``--against``) the process's CPU time,
+#: which a busy machine's other processes do not inflate
+CLOCK = [time.perf_counter]
 
 REFERENCE_EPOCH_S = 1.95
 REFERENCE_PEAK_GB = 1.1
@@ -97,24 +102,25 @@ class TimedPolicy(TensorDictModuleBase):
         self.seconds = 0.0
 
     def forward(self, tensordict: Any) -> Any:
-        t0 = time.perf_counter()
+        t0 = CLOCK[0]()
         out = self.policy(tensordict)
-        self.seconds += time.perf_counter() - t0
+        self.seconds += CLOCK[0]() - t0
         return out
 
 
 def one_epoch(episodes: Iterator[Any], replay: Any, stepper: CDDOptimizationStepper) -> tuple[float, float, float, int]:
     """One epoch: seconds collecting, storing + sampling, updating, and the episode's steps."""
-    t0 = time.perf_counter()
+    clock = CLOCK[0]
+    t0 = clock()
     episode = next(episodes)
-    t1 = time.perf_counter()
+    t1 = clock()
     replay.extend(episode)
     batch = replay.sample()
-    t2 = time.perf_counter()
+    t2 = clock()
     stepper.update(batch)
     if torch.cuda.is_available():
         torch.cuda.synchronize()  # the update's kernels are done before the clock stops
-    t3 = time.perf_counter()
+    t3 = clock()
     return t1 - t0, t2 - t1, t3 - t2, int(episode["collector", "mask"].sum())
 
 
@@ -220,6 +226,7 @@ def main() -> None:
     if args.against is not None and args.rounds < 3:
         parser.error("--rounds must be at least 3 with --against")
     if args.worker:
+        CLOCK[0] = time.process_time
         apply_threads_and_seed(args)
         print(json.dumps(worker(args)))
         return
