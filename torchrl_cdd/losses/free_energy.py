@@ -27,7 +27,6 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import LossModule
 
 from torchrl_cdd import keys
-from torchrl_cdd.kernels import binary_cross_entropy
 
 __all__ = ["FreeEnergyLoss", "BETA", "UPSILON", "LIKELIHOODS", "Likelihood"]
 
@@ -270,8 +269,10 @@ class FreeEnergyLoss(LossModule):
                 f"{tuple(target.shape)}."
             )
         target = target.to(prediction.dtype)
-        # binary_cross_entropy: F.binary_cross_entropy's formulas, vectorised (torchrl_cdd.kernels)
-        nll = binary_cross_entropy(prediction, target) if likelihood == "bernoulli" else (prediction - target).pow(2)
+        if likelihood == "bernoulli":
+            nll = F.binary_cross_entropy(prediction, target, reduction="none")
+        else:
+            nll = (prediction - target).pow(2)
         return nll.flatten(batch_dims).mean(-1)
 
     # -------------------------------------------------------------------------------------------- forward

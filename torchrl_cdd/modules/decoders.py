@@ -14,7 +14,6 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from torchrl_cdd.kernels import PReLU
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
 from torchrl_cdd.modules._utils import SparseDropout, flatten_batch, run_gru, xavier_init_
 from torchrl_cdd.modules.encoders import DROPOUT
@@ -65,7 +64,7 @@ class VisionDecoder(nn.Module):
         self.image_shape = (c, h, w)
         self.grid = (channels, h // upscale, w // upscale)
         self.linear = nn.Linear(in_features, channels * self.grid[1] * self.grid[2])
-        self.features = nn.Sequential(nn.BatchNorm2d(channels), PReLU(), SparseDropout(dropout))
+        self.features = nn.Sequential(nn.BatchNorm2d(channels), nn.PReLU(), SparseDropout(dropout))
         self.conv = nn.Conv2d(
             channels, c * upscale * upscale, kernel_size, padding=kernel_size // 2, padding_mode="reflect"
         )
@@ -135,7 +134,7 @@ class VoiceDecoder(nn.Module):
         self.num_tokens = num_tokens
         width = sequence_length * hidden_size
         self.linear = nn.Sequential(
-            nn.Linear(in_features, width), nn.BatchNorm1d(width), PReLU(), SparseDropout(dropout)
+            nn.Linear(in_features, width), nn.BatchNorm1d(width), nn.PReLU(), SparseDropout(dropout)
         )
         self.gru = nn.GRUCell(hidden_size, hidden_size)
         self.logits = nn.Linear(hidden_size, num_tokens)

@@ -18,7 +18,6 @@ import torch
 from torch import nn
 
 from torchrl_cdd import keys
-from torchrl_cdd.kernels import PReLU
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
 from torchrl_cdd.modules._utils import (
     SparseDropout,
@@ -71,7 +70,7 @@ class VisionEncoder(nn.Module):
         in_features = 1
         for s in self.image_shape:
             in_features *= s
-        self.net = nn.Sequential(nn.Linear(in_features, out_features), PReLU(), SparseDropout(dropout))
+        self.net = nn.Sequential(nn.Linear(in_features, out_features), nn.PReLU(), SparseDropout(dropout))
         xavier_init_(self)
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
@@ -90,7 +89,7 @@ class _VectorEncoder(nn.Module):
         self.in_features = in_features
         self.out_features = out_features
         self.name = name
-        self.net = nn.Sequential(nn.Linear(in_features, out_features), nn.BatchNorm1d(out_features), PReLU())
+        self.net = nn.Sequential(nn.Linear(in_features, out_features), nn.BatchNorm1d(out_features), nn.PReLU())
         xavier_init_(self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -151,9 +150,11 @@ class VoiceEncoder(nn.Module):
         self.out_features = out_features
         self.name = name
         self.embedding = nn.Embedding(num_tokens, embedding_dim)
-        self.token_net = nn.Sequential(PReLU(), SparseDropout(dropout), nn.Linear(embedding_dim, hidden_size), PReLU())
+        self.token_net = nn.Sequential(
+            nn.PReLU(), SparseDropout(dropout), nn.Linear(embedding_dim, hidden_size), nn.PReLU()
+        )
         self.gru = nn.GRUCell(hidden_size, hidden_size)
-        self.head = nn.Sequential(PReLU(), nn.Linear(hidden_size, out_features))
+        self.head = nn.Sequential(nn.PReLU(), nn.Linear(hidden_size, out_features))
         xavier_init_(self)
 
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
@@ -187,7 +188,7 @@ class ActionEncoder(nn.Module):
         self.in_features = in_features
         self.out_features = out_features
         self.name = name
-        self.net = nn.Sequential(nn.Linear(in_features, out_features), PReLU())
+        self.net = nn.Sequential(nn.Linear(in_features, out_features), nn.PReLU())
         xavier_init_(self)
 
     def forward(self, action: torch.Tensor) -> torch.Tensor:
