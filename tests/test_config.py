@@ -37,12 +37,12 @@ def test_defaults_are_the_papers_run_and_every_value_has_a_check() -> None:
 
 
 def test_the_defaults_match_the_hydra_config_files() -> None:
-    """The schema and examples/config cannot drift apart: every group file's values equal the dataclass's."""
+    """The schema and torchrl_cdd/configs cannot drift apart: every group file's values equal the dataclass's."""
     import yaml
 
     defaults = TrainConfig().to_dict()
     for name in GROUPS:
-        values = yaml.safe_load((ROOT / "examples" / "config" / name / "default.yaml").read_text())
+        values = yaml.safe_load((ROOT / "torchrl_cdd" / "configs" / name / "default.yaml").read_text())
         assert values == defaults[name], name
 
 

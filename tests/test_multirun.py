@@ -15,7 +15,7 @@ import yaml
 from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG_DIR = ROOT / "examples" / "config"
+CONFIG_DIR = ROOT / "torchrl_cdd" / "configs"
 
 
 def _train_module():

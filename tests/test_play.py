@@ -149,6 +149,15 @@ def test_play_a_command_writes_its_video_and_reports(smoke_run: Path, tmp_path: 
     assert Image.open(out).n_frames == steps + 1
 
 
+def test_play_writes_its_video_beside_the_run_by_default(smoke_run: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)  # not into the current folder
+    checkpoint = smoke_run / "checkpoints" / "last.pt"
+    assert main(["--checkpoint", str(checkpoint), "--command", "push left red pillar", "--size", "32"]) == 0
+    video = smoke_run / "videos" / "play_push_left_red_pillar.mp4"
+    assert video.stat().st_size > 0 and f"video: {video}" in capsys.readouterr().out
+    assert not list(tmp_path.iterdir())
+
+
 def test_play_a_split_prints_a_success_table(smoke_run: Path, capsys) -> None:
     from torchrl_cdd.language import vocabulary
 

@@ -575,7 +575,7 @@ def test_a_run_folder_that_cannot_be_written_is_named(tmp_path: Path, capsys) ->
 
     spec = importlib.util.spec_from_file_location("train_cdd", ROOT / "examples" / "train_cdd.py")
     spec.loader.exec_module(importlib.util.module_from_spec(spec))  # registers the config schema
-    with initialize_config_dir(config_dir=str(ROOT / "examples" / "config"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(ROOT / "torchrl_cdd" / "configs"), version_base="1.3"):
         cfg = compose(config_name="config", return_hydra_config=True)
     assert cfg.hydra.job_logging.handlers.file["class"] == "torchrl_cdd.trainers.run_folder.RunLogFileHandler"
 

@@ -7,7 +7,8 @@
 
 With ``--command``, one episode of the commanded goal is played and filmed (shoulder view, the agent's 16 × 16
 view and its world model's one-step prediction side by side; :func:`~torchrl_cdd.trainers.film.film_episode`), written to
-``--out`` (MP4 or GIF; default ``play_<verb>_<colour>_<shape>.mp4``), and the command prints whether it succeeded,
+``--out`` (MP4 or GIF; default ``<run>/videos/play_<verb>_<colour>_<shape>.mp4``, beside the run it came from), and
+the command prints whether it succeeded,
 in how many steps, and what the robot heard. With ``--split train|test|all``, every goal of that split of the
 checkpoint's vocabulary is played once and a success table is printed; ``--video-dir`` also films each episode.
 
@@ -91,6 +92,15 @@ def _default_out(goal: Goal) -> Path:
     return Path("play_" + goal.text.replace(" ", "_") + ".mp4")
 
 
+def run_folder_of(checkpoint: str | Path) -> Path:
+    """The run folder a ``--checkpoint`` argument belongs to: the folder itself, or the folder that holds the
+    checkpoint's ``checkpoints/`` (another file: its own folder)."""
+    path = Path(checkpoint)
+    if path.is_dir():
+        return path
+    return path.parent.parent if path.parent.name == "checkpoints" else path.parent
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m torchrl_cdd.play",
@@ -100,7 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--command", help='a three-word command, e.g. "push left red cone"')
     what.add_argument("--split", choices=("train", "test", "all"), help="play every goal of this split once")
-    parser.add_argument("--out", type=Path, help="the video file (.mp4 or .gif) of --command")
+    parser.add_argument(
+        "--out", type=Path, help="the video file (.mp4 or .gif) of --command (default: <run>/videos/play_<goal>.mp4)"
+    )
     parser.add_argument("--video-dir", type=Path, help="with --split: film every episode into this folder")
     parser.add_argument("--deterministic", action="store_true", help="tanh of the actor's mean instead of a sample")
     parser.add_argument("--seed", type=int, default=0, help="the arena's and the policy's random seed")
@@ -113,7 +125,15 @@ def _parser() -> argparse.ArgumentParser:
 
 def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
     goal, split = _goal_in_vocabulary(loaded, args.command)
-    out = check_video_path(args.out if args.out is not None else _default_out(goal))
+    if args.out is None:
+        videos = run_folder_of(args.checkpoint) / "videos"
+        try:
+            videos.mkdir(exist_ok=True)
+        except OSError as err:
+            raise VideoError(f"cannot create {str(videos)!r} for the video ({err.strerror}); give --out") from None
+        out = check_video_path(videos / _default_out(goal))
+    else:
+        out = check_video_path(args.out)
     env = make_play_env(loaded, seed=args.seed)
     try:
         result = play_goal(

@@ -1,7 +1,7 @@
 """The training run's typed configuration: one dataclass per Hydra group, with every range check in one place.
 
-:class:`TrainConfig` mirrors ``examples/config`` (the groups ``env``, ``agent``, ``loss``, ``collector``,
-``replay``, ``optim``, ``logger``, ``eval``, ``checkpoint`` and the top-level keys); ``examples/train_cdd.py``
+:class:`TrainConfig` mirrors ``torchrl_cdd/configs`` (the groups ``env``, ``agent``, ``loss``, ``collector``,
+``replay``, ``optim``, ``logger``, ``eval``, ``checkpoint`` and the top-level keys); :mod:`torchrl_cdd.train`
 registers it as Hydra's structured config, so a misspelt key or a wrong type fails at composition, and
 :meth:`TrainConfig.validate` rejects a bad value with a message that names its key::
 

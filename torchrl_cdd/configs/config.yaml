@@ -1,7 +1,8 @@
-# examples/train_cdd.py: the paper's run by default (all curiosity, full vocabulary, 60,000 epochs).
+# python -m torchrl_cdd.train (and examples/train_cdd.py): the paper's run by default (all curiosity, full
+# vocabulary, 60,000 epochs).
 # Every group below is a folder beside this file; `preset=<name>` applies one experiment's overrides.
 defaults:
-  # the typed schema (torchrl_cdd.trainers.config.TrainConfig, registered by train_cdd.py): types and keys
+  # the typed schema (torchrl_cdd.trainers.config.TrainConfig, registered by torchrl_cdd.train): types and keys
   - schema
   - env: default
   - agent: default
@@ -39,6 +40,8 @@ hydra:
     subdir: seed${seed}
   job:
     chdir: false
+    # the run folder's log file is <name>.log whichever command starts the run
+    name: train_cdd
   job_logging:
     handlers:
       file:

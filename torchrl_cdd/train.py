@@ -1,0 +1,116 @@
+"""Train the curiosity-driven developmental agent of Tinker, Doya & Tani on the truck-crane arena.
+
+The training command of an installed package (``python -m torchrl_cdd.train``, or the ``cdd-train`` console
+script; ``examples/train_cdd.py`` calls the same :func:`main`), with its Hydra configs inside the package
+(``torchrl_cdd/configs``). The defaults are the paper's run: all curiosity, the full vocabulary, 60,000 epochs
+(one episode and one update per epoch). Presets select the paper's experiments::
+
+    python -m torchrl_cdd.train                          # Experiment 1, all curiosity (the paper's default)
+    python -m torchrl_cdd.train preset=exp1_no_curiosity seed=3
+    python -m torchrl_cdd.train preset=exp2_set1         # Experiment 2, smallest vocabulary
+    python -m torchrl_cdd.train preset=exp3_exceptions   # Experiment 3 (and preset=exp3_control)
+    python -m torchrl_cdd.train preset=baseline_sac_gru  # the SAC-GRU baseline (and preset=baseline_sac_gru_three)
+    python -m torchrl_cdd.train preset=fast              # the paper's agent trained faster (docs: Developing faster)
+    python -m torchrl_cdd.train preset=smoke             # a short end-to-end run
+
+Several seeds of one condition (Hydra multirun), in parallel processes, one per core (hydra-joblib-launcher)::
+
+    python -m torchrl_cdd.train -m preset=exp1_all_curiosity seed=0,1,2,3,4,5,6,7,8,9 hydra/launcher=parallel threads=1
+
+Runs land in ``outputs/<experiment>/seed<seed>/`` (multiruns: ``multirun/<experiment>/seed<seed>/``) with TensorBoard
+events in ``tb/``, ``episodes.csv``, ``scalars.csv`` and ``checkpoints/``. Running the same command again resumes
+every run from its ``checkpoints/last.pt``. See ``docs/reproducing.rst`` for every experiment of the paper.
+"""
+
+from __future__ import annotations
+
+import os
+
+# TorchRL prints INFO lines (in colour) unless told otherwise; keep a run's console to its own lines. Set
+# RL_LOGGING_LEVEL=INFO to see them again. Read by torchrl when it is first imported, so this comes first.
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import signal  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+try:
+    import hydra  # noqa: E402
+except ImportError as err:  # pragma: no cover - depends on the installation
+    raise SystemExit(
+        "error: training needs Hydra, which is in the package's 'train' extra: pip install 'torchrl-cdd[train]'"
+    ) from err
+import torch  # noqa: E402
+from hydra.core.config_store import ConfigStore  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+from torchrl_cdd.devices import parse_device  # noqa: E402
+from torchrl_cdd.language import LanguageError  # noqa: E402
+from torchrl_cdd.optimization import NonFiniteError  # noqa: E402
+from torchrl_cdd.trainers import CDDTrainingRun  # noqa: E402
+from torchrl_cdd.trainers.checkpoint import CheckpointError  # noqa: E402
+from torchrl_cdd.trainers.config import ConfigError, TrainConfig  # noqa: E402
+from torchrl_cdd.trainers.run_folder import RunFolderError  # noqa: E402
+
+# The typed schema under every preset: a misspelt key or a wrong type fails when Hydra composes the config.
+ConfigStore.instance().store(name="schema", node=TrainConfig)
+
+__all__ = ["ConfigError", "validate", "main"]
+
+
+def validate(cfg: DictConfig) -> TrainConfig:
+    """The composed Hydra config as a validated :class:`~torchrl_cdd.trainers.config.TrainConfig`; a bad value
+    raises :class:`ConfigError` naming its key."""
+    config = TrainConfig.from_mapping(OmegaConf.to_container(cfg, resolve=True))
+    try:
+        parse_device(config.device, setting="config value device")
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    return config
+
+
+@hydra.main(version_base="1.3", config_path="configs", config_name="config")
+def main(cfg: DictConfig) -> None:
+    """The training run of the composed config (Hydra's command line: ``key=value`` overrides, ``-m`` for
+    multiruns)."""
+    run_dir = Path(hydra.core.hydra_config.HydraConfig.get().runtime.output_dir)
+    try:
+        config = validate(cfg)
+        if config.threads is not None:
+            torch.set_num_threads(config.threads)
+        run = CDDTrainingRun(run_dir, config, hparams=config.flat())
+    except (ConfigError, CheckpointError, LanguageError, RunFolderError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    if run.complete:
+        print(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
+        run.close()
+        return
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    print(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
+    if run.state.epoch > 0:
+        print(f"resuming from epoch {run.state.epoch} of {run.epochs}")
+    try:
+        rates = run.train()
+    except NonFiniteError as err:
+        print(f"error: {err}; the last checkpoint is the last good state", file=sys.stderr)
+        sys.exit(3)
+    print("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
+    if run.state.stop_signal is not None:
+        name = signal.Signals(run.state.stop_signal).name
+        print(
+            f"interrupted by {name} after epoch {run.state.epoch} of {run.epochs}; the checkpoint is written: run "
+            f"the same command to resume (exit code {128 + run.state.stop_signal})",
+            file=sys.stderr,
+        )
+        sys.exit(128 + run.state.stop_signal)
+
+
+def run() -> None:
+    """The console script's and ``python -m``'s entry point."""
+    torch.set_float32_matmul_precision("high")
+    main()
+
+
+if __name__ == "__main__":
+    run()
