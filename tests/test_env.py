@@ -7,6 +7,7 @@ run real PyBullet steps, so the rules fire end to end.
 from __future__ import annotations
 
 import math
+import os
 from collections import Counter
 
 import numpy as np
@@ -469,9 +470,10 @@ def test_gymnasium_env_passes_check_env():
     env = gymnasium.make(GYM_ID, render_mode="rgb_array", disable_env_checker=True)
     assert isinstance(env.unwrapped, CDDGymEnv)
     assert env.spec.max_episode_steps == 30 == env.unwrapped._core.max_steps
-    # gymnasium's render check makes the env in every declared mode, and "human" needs a display (tested apart, in
-    # test_play.py): the rgb_array mode is checked on its own
-    check_env(env.unwrapped, skip_render_check=True)
+    # gymnasium's render check makes the env in every declared mode; headless, "human" (a window) is not declared
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        assert env.unwrapped.metadata["render_modes"] == ["rgb_array"]
+    check_env(env.unwrapped)
     env_render_passive_checker(env.unwrapped)
     obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
     assert env.unwrapped.goal == Goal.parse("push left red cone") and info["command_text"] == "push left red cone"

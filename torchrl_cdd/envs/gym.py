@@ -41,18 +41,26 @@ GYM_ID = "torchrl_cdd/CDD-v0"
 _OBSERVATION_KEYS = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.COMMAND, keys.FEEDBACK)
 
 
+def _display_available() -> bool:
+    """Whether a PyBullet window can open here (on Linux: an X or Wayland display is set)."""
+    return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 class CDDGymEnv(gymnasium.Env):
     """Curiosity-driven development task as a ``gymnasium.Env`` with a ``Dict`` observation space.
 
     Observation keys: ``vision`` (4, 16, 16) float32 in [0, 1], ``touch`` (16,) float32 in [0, 1],
-    ``proprioception`` (4,) float32 (unbounded), ``command`` and ``feedback`` (3,) int64 token ids in [0, 18).
+    ``proprioception`` (4,) float32, ``command`` and ``feedback`` (3,) int64 token ids in [0, 18). Proprioception is
+    declared unbounded (gymnasium's checker warns about that): the joint angles and speeds are normalised to
+    [0, 1] by their software limits, but, as in the reference, not clipped, and a joint pushed past its limit (or
+    a speed past 8 rad/s by a collision) reads outside [0, 1] (reference_code.rst §1.9).
     ``info`` holds ``success`` (bool), ``goal`` (the real goal's indices), ``goal_is_train``, ``command_text``,
     ``feedback_text`` and ``is_exception``.
 
     Args:
         render_mode: ``None``, ``"rgb_array"`` (:meth:`render` returns a picture) or ``"human"`` (the arena opens
             a PyBullet GUI window, which shows the episode as it runs; it needs a display, so where none exists
-            the constructor raises ``RuntimeError``).
+            ``metadata["render_modes"]`` does not list it and the constructor raises ``RuntimeError``).
         render_view: the view :meth:`render` shows in ``"rgb_array"`` mode: "shoulder", "agent" or "above".
         render_size: the rendered picture's side in pixels (256).
         options: the episode engine's keywords (:class:`~torchrl_cdd.envs.core.CoreOptions`, documented by
@@ -62,7 +70,9 @@ class CDDGymEnv(gymnasium.Env):
     indices) instead of sampling one.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    #: "human" is offered only where a PyBullet window can open (a display), so that gymnasium's ``check_env``, which
+    #: makes the env in every declared mode, passes on a headless machine
+    metadata = {"render_modes": ["rgb_array", *(["human"] if _display_available() else [])], "render_fps": 10}
 
     def __init__(
         self,
@@ -72,7 +82,7 @@ class CDDGymEnv(gymnasium.Env):
         render_size: int = 256,
         **options: Unpack[CoreOptions],
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode not in (None, "rgb_array", "human"):
             raise ValueError(f"render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
         if render_mode == "human":
             _require_display()
@@ -155,7 +165,7 @@ class CDDGymEnv(gymnasium.Env):
 
 def _require_display() -> None:
     """Raise a clear error where a PyBullet window cannot open (Linux without an X or Wayland display)."""
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    if not _display_available():
         raise RuntimeError(
             "render_mode='human' opens a PyBullet window, which needs a display, and DISPLAY is not set; "
             "use render_mode='rgb_array' (or python -m torchrl_cdd.play, which writes a video)"
