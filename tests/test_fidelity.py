@@ -254,3 +254,14 @@ def test_bf16_precision_runs_the_world_model_under_autocast_and_keeps_the_rest_f
         assert float(bf16[key]) == pytest.approx(float(fp32[key]), rel=0.05), key
     with pytest.raises(ValueError, match="precision"):
         CDDOptimizationStepper(losses, make_optimizers(losses), precision="fp16")
+
+
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_the_complexity_chart_that_would_repeat_the_kl_chart_is_not_logged(fidelity: str) -> None:
+    _, stepper = _stepper(fidelity)
+    metrics = stepper.update(padded_episodes())
+    assert "kl_proprioception" in metrics.keys()
+    # β_proprioception = 1: over valid frames only ("improved") the complexity term is the KL itself; the reference
+    # divides by the padded frames too, so there it differs and stays
+    assert ("loss_complexity_proprioception" in metrics.keys()) == (fidelity == "reference")
+    assert "loss_complexity_vision" in metrics.keys()

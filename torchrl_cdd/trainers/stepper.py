@@ -135,6 +135,11 @@ class CDDOptimizationStepper(DelayedActorStepper):
                     sac = self._joint_sac_steps(batch, actor_step)
 
         metrics = self.scalar_metrics(fe, sac)
+        free_energy = losses.free_energy
+        for m in free_energy.modalities:
+            # β = 1 over valid frames only: the complexity term is the KL itself, logged as train/kl_<m>
+            if float(getattr(free_energy, f"beta_{m}")) == 1.0 and not free_energy.reference_padding_dilution:
+                metrics = metrics.exclude(f"loss_complexity_{m}")
         eta = losses.curiosity.eta
         for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
             if eta.get(m, 0.0) > 0:  # a modality with η = 0 adds nothing: its chart would be a flat zero
