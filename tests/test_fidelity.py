@@ -260,8 +260,8 @@ def test_bf16_precision_runs_the_world_model_under_autocast_and_keeps_the_rest_f
 def test_the_complexity_chart_that_would_repeat_the_kl_chart_is_not_logged(fidelity: str) -> None:
     _, stepper = _stepper(fidelity)
     metrics = stepper.update(padded_episodes())
-    assert "kl_proprioception" in metrics.keys()
+    assert "kl_proprioception" in metrics
     # β_proprioception = 1: over valid frames only ("improved") the complexity term is the KL itself; the reference
     # divides by the padded frames too, so there it differs and stays
-    assert ("loss_complexity_proprioception" in metrics.keys()) == (fidelity == "reference")
-    assert "loss_complexity_vision" in metrics.keys()
+    assert ("loss_complexity_proprioception" in metrics) == (fidelity == "reference")
+    assert "loss_complexity_vision" in metrics
