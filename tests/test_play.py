@@ -193,6 +193,11 @@ def test_play_refuses_a_missing_or_corrupt_checkpoint(tmp_path: Path, capsys) ->
     bad.write_bytes(b"not a checkpoint")
     assert main(["--checkpoint", str(bad), "--command", "watch red pole"]) == 2
     assert "error: " in capsys.readouterr().err
+    readme = tmp_path / "README.md"
+    readme.write_text("# a text file\n")
+    assert main(["--checkpoint", str(readme), "--command", "watch red pole"]) == 2
+    err = capsys.readouterr().err
+    assert "is not a checkpoint (not a file that torch.save wrote)" in err and "code" not in err
 
 
 def test_human_render_mode_needs_a_display(monkeypatch) -> None:

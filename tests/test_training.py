@@ -499,7 +499,8 @@ def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(
     CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=2, **SMALL).train()
     with pytest.raises(
         CheckpointError,
-        match=r"gamma: checkpoint has 0.9, this run has 0.8; lr: checkpoint has 0.0003, this run has 0.001",
+        match=r"loss.gamma: checkpoint has 0.9, this run has 0.8; optim.lr: checkpoint has 0.0003, this run has 0.001"
+        r".*start this one afresh with checkpoint.resume=never checkpoint.overwrite=true",
     ):
         CDDTrainingRun(tmp_path, epochs=4, seed=0, lr=1e-3, gamma=0.8, **SMALL)
     run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **{**SMALL, "scalar_every": 1})
@@ -507,6 +508,10 @@ def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(
     run.train()
     launches = _read(tmp_path / "launches.csv")
     assert [(r["start_epoch"], r["epochs"]) for r in launches] == [("0", "2"), ("2", "4")]
+    # the way out the message names works: the old results move aside and the run starts afresh
+    fresh = CDDTrainingRun(tmp_path, epochs=1, seed=0, lr=1e-3, gamma=0.8, resume="never", overwrite=True, **SMALL)
+    assert fresh.state.epoch == 0 and list((tmp_path / "previous").iterdir())
+    fresh.close()
 
 
 def test_tensorboard_has_no_duplicate_steps_after_a_resume(tmp_path: Path) -> None:

@@ -30,6 +30,7 @@ from tensordict import TensorDict, TensorDictBase
 
 __all__ = [
     "CheckpointError",
+    "SettingsMismatchError",
     "save_checkpoint",
     "load_checkpoint",
     "capture_rng_state",
@@ -49,6 +50,10 @@ VERSION = 1
 
 class CheckpointError(RuntimeError):
     """A checkpoint is missing, corrupt, of another format, or from a run with different settings."""
+
+
+class SettingsMismatchError(CheckpointError):
+    """The checkpoint was written by a run whose fixed settings (the fingerprint) differ from this run's."""
 
 
 def save_checkpoint(
@@ -92,6 +97,7 @@ def load_checkpoint(
     *,
     fingerprint: Mapping[str, Any] | None = None,
     defaults: Mapping[str, Any] | None = None,
+    names: Mapping[str, str] | None = None,
 ) -> dict[str, Any]:
     """Read and validate a checkpoint.
 
@@ -100,6 +106,7 @@ def load_checkpoint(
         fingerprint: the settings of the run that wants to resume; every entry must equal the checkpoint's.
         defaults: the value of a fingerprint entry that checkpoints written before it existed lack (e.g. every
             checkpoint from before the baseline was the paper's ``architecture="cdd"``).
+        names: how the messages name each fingerprint entry (e.g. ``{"lr": "optim.lr"}``); by default its key.
 
     Raises:
         torchrl_cdd.trainers.CheckpointError: the file is missing, unreadable, truncated, of another format or version, or was written
@@ -108,6 +115,8 @@ def load_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; a text file or an image is none
+        raise CheckpointError(f"{str(path)!r} is not a checkpoint (not a file that torch.save wrote)")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
@@ -128,13 +137,14 @@ def load_checkpoint(
             raise CheckpointError(f"checkpoint {str(path)!r} lacks its {field!r} entry")
     if fingerprint is not None:
         saved = {**dict(defaults or {}), **payload["fingerprint"]}
+        names = dict(names or {})
         diffs = [
-            f"{k}: checkpoint has {saved.get(k, '<missing>')!r}, this run has {v!r}"
+            f"{names.get(k, k)}: checkpoint has {saved.get(k, '<missing>')!r}, this run has {v!r}"
             for k, v in fingerprint.items()
             if saved.get(k, "<missing>") != v
         ]
         if diffs:
-            raise CheckpointError(
+            raise SettingsMismatchError(
                 f"checkpoint {str(path)!r} was written by a run with other settings: " + "; ".join(diffs)
             )
     return payload
@@ -216,6 +226,7 @@ class Checkpointer:
         fingerprint: the settings a resume may not change; a checkpoint whose entries differ is refused, naming
             them.
         defaults: fingerprint values that older checkpoints lack (:func:`load_checkpoint`).
+        names: how a refusal names each fingerprint entry (its config key, e.g. ``optim.lr``).
     """
 
     def __init__(
@@ -226,12 +237,14 @@ class Checkpointer:
         every: int = 1000,
         keep_every: int = 0,
         defaults: Mapping[str, Any] | None = None,
+        names: Mapping[str, str] | None = None,
     ) -> None:
         self.directory = Path(directory)
         self.fingerprint = dict(fingerprint)
         self.every = every
         self.keep_every = keep_every
         self.defaults = dict(defaults or {})
+        self.names = dict(names or {})
 
     @property
     def last_path(self) -> Path:
@@ -249,7 +262,7 @@ class Checkpointer:
         path = self.last_path if resume == "auto" else Path(resume)
         if resume == "auto" and not path.exists():
             return None
-        return load_checkpoint(path, fingerprint=self.fingerprint, defaults=self.defaults)
+        return load_checkpoint(path, fingerprint=self.fingerprint, defaults=self.defaults, names=self.names)
 
     @staticmethod
     def gather(parts: Mapping[str, Any]) -> dict[str, Any]:

@@ -347,6 +347,19 @@ class TrainConfig:
             fidelity=self.fidelity,
         )
 
+    @staticmethod
+    def fingerprint_names() -> dict[str, str]:
+        """The config key of each :meth:`fingerprint` entry, for messages (``{"lr": "optim.lr", ...}``)."""
+        names = {key.split(".")[-1]: key for key in RESUME_FIXED}
+        names.update(
+            vocabulary="env.vocabulary",
+            exceptions="env.exceptions",
+            hidden_size="agent.hidden_size",
+            verbs="env.verbs",
+            replay_capacity="replay.capacity",
+        )
+        return names
+
     def fingerprint(self, *, hidden_size: int) -> dict[str, Any]:
         """What a checkpoint records and a resume must match: :data:`RESUME_FIXED` by their last names, the
         task by name, the replay capacity and the recurrent state size."""

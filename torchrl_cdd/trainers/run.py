@@ -21,6 +21,7 @@ from torchrl_cdd.trainers.builders import make_collector, make_replay_buffer
 from torchrl_cdd.trainers.checkpoint import (
     Checkpointer,
     CheckpointError,
+    SettingsMismatchError,
     capture_rng_state,
     restore_rng_state,
     seed_everything,
@@ -101,9 +102,20 @@ class CDDTrainingRun:
         self.fingerprint = self.config.fingerprint(hidden_size=self.recipe.hidden_size(self.config))
         c = self.config.checkpoint
         self.checkpointer = Checkpointer(
-            self.run_dir / "checkpoints", self.fingerprint, every=c.every, keep_every=c.keep_every, defaults=LEGACY
+            self.run_dir / "checkpoints",
+            self.fingerprint,
+            every=c.every,
+            keep_every=c.keep_every,
+            defaults=LEGACY,
+            names=TrainConfig.fingerprint_names(),
         )
-        checkpoint = self.checkpointer.find(c.resume)
+        try:
+            checkpoint = self.checkpointer.find(c.resume)
+        except SettingsMismatchError as err:
+            raise SettingsMismatchError(
+                f"{err}. Resume with the checkpoint's values, give another run folder, or start this one afresh with "
+                "checkpoint.resume=never checkpoint.overwrite=true (the old results move to previous/)"
+            ) from None
         if checkpoint is None:
             prepare_fresh_start(self.run_dir, overwrite=c.overwrite)
         return checkpoint
