@@ -314,10 +314,28 @@ def _train_cli(*overrides: str, cwd: Path, env: dict[str, str] | None = None) ->
     ],
 )
 def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, message: str) -> None:
-    proc = _train_cli("preset=smoke", override, cwd=tmp_path)
-    assert proc.returncode != 0
+    proc = _train_cli("preset=smoke", override, cwd=tmp_path / "run")
+    assert proc.returncode == 2
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "run").exists()  # a refused launch leaves no folder behind
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("optim.lrr=3", "error: unknown config key optim.lrr; the keys of optim are: lr, alpha_lr, weight_decay"),
+        ("preset=nope", "error: unknown preset 'nope'; the presets are: baseline_sac_gru"),
+        ("optim.lr=abc", "error: config value optim.lr='abc' is invalid: expected float"),
+    ],
+)
+def test_a_command_line_hydra_cannot_compose_is_one_line_and_exit_2(
+    tmp_path: Path, override: str, message: str
+) -> None:
+    proc = _train_cli(override, cwd=tmp_path / "run")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].startswith(message)
+    assert "HYDRA_FULL_ERROR" not in proc.stderr and not (tmp_path / "run").exists()
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, pytest.param(signal.SIGHUP, marks=pytest.mark.slow)])
@@ -357,6 +375,8 @@ def test_train_cli_smoke_preset(tmp_path: Path) -> None:
     assert "[torchrl][INFO]" not in proc.stdout + proc.stderr  # TorchRL's INFO lines are off in the script
     assert (tmp_path / "config.yaml").exists()
     assert len([r for r in _read(tmp_path / "episodes.csv") if r["phase"] == "train"]) == 4
+    log = (tmp_path / "train_cdd.log").read_text()  # the run's own lines, with their times
+    assert f"run folder: {tmp_path}" in log and "rolling success rates: " in log
 
 
 @pytest.mark.parametrize("preset", ["fast", "fast_no_curiosity"])

@@ -30,6 +30,9 @@ import os
 # RL_LOGGING_LEVEL=INFO to see them again. Read by torchrl when it is first imported, so this comes first.
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
+import dataclasses  # noqa: E402
+import logging  # noqa: E402
+import re  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -69,6 +72,16 @@ def validate(cfg: DictConfig) -> TrainConfig:
     return config
 
 
+#: The run's own lines (the folder, a resume, the final rates, an error) also go to the run folder's
+#: ``train_cdd.log`` through this logger, whose only handler is that file (``configs/config.yaml``).
+RUN_LOG = logging.getLogger("torchrl_cdd.run")
+
+
+def _say(message: str, *, error: bool = False) -> None:
+    print(message, file=sys.stderr if error else sys.stdout, flush=True)
+    (RUN_LOG.error if error else RUN_LOG.info)(message)
+
+
 @hydra.main(version_base="1.3", config_path="configs", config_name="config")
 def main(cfg: DictConfig) -> None:
     """The training run of the composed config (Hydra's command line: ``key=value`` overrides, ``-m`` for
@@ -80,34 +93,98 @@ def main(cfg: DictConfig) -> None:
             torch.set_num_threads(config.threads)
         run = CDDTrainingRun(run_dir, config, hparams=config.flat())
     except (ConfigError, CheckpointError, LanguageError, RunFolderError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
+        _say(f"error: {err}", error=True)
         sys.exit(2)
     if run.complete:
-        print(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
+        _say(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
         run.close()
         return
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    print(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
+    _say(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
     if run.state.epoch > 0:
-        print(f"resuming from epoch {run.state.epoch} of {run.epochs}")
+        _say(f"resuming from epoch {run.state.epoch} of {run.epochs}")
     try:
         rates = run.train()
     except NonFiniteError as err:
-        print(f"error: {err}; the last checkpoint is the last good state", file=sys.stderr)
+        _say(f"error: {err}; the last checkpoint is the last good state", error=True)
         sys.exit(3)
-    print("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
+    _say("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
     if run.state.stop_signal is not None:
         name = signal.Signals(run.state.stop_signal).name
-        print(
+        _say(
             f"interrupted by {name} after epoch {run.state.epoch} of {run.epochs}; the checkpoint is written: run "
             f"the same command to resume (exit code {128 + run.state.stop_signal})",
-            file=sys.stderr,
+            error=True,
         )
         sys.exit(128 + run.state.stop_signal)
 
 
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+
+
+def _group_keys(group: str) -> list[str]:
+    """The keys of a config group (``optim`` -> ``lr``, ``alpha_lr``, ...)."""
+    value = getattr(TrainConfig(), group, None)
+    return [f.name for f in dataclasses.fields(value)] if dataclasses.is_dataclass(value) else []
+
+
+def describe_override_error(err: BaseException) -> str:
+    """One line for a Hydra composition error: the key or value it is about, and what is valid."""
+    chain, x = [], err
+    while x is not None and len(chain) < 8:
+        chain.append(x)
+        x = x.__cause__ or x.__context__
+    first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    missing = re.search(r"Could not find '([^/']+)/([^']+)'", first)
+    if missing:
+        group, name = missing.groups()
+        options = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+        return f"unknown {group} {name!r}; the {group}s are: {', '.join(options)}"
+    for cause in chain[1:]:
+        text = str(cause)
+        key = re.search(r"full_key: (\S+)", text)
+        unknown = re.search(r"Key '([^']+)' not in '([^']+)'", text)
+        if unknown and key:
+            full = key.group(1)
+            group = full.split(".")[0] if "." in full else ""
+            valid = _group_keys(group) if group else [f.name for f in dataclasses.fields(TrainConfig)]
+            where = f"the keys of {group} are" if group else "the top-level keys are"
+            return f"unknown config key {full}; {where}: {', '.join(valid)}"
+        convert = re.search(r"Value '([^']*)' of type '\w+' could not be converted to (\w+)", text)
+        if convert and key:
+            return f"config value {key.group(1)}={convert.group(1)!r} is invalid: expected {convert.group(2).lower()}"
+    return first
+
+
+def check_overrides(overrides: list[str]) -> str | None:
+    """Compose and validate the config from ``overrides`` as the run will; a one-line description of what is
+    wrong, or ``None``. Multiruns and Hydra's own flags (``-m``, ``--cfg``, ...) are left to Hydra (and each run's
+    own validation)."""
+    if any(arg.startswith("-") for arg in overrides):
+        return None
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            cfg = compose("config", overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as err:
+        return describe_override_error(err)
+    try:  # every value's own check, before Hydra makes the run folder (a refused launch leaves none behind)
+        validate(cfg)
+    except (ConfigError, LanguageError, ValueError) as err:
+        return str(err)
+    return None
+
+
 def run() -> None:
-    """The console script's and ``python -m``'s entry point."""
+    """The console script's and ``python -m``'s entry point. A command line Hydra cannot compose stops with one
+    line naming the key or value and exit code 2, as any other bad setting does."""
+    problem = check_overrides(sys.argv[1:])
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        sys.exit(2)
     torch.set_float32_matmul_precision("high")
     main()
 

@@ -47,3 +47,8 @@ hydra:
       file:
         # the stock FileHandler, except that a run folder it cannot write is named (exit code 2)
         class: torchrl_cdd.trainers.run_folder.RunLogFileHandler
+    loggers:
+      # the run's own lines (folder, resume, final rates, errors), printed by the command, go to the log file only
+      torchrl_cdd.run:
+        handlers: [file]
+        propagate: false
