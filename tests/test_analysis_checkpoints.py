@@ -128,6 +128,10 @@ def test_bad_checkpoints_raise_clear_errors(small_checkpoint, tmp_path):
     truncated.write_bytes(path.read_bytes()[:4096])
     with pytest.raises(CheckpointError, match="corrupt or truncated"):
         load_agent(truncated)
+    text = tmp_path / "README.md"
+    text.write_text("# a text file, not a checkpoint\n")
+    with pytest.raises(CheckpointError, match="is not a checkpoint"):
+        load_agent(text)
     foreign = tmp_path / "foreign.pt"
     torch.save({"weights": 1}, foreign)
     with pytest.raises(CheckpointError, match="not a torchrl-cdd checkpoint"):

@@ -115,8 +115,12 @@ def load_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {str(path)!r} does not exist")
-    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; a text file or an image is none
+    with path.open("rb") as file:
+        magic = file.read(4)
+    if magic != b"PK\x03\x04":  # torch.save writes a zip archive; a text file or an image is none
         raise CheckpointError(f"{str(path)!r} is not a checkpoint (not a file that torch.save wrote)")
+    if not zipfile.is_zipfile(path):  # a zip's start without its central directory: the write was cut short
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or truncated: the zip archive has no end record")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
