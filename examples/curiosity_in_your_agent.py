@@ -38,10 +38,13 @@ import argparse
 import inspect
 import math
 import os
+import signal
+import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 os.environ.setdefault("RL_WARNINGS", "0")
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")  # TorchRL's INFO lines (the replay's storage) off
 
 import torch  # noqa: E402
 from tensordict import TensorDictBase  # noqa: E402
@@ -252,6 +255,8 @@ def run(
     noise_steps: float = 25.0,
     world_model_lr: float = 1e-3,
     record_every: int = 1000,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> dict:
     """Train SAC with ``agent``'s bonus (one of :data:`AGENTS`; ``"sac"``: none) for ``steps`` env steps.
 
@@ -262,7 +267,9 @@ def run(
     ``alpha_init`` is SACLoss's initial temperature (TorchRL's default, 1). ``target_entropy`` is SACLoss's
     (``"auto"``: minus the action's dimension, i.e. -1 here). ``action_noise > 0`` adds :func:`correlated_noise`
     (stationary sd ``action_noise``, correlation time ``noise_steps`` env steps) to the actions collected, for every
-    agent alike.
+    agent alike. ``progress``, if given, is called with each curve point (every ``record_every`` steps) and the
+    goals so far. ``should_stop``, if given, is asked after every collected batch; when it answers true the run
+    raises ``KeyboardInterrupt`` there, between two batches (the CLI's Ctrl-C), with its collector shut down.
     """
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {AGENTS}, got {agent!r}.")
@@ -356,54 +363,60 @@ def run(
     raw_bonus, scaled_bonus, fresh_kl, entropy = [], [], [], []
     window = max(1, round(record_every * updates_per_step))  # the updates between two curve points
     seen, max_position = 0, float("-inf")
-    for data in collector:
-        data = data.reshape(-1)
-        observations = data["next", "observation"]
-        terminated = data["next", "terminated"].reshape(-1)
-        if record["first_goal_step"] is None and terminated.any():
-            record["first_goal_step"] = seen + int(terminated.nonzero()[0]) + 1
-        record["goals"] += int(terminated.sum())
-        seen += data.numel()
-        max_position = max(max_position, observations[:, 0].max().item())
-        coverage.update(observations)
-        if agent in WORLD_MODEL_AGENTS and len(buffer) >= init_random_frames:
-            fresh_kl.append(novelty(kl_curiosity, data).mean())  # before the model has trained on this batch
-        if seen % record_every < frames_per_batch:
-            point = {"step": seen, "visited_fraction": coverage.fraction, "max_position": max_position}
-            if fresh_kl and raw_bonus:
-                # The raw KL of the newest transitions against that of replayed ones: > 1 means it flags novelty.
-                point["fresh_kl"] = torch.stack(fresh_kl[-record_every // frames_per_batch :]).mean().item()
-                point["replay_kl"] = torch.stack(raw_bonus[-window:]).mean().item()
-            if entropy:
-                # SAC's temperature now, and its estimate of the policy's entropy over the window's updates.
-                point["alpha"] = loss.log_alpha.exp().item()
-                point["entropy"] = torch.stack(entropy[-window:]).mean().item()
-            curve.append(point)
-        buffer.extend(data)
-        if len(buffer) < init_random_frames:
-            continue
-        if agent == "rnd" and bonus_loss is None:  # RNDTransform makes its observation statistics on its first step
-            bonus_loss = RNDLoss(rnd.predictor_network, rnd.target_network, obs_rms=rnd.obs_rms)
-            bonus_loss.set_keys(observation=("next", OBS))
-        for _ in range(max(1, round(updates_per_step * data.numel()))):
-            batch = buffer.sample()  # a bonus transform has just written ("next", "total_reward")
-            if agent in WORLD_MODEL_AGENTS:
-                raw_bonus.append(batch["next", "curiosity", "state"].mean())
-            if agent != "sac":
-                scaled_bonus.append((batch["next", "total_reward"] - batch["next", "reward"]).mean())
-            losses = loss(batch)
-            entropy.append(losses["entropy"])
-            total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
-            if bonus_loss is not None:
-                total = total + sum(bonus_loss(batch).values())
-            for optimiser in optimisers:
-                optimiser.zero_grad()
-            total.backward()
-            for optimiser in optimisers:
-                optimiser.step()
-            target_updater.step()
-        collector.update_policy_weights_()
-    collector.shutdown()
+    try:
+        for data in collector:
+            if should_stop is not None and should_stop():
+                raise KeyboardInterrupt
+            data = data.reshape(-1)
+            observations = data["next", "observation"]
+            terminated = data["next", "terminated"].reshape(-1)
+            if record["first_goal_step"] is None and terminated.any():
+                record["first_goal_step"] = seen + int(terminated.nonzero()[0]) + 1
+            record["goals"] += int(terminated.sum())
+            seen += data.numel()
+            max_position = max(max_position, observations[:, 0].max().item())
+            coverage.update(observations)
+            if agent in WORLD_MODEL_AGENTS and len(buffer) >= init_random_frames:
+                fresh_kl.append(novelty(kl_curiosity, data).mean())  # before the model has trained on this batch
+            if seen % record_every < frames_per_batch:
+                point = {"step": seen, "visited_fraction": coverage.fraction, "max_position": max_position}
+                if fresh_kl and raw_bonus:
+                    # The raw KL of the newest transitions against that of replayed ones: > 1 means it flags novelty.
+                    point["fresh_kl"] = torch.stack(fresh_kl[-record_every // frames_per_batch :]).mean().item()
+                    point["replay_kl"] = torch.stack(raw_bonus[-window:]).mean().item()
+                if entropy:
+                    # SAC's temperature now, and its estimate of the policy's entropy over the window's updates.
+                    point["alpha"] = loss.log_alpha.exp().item()
+                    point["entropy"] = torch.stack(entropy[-window:]).mean().item()
+                curve.append(point)
+                if progress is not None:
+                    progress({**point, "goals": record["goals"]})
+            buffer.extend(data)
+            if len(buffer) < init_random_frames:
+                continue
+            if agent == "rnd" and bonus_loss is None:  # RNDTransform makes its observation statistics on its first step
+                bonus_loss = RNDLoss(rnd.predictor_network, rnd.target_network, obs_rms=rnd.obs_rms)
+                bonus_loss.set_keys(observation=("next", OBS))
+            for _ in range(max(1, round(updates_per_step * data.numel()))):
+                batch = buffer.sample()  # a bonus transform has just written ("next", "total_reward")
+                if agent in WORLD_MODEL_AGENTS:
+                    raw_bonus.append(batch["next", "curiosity", "state"].mean())
+                if agent != "sac":
+                    scaled_bonus.append((batch["next", "total_reward"] - batch["next", "reward"]).mean())
+                losses = loss(batch)
+                entropy.append(losses["entropy"])
+                total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
+                if bonus_loss is not None:
+                    total = total + sum(bonus_loss(batch).values())
+                for optimiser in optimisers:
+                    optimiser.zero_grad()
+                total.backward()
+                for optimiser in optimisers:
+                    optimiser.step()
+                target_updater.step()
+            collector.update_policy_weights_()
+    finally:  # also on Ctrl-C: the collector's environments close
+        collector.shutdown()
     statistics = kl_curiosity.curiosity.reward_rms if agent in WORLD_MODEL_AGENTS else getattr(rnd, "reward_rms", None)
     record.update(
         bonus_statistics_count=statistics.count.item() if statistics is not None else 0.0,
@@ -462,29 +475,62 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     torch.set_num_threads(args.threads)
     check_cli_settings(parser, args)
     records = []
-    for seed in args.seeds:
-        for agent in args.agents:
-            start = time.perf_counter()
-            record = run(
-                agent=agent,
-                steps=args.steps,
-                seed=seed,
-                coefficient=args.coefficient,
-                normalize_decay=args.normalize_decay,
-                frames_per_batch=args.frames_per_batch,
-                init_random_frames=args.init_random_frames,
-                batch_size=args.batch_size,
-                updates_per_step=args.updates_per_step,
-                gamma=args.gamma,
-                alpha_init=args.alpha_init,
-                target_entropy="auto" if args.target_entropy is None else args.target_entropy,
-                action_noise=args.action_noise,
-                noise_steps=args.noise_steps,
-            )
-            record["seconds"] = time.perf_counter() - start
-            records.append(record)
-            print(f"{describe(record)} ({record['seconds']:.0f} s)", flush=True)
+    total = len(args.seeds) * len(args.agents)
+    # Ctrl-C asks the running run to stop at its next batch (a KeyboardInterrupt raised inside TorchRL's replay
+    # sampling would surface as an unrelated RuntimeError); a second Ctrl-C stops at once
+    stop = {"requested": False}
+
+    def request_stop(signum: int, frame: object) -> None:
+        stop["requested"] = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    previous = signal.signal(signal.SIGINT, request_stop)
+    args.should_stop = lambda: stop["requested"]
+    try:
+        for seed in args.seeds:
+            for agent in args.agents:
+                records.append(_run_and_report(args, agent, seed, len(records) + 1, total))
+    except KeyboardInterrupt:
+        print(f"interrupted: {len(records)} of {total} runs finished (above); exit code 130", file=sys.stderr)
+        raise SystemExit(130) from None
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return records
+
+
+def _run_and_report(args: argparse.Namespace, agent: str, seed: int, index: int, total: int) -> dict:
+    """One run of the CLI, with a progress line every 1,000 steps and its summary line."""
+    start = time.perf_counter()
+
+    def progress(point: dict) -> None:
+        print(
+            f"  [{index}/{total}] {agent} seed {seed}: step {point['step']:,} of {args.steps:,}, visited "
+            f"{100 * point['visited_fraction']:.1f}%, max position {point['max_position']:+.3f}, "
+            f"{point['goals']} goals ({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
+
+    record = run(
+        agent=agent,
+        steps=args.steps,
+        seed=seed,
+        coefficient=args.coefficient,
+        normalize_decay=args.normalize_decay,
+        frames_per_batch=args.frames_per_batch,
+        init_random_frames=args.init_random_frames,
+        batch_size=args.batch_size,
+        updates_per_step=args.updates_per_step,
+        gamma=args.gamma,
+        alpha_init=args.alpha_init,
+        target_entropy="auto" if args.target_entropy is None else args.target_entropy,
+        action_noise=args.action_noise,
+        noise_steps=args.noise_steps,
+        progress=progress,
+        should_stop=args.should_stop,
+    )
+    record["seconds"] = time.perf_counter() - start
+    print(f"{describe(record)} ({record['seconds']:.0f} s)", flush=True)
+    return record
 
 
 if __name__ == "__main__":

@@ -47,6 +47,43 @@ def test_example_runs_every_agent_and_reports_exploration(capsys) -> None:
     assert by_agent["rnd"]["bonus_statistics_count"] > 100
 
 
+def test_the_example_reports_progress_and_a_ctrl_c_ends_it_cleanly(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+
+    example = _load_example()
+    points = []
+    example.run(
+        agent="sac", steps=300, seed=0, init_random_frames=100, batch_size=32, record_every=100, progress=points.append
+    )
+    assert [p["step"] for p in points] == [100, 200, 300] and all("goals" in p for p in points)
+
+    argv = [
+        sys.executable,
+        str(EXAMPLE),
+        "--steps",
+        "300",
+        "--init-random-frames",
+        "100",
+        "--batch-size",
+        "32",
+        "--seeds",
+        "0",
+        "1",
+        "--agents",
+        "sac",
+    ]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    first = ""
+    while not first.startswith("sac seed 0:"):  # the first run's summary line: then press Ctrl-C
+        first = proc.stdout.readline()
+        assert first or proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "interrupted: 1 of 2 runs finished" in err and "Traceback" not in err
+
+
 def test_the_target_entropy_reaches_sac_and_tunes_alpha() -> None:
     example = _load_example()
     settings = {"agent": "sac", "steps": 150, "seed": 0, "init_random_frames": 50, "batch_size": 16}
