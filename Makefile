@@ -51,7 +51,9 @@ docs: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[test,docs]"
 	$(PYTHON) -m sphinx -W --keep-going -b html docs docs/_build/html
 
+# This machine's epoch time at one thread and at every core, the projected time of the paper's and the fast run,
+# and its 1024² matmul rate (python -m torchrl_cdd.bench; about a minute on an idle 2-core machine).
 bench: $(PYTHON)
-	$(PYTHON) benchmarks/env_speed.py
-	$(PYTHON) benchmarks/model_speed.py
-	$(PYTHON) benchmarks/epoch_speed.py
+	$(INSTALL_TORCH)
+	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
+	$(PYTHON) -m torchrl_cdd.bench $(ARGS)

@@ -7,8 +7,9 @@ TorchRL Collector at the paper's defaults, then serialises the replay state two 
   at step t+1 and as step t's ``("next", ...)``);
 * compact: :meth:`torchrl_cdd.trainers.EpisodeReplayBuffer.state_dict` (the stored episodes only, each frame once).
 
-It also prints the models' and optimisers' share of a checkpoint, and checks that the compact state loads back into
-a buffer equal to the original::
+It also prints the models' and optimisers' share of a checkpoint, measured after ``--updates`` real updates (Adam
+keeps two moments per parameter only once it has stepped), and checks that the compact state loads back into a
+buffer equal to the original::
 
     python benchmarks/checkpoint_size.py --episodes 256
 """
@@ -23,6 +24,7 @@ from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 from torchrl.data import TensorDictReplayBuffer
 
 from torchrl_cdd.trainers import (
+    CDDOptimizationStepper,
     make_agent,
     make_collector,
     make_env_factory,
@@ -42,6 +44,7 @@ def saved_mb(obj: object) -> float:
 def main() -> None:
     parser = benchmark_parser(__doc__)
     parser.add_argument("--episodes", type=positive_int, default=256, help="episodes stored (the capacity is 256)")
+    parser.add_argument("--updates", type=positive_int, default=2, help="updates before the optimisers are measured")
     args = parser.parse_args()
     apply_threads_and_seed(args)
 
@@ -55,6 +58,9 @@ def main() -> None:
     for episode in itertools.islice(collector, args.episodes):
         replay.extend(drop_acting_extras(episode))
     collector.shutdown()
+    stepper = CDDOptimizationStepper(losses, optimizers)
+    for _ in range(args.updates):  # every optimiser steps (the actor on the second update), as in a run
+        stepper.update(replay.sample())
 
     stock = saved_mb(TensorDictReplayBuffer.state_dict(replay))
     compact_state = replay.state_dict()

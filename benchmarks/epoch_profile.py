@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import time
 from pathlib import Path
 from typing import Any
 
@@ -37,28 +36,12 @@ from _cli import apply_threads_and_seed, benchmark_parser, positive_int
 from epoch_speed import build, one_epoch
 from torch.profiler import ProfilerActivity, profile
 
+from torchrl_cdd.bench import matmul_gflops
 from torchrl_cdd.devices import device_argument
 from torchrl_cdd.trainers.stepper import PROFILE_LABELS
 
 COLLECTION_LABELS = {"environment step": "cdd/env_step", "policy": "cdd/policy"}
 UPDATE_LABELS = {name.replace("_", " "): label for name, label in PROFILE_LABELS.items()}
-
-
-def matmul_gflops(device: str = "cpu", size: int = 1024, repeats: int = 20) -> float:
-    """The best of ``repeats`` fp32 ``size``² products on ``device`` (at the current thread count), in GFLOP/s."""
-    a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
-    cuda = torch.device(device).type == "cuda"
-    torch.mm(a, b)
-    best = float("inf")
-    for _ in range(repeats):
-        if cuda:
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        torch.mm(a, b)
-        if cuda:
-            torch.cuda.synchronize()
-        best = min(best, time.perf_counter() - t0)
-    return 2 * size**3 / best / 1e9
 
 
 def time_interleaved(setups: list[tuple[Any, ...]], epochs: int) -> list[list[tuple[float, float, float, int]]]:

@@ -194,7 +194,7 @@ def against(args: argparse.Namespace) -> None:
                     print(f"round {r + 1} {side}: epoch {result['epoch_s']:.3f} s", flush=True)
         finally:
             subprocess.run(["git", "-C", str(here), "worktree", "remove", "--force", str(tree)], capture_output=True)
-    from epoch_profile import matmul_gflops
+    from torchrl_cdd.bench import matmul_gflops
 
     torch.set_num_threads(args.threads)
     peak = matmul_gflops()

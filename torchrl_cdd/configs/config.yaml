@@ -24,7 +24,10 @@ seed: 0
 # preset of the paper's experiments); improved: this package's corrections (docs/differences.rst).
 fidelity: reference
 device: cpu
-threads: null          # torch intra-op threads (null: torch's default); 1 for runs in parallel (multirun)
+# torch intra-op threads. 1 measured fastest wherever anything else shares the cores (python -m torchrl_cdd.bench
+# prints both here), suits runs in parallel, and gives the same numbers on any machine's core count; null: torch's
+# default (every core), which can be faster for a single run on an idle machine.
+threads: 1
 # Names the run folder: outputs/<experiment>/seed<seed>.
 experiment: ${preset_name}
 preset_name: paper

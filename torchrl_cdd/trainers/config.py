@@ -257,7 +257,7 @@ class TrainConfig:
     seed: int = _value(0, NON_NEGATIVE_INT)
     fidelity: str = _value("reference", _one_of(*FIDELITY_MODES))
     device: str = _value("cpu", (device_name_is_valid, "'cpu' or 'cuda[:N]'"))
-    threads: Any = _value(None, _optional(POSITIVE_INT, "torch's default"))
+    threads: Any = _value(1, _optional(POSITIVE_INT, "torch's default"))
     experiment: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
     preset_name: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
     env: EnvConfig = field(default_factory=EnvConfig)

@@ -1,0 +1,34 @@
+"""``python -m torchrl_cdd.bench`` names the machine and prints each preset's epoch time and projection (its
+figures themselves are the machine's, so only their presence and form are tested)."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import pytest
+import torch
+
+from torchrl_cdd import bench
+
+
+def test_bench_prints_the_machine_each_preset_and_a_thread_choice(capsys) -> None:
+    threads = torch.get_num_threads()
+    bench.main(["--presets", "smoke", "--epochs", "1", "--warmup", "1"])
+    out = capsys.readouterr().out
+    assert f"{os.cpu_count()} cores" in out and re.search(r"1024² matmul: [\d.]+ GFLOP/s at 1 thread", out)
+    assert re.search(r"smoke: [\d.]+ s at threads=1.* per epoch .*its 20 epochs: [\d.]+ h at threads=\d+", out)
+    assert "faster here, at this load: threads=" in out
+    assert torch.get_num_threads() == threads  # the caller's thread count is restored
+
+
+def test_bench_refuses_an_unknown_preset(capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        bench.main(["--presets", "nope", "--epochs", "1"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "unknown preset(s) nope" in err and "fast" in err and "paper" in err
+
+
+def test_matmul_rate_is_a_positive_rate() -> None:
+    assert bench.matmul_gflops(size=64, repeats=2) > 0
