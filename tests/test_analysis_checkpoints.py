@@ -80,6 +80,40 @@ def _set1_goal() -> Goal:
 
 
 # ------------------------------------------------------------------------------------------------ loading
+def test_an_improved_run_is_loaded_in_its_own_fidelity(tmp_path, loaded):
+    """An ``improved`` checkpoint plays with the improved agent and arena: TorchRL's exact tanh density, the
+    world model over valid frames, the improved camera and depth; a ``reference`` one with the reference's."""
+    from torchrl.modules import TanhNormal
+
+    from torchrl_cdd.modules.distributions import ReferenceTanhNormal
+
+    CDDTrainingRun(
+        tmp_path,
+        epochs=1,
+        fidelity="improved",
+        vocabulary=1,
+        batch_size=2,
+        test_every=0,
+        sweep_every=0,
+        strip_every=0,
+        progress_bar=False,
+        checkpoint_every=1,
+        keep_every=0,
+        logger=None,
+    ).train()
+    improved = load_agent(tmp_path)
+    assert improved.fidelity == "improved" and improved.world_model.fidelity == "improved"
+    assert improved.actor.module[-1].distribution_class is TanhNormal
+    env = improved.make_env(seed=0)
+    try:
+        assert env.arena.fidelity == "improved"
+    finally:
+        env.close()
+    # the session's reference-mode run, loaded in its own mode
+    assert loaded.fidelity == "reference" and loaded.world_model.fidelity == "reference"
+    assert loaded.actor.module[-1].distribution_class is ReferenceTanhNormal
+
+
 def test_load_agent_reproduces_saved_weights(loaded, checkpoint, run_dir):
     payload = load_checkpoint(checkpoint)
     saved_wm = payload["state"]["world_model"]
@@ -156,6 +190,8 @@ def test_bad_checkpoints_raise_clear_errors(small_checkpoint, tmp_path):
         load_agent(rewrite("nofp.pt", fingerprint={k: v for k, v in fp.items() if k != "hidden_size"}))
     with pytest.raises(CheckpointError, match="'sac_gru' agent"):
         load_agent(rewrite("gru.pt", fingerprint={**fp, "architecture": "sac_gru"}))
+    with pytest.raises(CheckpointError, match="fidelity 'exact' in the fingerprint is not one of"):
+        load_agent(rewrite("fidelity.pt", fingerprint={**fp, "fidelity": "exact"}))
     with pytest.raises(CheckpointError, match="not one of the paper's sets"):
         load_agent(rewrite("vocab.pt", fingerprint={**fp, "vocabulary": "my_words"}))
     sac = dict(payload["state"]["sac"])

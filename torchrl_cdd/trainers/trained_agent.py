@@ -4,9 +4,11 @@ for watching it (``python -m torchrl_cdd.play``).
 A checkpoint of :class:`~torchrl_cdd.trainers.CDDTrainingRun` (``run_dir/checkpoints/last.pt`` or
 ``epoch_<N>.pt``, see :mod:`torchrl_cdd.trainers.checkpoint`) holds:
 
-* ``fingerprint``: the run's settings; :func:`load_agent` reads ``hidden_size`` and ``agent_voice`` to rebuild the
-  agent with :func:`~torchrl_cdd.trainers.make_agent`, and ``vocabulary``, ``exceptions`` and ``max_steps`` to
-  rebuild its environment;
+* ``fingerprint``: the run's settings; :func:`load_agent` reads ``hidden_size``, ``agent_voice`` and ``fidelity`` to
+  rebuild the agent with :func:`~torchrl_cdd.trainers.make_agent`, and ``vocabulary``, ``exceptions``,
+  ``max_steps``, ``fidelity``, ``clip_actions`` and ``reference_control_feedback`` to rebuild its environment with
+  :func:`~torchrl_cdd.trainers.make_env` (so an ``improved`` run plays with its own tanh distribution, camera and
+  depth);
 * ``state["world_model"]``: the world model's ``state_dict`` (encoders, VRNN, decoders);
 * ``state["sac"]``: the SAC loss's ``state_dict``; the actor's weights are its ``actor_network_params.*`` entries
   (TorchRL's :class:`~torchrl.objectives.SACLoss` keeps the actor's parameters under that name).
@@ -29,9 +31,10 @@ from torch import nn
 
 from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs.cdd_env import CDDEnv
+from torchrl_cdd.fidelity import FIDELITY_MODES, Fidelity
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDWorldModel
-from torchrl_cdd.trainers.builders import CDDAgent, make_agent
+from torchrl_cdd.trainers.builders import CDDAgent, make_agent, make_env
 from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint
 
 __all__ = ["LoadedAgent", "load_agent", "resolve_checkpoint", "actor_state_dict", "ACTOR_PREFIX"]
@@ -81,6 +84,7 @@ class LoadedAgent:
         fingerprint: the run's settings (see :class:`~torchrl_cdd.trainers.CDDTrainingRun`).
         vocabulary, exceptions, max_steps: the run's task.
         path: the checkpoint file.
+        fidelity: the run's fidelity mode (its agent and arena are rebuilt in it).
     """
 
     agent: CDDAgent
@@ -91,6 +95,7 @@ class LoadedAgent:
     max_steps: int
     path: Path
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    fidelity: Fidelity = "reference"
 
     @property
     def world_model(self) -> CDDWorldModel:
@@ -105,17 +110,20 @@ class LoadedAgent:
         return self.agent.policy
 
     def make_env(self, *, split: Split = "all", seed: int | None = None, max_steps: int | None = None) -> CDDEnv:
-        """A :class:`~torchrl_cdd.envs.CDDEnv` with the run's vocabulary and exceptions.
+        """A :class:`~torchrl_cdd.envs.CDDEnv` with the run's vocabulary, exceptions, fidelity and action settings.
 
         ``split="all"`` (default) draws a sampled goal, and a reset goal's distractor, from every goal of the
         vocabulary (train and test), so the distractor is any other object of the goal's verb.
         """
-        return CDDEnv(
+        return make_env(
             vocabulary=self.vocabulary,
             split=split,
             exceptions=self.exceptions,
             max_steps=self.max_steps if max_steps is None else max_steps,
             seed=seed,
+            clip_actions=bool(self.fingerprint.get("clip_actions", False)),
+            reference_control_feedback=self.fingerprint.get("reference_control_feedback"),
+            fidelity=self.fidelity,
             device=self.device,
         )
 
@@ -177,7 +185,12 @@ def load_agent(
     except LanguageError as err:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err}") from err
 
-    agent = make_agent(hidden_size=hidden_size, agent_voice=bool(agent_voice), device="cpu")
+    fidelity = fingerprint.get("fidelity", "reference")  # checkpoints from before the improved mode: reference
+    if fidelity not in FIDELITY_MODES:
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r}: fidelity {fidelity!r} in the fingerprint is not one of {FIDELITY_MODES}"
+        )
+    agent = make_agent(hidden_size=hidden_size, agent_voice=bool(agent_voice), fidelity=fidelity, device="cpu")
     _load_weights(agent.world_model, state["world_model"], "world model", ckpt)
     _load_weights(agent.actor, actor_state_dict(state["sac"]), "actor", ckpt)
     agent.to(device)
@@ -192,4 +205,5 @@ def load_agent(
         max_steps=int(fingerprint.get("max_steps", 30)),
         path=ckpt,
         device=device,
+        fidelity=fidelity,
     )
