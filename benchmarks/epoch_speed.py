@@ -53,9 +53,6 @@ from torchrl_cdd.trainers import (
 #: which a busy machine's other processes do not inflate
 CLOCK = [time.perf_counter]
 
-REFERENCE_EPOCH_S = 1.95
-REFERENCE_PEAK_GB = 1.1
-
 
 def build(
     seed: int,
@@ -251,9 +248,8 @@ def main() -> None:
     print(f"collect  median {med(collect):.3f} s/epoch  ({steps / sum(collect):.0f} env steps/s incl. the policy)")
     print(f"sample   median {med(sample):.4f} s/epoch")
     print(f"update   median {med(update):.3f} s/epoch")
-    print(f"epoch    median {med(total):.3f} s  mean {statistics.mean(total):.3f} s  (target 0.4 s)")
-    print(f"ratio to the reference's {REFERENCE_EPOCH_S} s/epoch: {REFERENCE_EPOCH_S / med(total):.2f}x faster")
-    print(f"peak RSS {peak_gb:.2f} GB (reference {REFERENCE_PEAK_GB} GB)")
+    print(f"epoch    median {med(total):.3f} s  mean {statistics.mean(total):.3f} s")
+    print(f"peak RSS {peak_gb:.2f} GB")
     print(f"60,000 epochs at this speed: {60_000 * med(total) / 3600:.1f} h")
 
 

@@ -5,9 +5,9 @@ Prints:
 * the world model's forward + backward time on a batch of 32 episodes × 31 frames (30 steps), all valid and
   with a realistic padding mix;
 * the acting-step latency at batch 1 (encoders + VRNN cell + actor, inference mode, eval mode);
-* the peak memory (resident set size) of the process;
-* the ratios to the reference implementation's figures on a machine like this one (reference_code.rst §6: one whole
-  update 0.88 s, one acting step 12 ms).
+* the peak memory (resident set size) of the process.
+
+It prints no ratio to the reference implementation: a ratio needs both timed on one machine in one run.
 
 Options: ``--bf16`` runs the world model under ``torch.autocast(dtype=torch.bfloat16)`` (bf16 matmuls and convs,
 AMX where the CPU has it; changes the numerics, not the default); ``--compile`` also times the acting step after
@@ -38,9 +38,6 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_cdd import keys
 from torchrl_cdd.devices import device_argument
 from torchrl_cdd.modules import CDDWorldModel, agent_parameter_counts, make_acting_policy, make_actor, make_critic
-
-REFERENCE_UPDATE_S = 0.88  # the reference's whole update (world model, critics, actor, alpha), issue 3
-REFERENCE_ACT_S = 0.012  # the reference's batch-1 acting step (actor and two critics), issue 3
 
 
 def episode_batch(batch: int, steps: int, *, lengths: torch.Tensor | None = None, device: str = "cpu") -> TensorDict:
@@ -166,9 +163,7 @@ def main() -> None:
     tag = " (bf16 autocast)" if args.bf16 else ""
     print(
         f"world model fwd+bwd{tag}, 32 episodes x 31 frames, all valid: median {med_full * 1e3:.1f} ms, "
-        f"min {min(t_full) * 1e3:.1f} ms, CPU time median {statistics.median(c_full) * 1e3:.1f} ms "
-        f"(target <= 150 ms; reference whole update {REFERENCE_UPDATE_S * 1e3:.0f} ms, "
-        f"ratio {med_full / REFERENCE_UPDATE_S:.2f})"
+        f"min {min(t_full) * 1e3:.1f} ms, CPU time median {statistics.median(c_full) * 1e3:.1f} ms"
     )
     print(
         f"world model fwd+bwd{tag}, {int(lengths.sum())}/{32 * 30} valid steps: median "
@@ -180,8 +175,7 @@ def main() -> None:
     med_act = statistics.median(t_act)
     print(
         f"acting step (encoders + VRNN cell + actor), batch 1: median {med_act * 1e3:.3f} ms, "
-        f"min {min(t_act) * 1e3:.3f} ms, p90 {sorted(t_act)[int(0.9 * len(t_act))] * 1e3:.3f} ms "
-        f"(target <= 1.5 ms; reference {REFERENCE_ACT_S * 1e3:.0f} ms, ratio {med_act / REFERENCE_ACT_S:.3f})"
+        f"min {min(t_act) * 1e3:.3f} ms, p90 {sorted(t_act)[int(0.9 * len(t_act))] * 1e3:.3f} ms"
     )
     if args.compile:
         compiled = torch.compile(policy)
@@ -190,8 +184,7 @@ def main() -> None:
         print(f"torch.compile of the acting step: {time.perf_counter() - t0:.1f} s")
         t_c = time_acting(compiled, args.device, args.acting_repeats)
         print(
-            f"compiled acting step, batch 1: median {statistics.median(t_c) * 1e3:.3f} ms, "
-            f"min {min(t_c) * 1e3:.3f} ms (ratio to the reference {statistics.median(t_c) / REFERENCE_ACT_S:.3f})"
+            f"compiled acting step, batch 1: median {statistics.median(t_c) * 1e3:.3f} ms, min {min(t_c) * 1e3:.3f} ms"
         )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (max RSS of this process): {peak_mb:.0f} MiB")

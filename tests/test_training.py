@@ -699,3 +699,20 @@ def test_progress_is_plain_lines_where_stderr_is_not_a_terminal(capsys) -> None:
     assert "\r" not in err
     assert err.splitlines() == [err.splitlines()[0]] and err.startswith("epoch 5/5: ")
     assert "train=0.25" in err and trainer.reason == "epochs reached"
+
+
+def test_check_finite_passes_finite_state_and_names_a_non_finite_term_or_parameter() -> None:
+    from tensordict import TensorDict
+
+    from torchrl_cdd.optimization import DelayedActorStepper, NonFiniteError
+
+    nets = {name: torch.nn.Linear(3, 2) for name in ("critic", "actor", "alpha")}
+    stepper = DelayedActorStepper({n: torch.optim.Adam(m.parameters()) for n, m in nets.items()})
+    metrics = TensorDict({"loss_actor": torch.tensor(0.5), "steps": torch.tensor(3)}, [])
+    stepper.check_finite(metrics)  # all finite: no error
+    with pytest.raises(NonFiniteError, match="loss_qvalue is inf"):
+        stepper.check_finite(metrics.update({"loss_qvalue": torch.tensor(float("inf"))}))
+    with torch.no_grad():
+        nets["actor"].weight[1, 2] = float("nan")
+    with pytest.raises(NonFiniteError, match=r"a parameter of the 'actor' optimiser \(shape \(2, 3\)\)"):
+        stepper.check_finite(TensorDict({"loss_actor": torch.tensor(0.5)}, []))

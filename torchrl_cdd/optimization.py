@@ -97,9 +97,17 @@ class DelayedActorStepper(OptimizationStepper):
 
     def check_finite(self, metrics: TensorDictBase) -> None:
         """Stop with :class:`NonFiniteError` if a loss term or any trained parameter is NaN or infinite, so that a
-        diverged model never reaches a checkpoint; the message names the term (or tensor) and the update."""
-        for name, value in metrics.items():
-            if isinstance(value, torch.Tensor) and not bool(torch.isfinite(value).all()):
+        diverged model never reaches a checkpoint; the message names the term (or tensor) and the update.
+
+        The check reads one value back per device (the largest magnitude over every tensor, which is NaN or
+        infinite exactly when one of them holds such a value); only a failed check looks at each tensor, to name it.
+        """
+        terms = {name: v for name, v in metrics.items() if isinstance(v, torch.Tensor)}
+        params = [p for o in self.optimizers.values() for g in o.param_groups for p in g["params"]]
+        if _all_finite([*terms.values(), *params]):
+            return
+        for name, value in terms.items():
+            if not bool(torch.isfinite(value).all()):
                 raise NonFiniteError(
                     f"update {self.updates}: {name} is {value.item() if value.numel() == 1 else 'non-finite'}; the "
                     "run stops before a checkpoint (lower optim.lr, or check the inputs)"
@@ -121,3 +129,13 @@ class DelayedActorStepper(OptimizationStepper):
         self.updates = int(state_dict["updates"])
         for k, o in self.optimizers.items():
             o.load_state_dict(state_dict["optimizers"][k])
+
+
+def _all_finite(tensors: list[torch.Tensor]) -> bool:
+    """Whether every value of every tensor is finite, with one read-back per device: the largest magnitude is NaN
+    or infinite exactly when some value is (``amax`` propagates NaN)."""
+    by_device: dict[torch.device, list[torch.Tensor]] = {}
+    for t in tensors:
+        if t.numel() and (t.is_floating_point() or t.is_complex()):  # integers and booleans are always finite
+            by_device.setdefault(t.device, []).append(t.detach().abs().amax().float())
+    return all(bool(torch.isfinite(torch.stack(maxima)).all()) for maxima in by_device.values())
