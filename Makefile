@@ -26,7 +26,7 @@ train: $(PYTHON)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
 	$(PYTHON) examples/train_cdd.py $(ARGS)
 
-# The first thing to try: the smoke preset, a one-minute end-to-end run (outputs/smoke/seed0/).
+# The first thing to try: the smoke preset, a 20-epoch end-to-end run (outputs/smoke/seed0/; 26 s on the idle 2-core development machine).
 smoke: $(PYTHON)
 	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
@@ -52,7 +52,7 @@ docs: $(PYTHON)
 	$(PYTHON) -m sphinx -W --keep-going -b html docs docs/_build/html
 
 # This machine's epoch time at one thread and at every core, the projected time of the paper's and the fast run,
-# and its 1024² matmul rate (python -m torchrl_cdd.bench; about a minute on an idle 2-core machine).
+# and its 1024² matmul rate (python -m torchrl_cdd.bench; 22 s on the idle 2-core development machine).
 bench: $(PYTHON)
 	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"

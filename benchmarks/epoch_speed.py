@@ -194,13 +194,14 @@ def against(args: argparse.Namespace) -> None:
     from torchrl_cdd.bench import matmul_gflops
 
     torch.set_num_threads(args.threads)
-    peak = matmul_gflops()
+    # per CPU second, as the sides' update rates are (on one thread; the process's CPU time, like theirs)
+    peak = matmul_gflops(clock=time.process_time)
     med = statistics.median
     summary = {side: {k: med(r[k] for r in rs) for k in rs[0]} for side, rs in results.items()}
     names = {"A": args.against, "B": "this checkout"}
     print(
         f"{args.rounds} rounds A B, {args.epochs} epochs each, {args.threads} thread(s), fidelity={args.fidelity};"
-        f" 1024x1024 fp32 matmul here: {peak:.1f} GFLOP/s; {os.cpu_count()} cores"
+        f" 1024x1024 fp32 matmul here: {peak:.1f} GFLOP/s per CPU second; {os.cpu_count()} cores"
     )
     for side, m in summary.items():
         print(

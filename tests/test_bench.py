@@ -16,8 +16,12 @@ def test_bench_prints_the_machine_each_preset_and_a_thread_choice(capsys) -> Non
     threads = torch.get_num_threads()
     bench.main(["--presets", "smoke", "--epochs", "1", "--warmup", "1"])
     out = capsys.readouterr().out
-    assert f"{os.cpu_count()} cores" in out and re.search(r"1024² matmul: [\d.]+ GFLOP/s at 1 thread", out)
-    assert re.search(r"smoke: [\d.]+ s at threads=1.* per epoch .*its 20 epochs: [\d.]+ h at threads=\d+", out)
+    assert f"{os.cpu_count()} cores" in out and re.search(
+        r"1024² matmul: [\d.]+ GFLOP/s per CPU second at 1 thread; in wall time now [\d.]+ GFLOP/s at 1", out
+    )
+    assert re.search(
+        r"smoke: [\d.]+ s \(CPU [\d.]+ s\) at threads=1.* per epoch .*its 20 epochs: [\d.]+ h at threads=\d+", out
+    )
     assert "faster here, at this load: threads=" in out
     assert torch.get_num_threads() == threads  # the caller's thread count is restored
 

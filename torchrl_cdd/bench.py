@@ -2,8 +2,9 @@
 
 It prints, for the machine it runs on:
 
-* the machine: CPU model, cores, load average, and the 1024² fp32 matmul rate at one thread and at every core (the
-  figure the docs name beside each timing, so that a reader can scale them to their own machine);
+* the machine: CPU model, cores, load average, and the 1024² fp32 matmul rate: per CPU second at one thread (the
+  CPU's own figure, which the docs name beside each timing so that a reader can scale them to their machine; other
+  programs on the machine hardly change it) and in wall time at one thread and at every core (what a run gets now);
 * for each preset (default ``paper`` and ``fast``): the seconds per training epoch at one thread and at every core,
   taken in turn (A B A B, so that a slow spell of the machine falls on both), and the projected hours of that
   preset's whole run at the faster setting;
@@ -38,8 +39,14 @@ import torch  # noqa: E402
 __all__ = ["matmul_gflops", "machine_summary", "time_epochs", "main"]
 
 
-def matmul_gflops(device: str = "cpu", size: int = 1024, repeats: int = 20) -> float:
-    """The best of ``repeats`` fp32 ``size``² products on ``device`` (at the current thread count), in GFLOP/s."""
+def matmul_gflops(
+    device: str = "cpu", size: int = 1024, repeats: int = 20, clock: Callable[[], float] = time.perf_counter
+) -> float:
+    """The best of ``repeats`` fp32 ``size``² products on ``device`` (at the current thread count), in GFLOP/s.
+
+    ``clock`` times each product: wall time by default; ``time.process_time`` gives the rate per CPU second, the
+    one to set against other CPU-time figures on a busy machine (one thread: with several, CPU time adds up
+    across them)."""
     a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
     cuda = torch.device(device).type == "cuda"
     torch.mm(a, b)
@@ -47,11 +54,11 @@ def matmul_gflops(device: str = "cpu", size: int = 1024, repeats: int = 20) -> f
     for _ in range(repeats):
         if cuda:
             torch.cuda.synchronize()
-        t0 = time.perf_counter()
+        t0 = clock()
         torch.mm(a, b)
         if cuda:
             torch.cuda.synchronize()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return 2 * size**3 / best / 1e9
 
 
@@ -66,13 +73,16 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine() or "unknown CPU"
 
 
-def machine_summary(thread_counts: Sequence[int]) -> tuple[str, dict[int, float]]:
-    """One line naming the machine (CPU, cores, load), and the 1024² matmul rate at each thread count."""
+def machine_summary(thread_counts: Sequence[int]) -> tuple[str, dict[str, float]]:
+    """One line naming the machine (CPU, cores, load), and the 1024² matmul rates: per CPU second at one thread
+    (the CPU's own figure, which other programs on the machine hardly change) and in wall time at each thread
+    count (what this process gets now)."""
     before = torch.get_num_threads()
-    rates = {}
+    torch.set_num_threads(1)
+    rates = {"cpu": matmul_gflops(clock=time.process_time)}
     for n in thread_counts:
         torch.set_num_threads(n)
-        rates[n] = matmul_gflops()
+        rates[f"wall at {n} thread(s)"] = matmul_gflops()
     torch.set_num_threads(before)
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "n/a"
     line = f"{cpu_model()}, {os.cpu_count()} cores, load average {load}"
@@ -102,22 +112,25 @@ def _build_run(preset: str, folder: Path, overrides: Sequence[str] = ()):
     return CDDTrainingRun(folder, config), config.epochs
 
 
-def time_epochs(run, epochs: int, settings: dict[str, Callable[[], None]], warmup: int) -> dict[str, list[float]]:
-    """Wall seconds of ``epochs`` epochs of ``run`` under each setting, taken in turn (A B A B ...), after
-    ``warmup`` untimed epochs; an epoch is the collector's episode, storing it, sampling the batch and the update."""
+def time_epochs(
+    run, epochs: int, settings: dict[str, Callable[[], None]], warmup: int
+) -> dict[str, list[tuple[float, float]]]:
+    """Wall and CPU seconds (the process's, summed over its threads) of ``epochs`` epochs of ``run`` under each
+    setting, taken in turn (A B A B ...), after ``warmup`` untimed epochs; an epoch is the collector's episode,
+    storing it, sampling the batch and the update."""
     episodes = iter(run.collector)
 
-    def epoch() -> float:
-        t0 = time.perf_counter()
+    def epoch() -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
         run.replay.extend(run.recipe.batch_process(next(episodes)))
         run.stepper.update(run.replay.sample())
         if torch.cuda.is_available():
             torch.cuda.synchronize()
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
     for _ in range(warmup):
         epoch()
-    seconds: dict[str, list[float]] = {name: [] for name in settings}
+    seconds: dict[str, list[tuple[float, float]]] = {name: [] for name in settings}
     for _ in range(epochs):
         for name, apply in settings.items():
             apply()
@@ -150,7 +163,11 @@ def main(argv: Sequence[str] | None = None) -> None:
     started = time.perf_counter()
     machine, rates = machine_summary(counts)
     print(f"machine: {machine}", flush=True)
-    print("1024² matmul: " + ", ".join(f"{rates[n]:.1f} GFLOP/s at {n} thread(s)" for n in counts), flush=True)
+    print(
+        f"1024² matmul: {rates.pop('cpu'):.1f} GFLOP/s per CPU second at 1 thread; in wall time now "
+        + ", ".join(f"{rate:.1f} GFLOP/s {name.removeprefix('wall ')}" for name, rate in rates.items()),
+        flush=True,
+    )
     settings = {f"threads={n}": (lambda n=n: torch.set_num_threads(n)) for n in counts}
     threads_before = torch.get_num_threads()
     best_votes: dict[str, int] = {name: 0 for name in settings}
@@ -162,10 +179,11 @@ def main(argv: Sequence[str] | None = None) -> None:
             finally:
                 run.close()
                 torch.set_num_threads(threads_before)
-        medians = {name: statistics.median(s) for name, s in seconds.items()}
+        medians = {name: statistics.median(w for w, _ in s) for name, s in seconds.items()}
+        cpu = {name: statistics.median(c for _, c in s) for name, s in seconds.items()}
         best = min(medians, key=medians.get)
         best_votes[best] += 1
-        parts = ", ".join(f"{m:.3f} s at {name}" for name, m in medians.items())
+        parts = ", ".join(f"{m:.3f} s (CPU {cpu[name]:.3f} s) at {name}" for name, m in medians.items())
         hours = run_epochs * medians[best] / 3600
         print(
             f"{preset}: {parts} per epoch (median of {args.epochs}); its {run_epochs:,} epochs: "
