@@ -51,6 +51,8 @@ class ResumableTensorboardLogger(TensorboardLogger):
         scalars of that tag.
         """
         values = {str(k): hparam_value(v) for k, v in cfg.items()}
-        writer = self.experiment._get_file_writer()
+        writer = self.experiment.file_writer  # the SummaryWriter's public FileWriter (None once it is closed)
+        if writer is None:
+            raise RuntimeError("the TensorBoard writer is closed: log_hparams needs the run's logger open")
         for summary in hparams_summaries(values, {tag: 0.0 for tag in metrics}):
             writer.add_summary(summary)
