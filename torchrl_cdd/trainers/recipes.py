@@ -23,18 +23,28 @@ from torch import nn
 from torchrl_cdd import keys
 from torchrl_cdd.baselines import HIDDEN_SIZE as SAC_GRU_HIDDEN_SIZE
 from torchrl_cdd.baselines import (
+    SACGRUAgent,
+    SACGRULosses,
     SACGRUOptimizationStepper,
     make_sac_gru_agent,
     make_sac_gru_losses,
     make_sac_gru_optimizers,
 )
+from torchrl_cdd.losses import CDDLosses
+from torchrl_cdd.modules import CDDAgent
 from torchrl_cdd.modules.acting_step import LeanActingStep
+from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.trainers.builders import make_agent, make_losses, make_optimizers
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.replay import drop_acting_extras
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 
-__all__ = ["Recipe", "CDDRecipe", "SACGRURecipe", "RECIPES", "BuiltAgent"]
+__all__ = ["Recipe", "CDDRecipe", "SACGRURecipe", "RECIPES", "BuiltAgent", "Agent", "Losses"]
+
+#: The agents a recipe builds: the paper's, or its SAC-GRU baseline.
+Agent = CDDAgent | SACGRUAgent
+#: Their losses (``losses.sac`` is TorchRL's SAC loss in both).
+Losses = CDDLosses | SACGRULosses
 
 
 @dataclass
@@ -42,10 +52,10 @@ class BuiltAgent:
     """What a recipe builds: the agent (its ``policy`` acts), its losses (``losses.sac`` is TorchRL's SAC loss),
     the optimisers and the stepper that makes one update."""
 
-    agent: Any
-    losses: Any
+    agent: Agent
+    losses: Losses
     optimizers: dict[str, torch.optim.Optimizer]
-    stepper: Any
+    stepper: DelayedActorStepper
 
     def __iter__(self) -> Iterator[Any]:
         """``agent, losses, optimizers, stepper = recipe.build(...)``."""
@@ -68,14 +78,14 @@ class Recipe:
     def build(self, config: TrainConfig, device: torch.device) -> BuiltAgent:
         raise NotImplementedError
 
-    def modules(self, agent: Any) -> dict[str, nn.Module]:
+    def modules(self, agent: Agent) -> dict[str, nn.Module]:
         return {name: getattr(agent, name) for name in self.model_modules}
 
-    def model_state(self, agent: Any) -> dict[str, Any]:
+    def model_state(self, agent: Agent) -> dict[str, Any]:
         """The weights outside the SAC loss, by :attr:`model_modules` name."""
         return {name: module.state_dict() for name, module in self.modules(agent).items()}
 
-    def load_model_state(self, agent: Any, state: Mapping[str, Any]) -> None:
+    def load_model_state(self, agent: Agent, state: Mapping[str, Any]) -> None:
         for name, module in self.modules(agent).items():
             module.load_state_dict(state[name])
             module.eval()
@@ -84,7 +94,7 @@ class Recipe:
         """The collected batch without what the acting policy wrote that every update recomputes."""
         return drop_acting_extras(batch)
 
-    def collector_policy(self, agent: Any, config: TrainConfig) -> tuple[nn.Module, bool]:
+    def collector_policy(self, agent: Agent, config: TrainConfig) -> tuple[nn.Module, bool]:
         """The policy the training collector acts with, and whether the collector should ``torch.compile`` it."""
         return agent.policy, config.collector.compile_policy
 
@@ -129,7 +139,7 @@ class CDDRecipe(Recipe):
         )
         return BuiltAgent(agent, losses, optimizers, stepper)
 
-    def collector_policy(self, agent: Any, config: TrainConfig) -> tuple[nn.Module, bool]:
+    def collector_policy(self, agent: Agent, config: TrainConfig) -> tuple[nn.Module, bool]:
         """:class:`~torchrl_cdd.modules.LeanActingStep` for one training environment (``collector.lean_policy``,
         the same actions as the full policy; it compiles itself with ``collector.compile_policy``), otherwise the
         full policy."""

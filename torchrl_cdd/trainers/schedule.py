@@ -15,18 +15,22 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from torchrl.record.loggers import CSVLogger
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.record.loggers import CSVLogger, Logger
 from torchrl.trainers import Trainer
 
 from torchrl_cdd.devices import parse_device
+from torchrl_cdd.envs import CDDEnv
 from torchrl_cdd.language import ExceptionMap, Vocabulary
+from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.trainers import hooks
 from torchrl_cdd.trainers.builders import make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.evaluation import Evaluator
 from torchrl_cdd.trainers.film import film_episode, film_strip
-from torchrl_cdd.trainers.recipes import Recipe
+from torchrl_cdd.trainers.recipes import Agent, Losses, Recipe
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeReplayTrainer
 from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.tensorboard import ResumableTensorboardLogger
@@ -38,12 +42,14 @@ __all__ = ["EpochSchedule", "make_evaluator", "BEHAVIOUR_FPS"]
 BEHAVIOUR_FPS = 4
 
 
-def make_evaluator(config: TrainConfig, policy: Any, *, vocabulary: Vocabulary, exceptions: ExceptionMap) -> Evaluator:
+def make_evaluator(
+    config: TrainConfig, policy: nn.Module, *, vocabulary: Vocabulary, exceptions: ExceptionMap
+) -> Evaluator:
     """The run's :class:`~torchrl_cdd.trainers.evaluation.Evaluator`: one environment per split, seeded apart from
     the training environment (``seed + 1000`` for the learned goals, ``seed + 2000`` for the unlearned)."""
     kwargs, seed, device = config.env_kwargs(), config.seed, parse_device(config.device)
 
-    def make_split_env(split: str) -> Any:
+    def make_split_env(split: str) -> CDDEnv:
         return make_env(split=split, seed=seed + (1000 if split == "train" else 2000), device=device, **kwargs)
 
     return Evaluator(
@@ -60,7 +66,7 @@ class EpochSchedule:
     """The run's Trainer and hooks, built and registered by :meth:`build`."""
 
     trainer: Trainer
-    logger: Any | None
+    logger: Logger | None
     results: ResultsWriter
     replay_hook: EpisodeReplayTrainer
     state: hooks.RunState
@@ -76,11 +82,11 @@ class EpochSchedule:
         config: TrainConfig,
         run_dir: Path,
         *,
-        collector: Any,
+        collector: Collector,
         recipe: Recipe,
-        agent: Any,
-        losses: Any,
-        stepper: Any,
+        agent: Agent,
+        losses: Losses,
+        stepper: DelayedActorStepper,
         replay: EpisodeReplayBuffer,
         task: tuple[Vocabulary, ExceptionMap],
         checkpointer: Checkpointer,
@@ -136,13 +142,13 @@ def _trainer_with_replay(
     config: TrainConfig,
     run_dir: Path,
     *,
-    collector: Any,
+    collector: Collector,
     recipe: Recipe,
-    losses: Any,
-    stepper: Any,
+    losses: Losses,
+    stepper: DelayedActorStepper,
     replay: EpisodeReplayBuffer,
     resumed_epoch: int | None,
-) -> tuple[Trainer, Any | None, ResultsWriter, EpisodeReplayTrainer]:
+) -> tuple[Trainer, Logger | None, ResultsWriter, EpisodeReplayTrainer]:
     """The Trainer, the logger, the results files and the replay hook, with the batch and replay ops registered."""
     logger = None
     if config.logger.backend == "tensorboard":
@@ -175,7 +181,7 @@ def _trainer_with_replay(
     return trainer, logger, results, replay_hook
 
 
-def _write_behaviour(evaluator: Evaluator, policy: Any, logger: Any, max_steps: int, epoch: int) -> None:
+def _write_behaviour(evaluator: Evaluator, policy: nn.Module, logger: Logger, max_steps: int, epoch: int) -> None:
     """One filmed episode on a learned goal (:func:`~torchrl_cdd.trainers.film.film_episode`): a TensorBoard video,
     ``behaviour/video``, through TorchRL's ``log_video`` where TensorBoard can encode one (moviepy 1.x,
     :func:`~torchrl_cdd.trainers.video_file.tensorboard_video_supported`), else the same frames as an image strip,
