@@ -716,3 +716,26 @@ def test_check_finite_passes_finite_state_and_names_a_non_finite_term_or_paramet
         nets["actor"].weight[1, 2] = float("nan")
     with pytest.raises(NonFiniteError, match=r"a parameter of the 'actor' optimiser \(shape \(2, 3\)\)"):
         stepper.check_finite(TensorDict({"loss_actor": torch.tensor(0.5)}, []))
+
+
+def test_check_finite_reads_one_value_back_per_device(monkeypatch) -> None:
+    """D3: one host read-back for every loss term and parameter together (on CUDA each read is a sync), not one per
+    tensor; counted through ``Tensor.__bool__``, the read the check makes."""
+    from tensordict import TensorDict
+
+    from torchrl_cdd.optimization import DelayedActorStepper
+
+    nets = {name: torch.nn.Sequential(torch.nn.Linear(3, 8), torch.nn.Linear(8, 2)) for name in ("critic", "actor")}
+    nets["alpha"] = torch.nn.Linear(1, 1)
+    stepper = DelayedActorStepper({n: torch.optim.Adam(m.parameters()) for n, m in nets.items()})
+    metrics = TensorDict({f"loss_{i}": torch.tensor(float(i)) for i in range(5)}, [])
+    reads = []
+    original = torch.Tensor.__bool__
+
+    def counting(self: torch.Tensor) -> bool:
+        reads.append(self.shape)
+        return original(self)
+
+    monkeypatch.setattr(torch.Tensor, "__bool__", counting)
+    stepper.check_finite(metrics)
+    assert len(reads) == 1  # 5 loss terms and 10 parameter tensors: one read
