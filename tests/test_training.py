@@ -739,3 +739,39 @@ def test_check_finite_reads_one_value_back_per_device(monkeypatch) -> None:
     monkeypatch.setattr(torch.Tensor, "__bool__", counting)
     stepper.check_finite(metrics)
     assert len(reads) == 1  # 5 loss terms and 10 parameter tensors: one read
+
+
+@pytest.mark.parametrize("store_after_update", [False, True])
+def test_the_replay_hook_stores_episodes_where_they_were_collected(monkeypatch, store_after_update: bool) -> None:
+    """D2: the episodes reach the replay as collected (on CUDA: on the device, where the replay lives), not through a
+    host copy; the Trainer's later ops get the host copy. Counted through a stub of ``TensorDict.cpu``."""
+    from tensordict import TensorDict
+
+    from torchrl_cdd.trainers.replay import EpisodeReplayTrainer
+
+    stored: list[TensorDict] = []
+    copies: list[TensorDict] = []
+
+    class Replay:
+        def extend(self, batch: TensorDict) -> None:
+            stored.append(batch)
+
+    original = TensorDict.cpu
+
+    def counted_cpu(self: TensorDict) -> TensorDict:
+        copies.append(original(self))
+        return copies[-1]
+
+    monkeypatch.setattr(TensorDict, "cpu", counted_cpu)
+    hook = EpisodeReplayTrainer.__new__(EpisodeReplayTrainer)  # the op alone, around a stub replay
+    hook.replay_buffer, hook.store_after_update, hook.pending = Replay(), store_after_update, None
+    episodes = [TensorDict({"x": torch.full((1, 3), float(i))}, [1, 3]) for i in range(3)]
+    for episode in episodes:
+        out = hook.extend(episode)
+        assert torch.equal(out["x"], episode["x"])  # the Trainer's later ops get this epoch's episodes
+    assert len(copies) == 3  # one host copy per epoch, for the later ops
+    assert not any(s is c for s in stored for c in copies)  # none of them is what was stored
+    if store_after_update:
+        assert [float(s["x"][0, 0]) for s in stored] == [0.0, 1.0]  # each epoch's after the next update
+    else:
+        assert all(s is e for s, e in zip(stored, episodes, strict=True))  # stored as collected

@@ -270,14 +270,16 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
         self.pending: TensorDictBase | None = None
 
     def extend(self, batch: TensorDictBase) -> TensorDictBase:
-        batch = batch.cpu()
+        """Store the collected episodes (or hold them until after the update) where they were collected, which is
+        where the replay lives, and hand the Trainer's later ops (the results, the statistics, which read them
+        value by value) a host copy."""
         if not self.store_after_update:
             self.replay_buffer.extend(batch)
-            return batch
-        if self.pending is not None:
-            self.replay_buffer.extend(self.pending)
-        self.pending = batch.clone()
-        return batch
+        else:
+            if self.pending is not None:
+                self.replay_buffer.extend(self.pending)
+            self.pending = batch.clone()
+        return batch.cpu()
 
     def sample(self, batch: TensorDictBase) -> TensorDictBase:
         if len(self.replay_buffer) == 0:
@@ -285,7 +287,7 @@ class EpisodeReplayTrainer(ReplayBufferTrainer):
         return super().sample(batch)
 
     def state_dict(self) -> dict[str, Any]:
-        pending = None if self.pending is None else compact_episodes(self.pending)
+        pending = None if self.pending is None else compact_episodes(self.pending.cpu())
         return {**super().state_dict(), "pending": pending}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
