@@ -29,6 +29,24 @@ def one_thread():
     torch.set_num_threads(threads)
 
 
+def _short_run(path: Path, *, epochs: int, batch_size: int, **settings) -> None:
+    """A real training run on vocabulary set 1 whose only output is its final checkpoint."""
+    CDDTrainingRun(
+        path,
+        epochs=epochs,
+        vocabulary=1,
+        batch_size=batch_size,
+        test_every=0,
+        sweep_every=0,
+        strip_every=0,
+        progress_bar=False,
+        checkpoint_every=epochs,
+        keep_every=0,
+        logger=None,
+        **settings,
+    ).train()
+
+
 @pytest.fixture(scope="session")
 def run_dir(tmp_path_factory) -> Path:
     """A real two-epoch training run on vocabulary set 1 with its checkpoint."""
@@ -36,19 +54,7 @@ def run_dir(tmp_path_factory) -> Path:
     torch.set_num_threads(1)
     try:
         path = tmp_path_factory.mktemp("analysis_run")
-        CDDTrainingRun(
-            path,
-            epochs=2,
-            vocabulary=1,
-            batch_size=4,
-            test_every=0,
-            sweep_every=0,
-            strip_every=0,
-            progress_bar=False,
-            checkpoint_every=2,
-            keep_every=0,
-            logger=None,
-        ).train()
+        _short_run(path, epochs=2, batch_size=4)
     finally:
         torch.set_num_threads(threads)
     assert (path / "checkpoints" / "last.pt").is_file()
@@ -87,20 +93,7 @@ def test_an_improved_run_is_loaded_in_its_own_fidelity(tmp_path, loaded):
 
     from torchrl_cdd.modules.distributions import ReferenceTanhNormal
 
-    CDDTrainingRun(
-        tmp_path,
-        epochs=1,
-        fidelity="improved",
-        vocabulary=1,
-        batch_size=2,
-        test_every=0,
-        sweep_every=0,
-        strip_every=0,
-        progress_bar=False,
-        checkpoint_every=1,
-        keep_every=0,
-        logger=None,
-    ).train()
+    _short_run(tmp_path, epochs=1, batch_size=2, fidelity="improved")
     improved = load_agent(tmp_path)
     assert improved.fidelity == "improved" and improved.world_model.fidelity == "improved"
     assert improved.actor.module[-1].distribution_class is TanhNormal
