@@ -165,8 +165,8 @@ def run_gru(cell: nn.GRUCell, seq: torch.Tensor) -> torch.Tensor:
     """
     h = seq.new_zeros(seq.shape[0], cell.hidden_size)
     states = []
-    for i in range(seq.shape[1]):
-        h = gru_cell(cell, seq[:, i], h)
+    for token in seq.unbind(1):  # one stack in the backward, not a zero-filled gradient per token
+        h = gru_cell(cell, token, h)
         states.append(h)
     return torch.stack(states, 1)
 

@@ -33,7 +33,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import check_features, gru_cell, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
@@ -96,7 +96,7 @@ class VRNN(nn.Module):
         scale_min: float = SCALE_MIN,
         scale_max: float = SCALE_MAX,
         dropout: float = DROPOUT,
-        fidelity: Fidelity = "reference",
+        fidelity: Fidelity | FidelityFlags = "reference",
     ) -> None:
         super().__init__()
         if not 0.0 < scale_min < scale_max:
@@ -131,7 +131,7 @@ class VRNN(nn.Module):
         self.condition_size = hidden_size + action_embedding + (voice_embedding if agent_voice else 0)
         #: the fan-in the prior/posterior heads' init assumes: with ``fidelity="reference"`` and no agent voice,
         #: the reference's, whose condition still held the silent voice encoding (reference_code.rst §3.2)
-        silent_voice = check_fidelity(fidelity) == "reference" and not agent_voice
+        silent_voice = fidelity_flags(fidelity).silent_voice_init and not agent_voice
         self._init_condition_size = self.condition_size + (voice_embedding if silent_voice else 0)
 
         d_total = self.state_latent
@@ -365,16 +365,19 @@ class VRNN(nn.Module):
         cmd_z = cmd_loc + cmd_scale * eps_c
         d = self.state_latent
 
+        # the frames are taken apart once: unbind's backward is one stack, where indexing [:, t] at every frame
+        # would give back a zero-filled [B, T, ...] gradient per frame and per input (quadratic in T)
+        drives, noises, cmd_zs = drive.unbind(1), eps.unbind(1), cmd_z.unbind(1)
         beliefs, hiddens, locs, scales, latents = [], [], [], [], []
         for t in range(t_len):
             if t in resets:
                 belief = belief * keep[:, t]
-            pre = torch.addmm(drive[:, t], belief, w_belief_t)
+            pre = torch.addmm(drives[t], belief, w_belief_t)
             loc = torch.tanh(pre[:, :d])
             scale = F.softplus(pre[:, d:]).clamp(self.scale_min, self.scale_max)
-            z = loc + scale * eps[:, t]
+            z = loc + scale * noises[t]
             beliefs.append(belief)
-            belief = gru_cell(self.core, torch.cat([z, cmd_z[:, t]], dim=-1), belief)
+            belief = gru_cell(self.core, torch.cat([z, cmd_zs[t]], dim=-1), belief)
             hiddens.append(belief)
             locs.append(loc)
             scales.append(scale)
