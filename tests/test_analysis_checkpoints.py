@@ -91,19 +91,20 @@ def test_an_improved_run_is_loaded_in_its_own_fidelity(tmp_path, loaded):
     world model over valid frames, the improved camera and depth; a ``reference`` one with the reference's."""
     from torchrl.modules import TanhNormal
 
+    from torchrl_cdd.fidelity import fidelity_flags
     from torchrl_cdd.modules.distributions import ReferenceTanhNormal
 
     _short_run(tmp_path, epochs=1, batch_size=2, fidelity="improved")
     improved = load_agent(tmp_path)
-    assert improved.fidelity == "improved" and improved.world_model.fidelity == "improved"
+    assert improved.fidelity == fidelity_flags("improved") == improved.world_model.fidelity
     assert improved.actor.module[-1].distribution_class is TanhNormal
     env = improved.make_env(seed=0)
     try:
-        assert env.arena.fidelity == "improved"
+        assert env.arena.fidelity == fidelity_flags("improved")
     finally:
         env.close()
     # the session's reference-mode run, loaded in its own mode
-    assert loaded.fidelity == "reference" and loaded.world_model.fidelity == "reference"
+    assert loaded.fidelity == fidelity_flags("reference") == loaded.world_model.fidelity
     assert loaded.actor.module[-1].distribution_class is ReferenceTanhNormal
 
 

@@ -247,8 +247,8 @@ def test_reference_and_improved_robot_models():
     """The reference's robot adds colliding wheels (centre 0.6 below the body) and four camera discs."""
     import xml.etree.ElementTree as ET
 
-    ref = ET.fromstring(urdf.robot_urdf("reference"))
-    imp = ET.fromstring(urdf.robot_urdf("improved"))
+    ref = ET.fromstring(urdf.robot_urdf(reference=True))
+    imp = ET.fromstring(urdf.robot_urdf(reference=False))
     links = {link.get("name"): link for link in ref.iter("link")}
     assert {f"camera_{i}" for i in range(1, 5)} <= set(links)
     assert not {f"camera_{i}" for i in range(1, 5)} & {link.get("name") for link in imp.iter("link")}
@@ -261,12 +261,12 @@ def test_reference_and_improved_robot_models():
     joint = next(j for j in ref.iter("joint") if j.get("name") == "body_camera_1")
     front = float(joint.find("origin").get("xyz").split()[0]) + 0.05
     assert radius == pytest.approx(0.4) and front == pytest.approx(1.0 + urdf.SLAB_THICKNESS / 2 + 0.02)
-    with pytest.raises(ValueError, match="fidelity"):
-        urdf.robot_urdf("paper")
+    with pytest.raises(TypeError, match="reference must be True or False"):
+        urdf.robot_urdf("paper")  # type: ignore[arg-type]
     # the reference's floor and dark parts: a white plane, pure black links (reference_code.rst §1.2, §1.3)
-    assert '<color rgba="1 1 1 1"/>' in urdf.floor_urdf(fidelity="reference")
+    assert '<color rgba="1 1 1 1"/>' in urdf.floor_urdf(white=True)
     assert '<color rgba="1 1 1 1"/>' not in urdf.floor_urdf()
-    assert '<material name="black">\n    <color rgba="0 0 0 1"/>' in urdf.robot_urdf("reference")
+    assert '<material name="black">\n    <color rgba="0 0 0 1"/>' in urdf.robot_urdf(reference=True)
 
 
 def test_reference_camera_light_does_not_depend_on_earlier_renders(arena):

@@ -5,6 +5,7 @@ timing (``docs/differences.rst``)."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -13,6 +14,7 @@ from tensordict import TensorDict
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs import urdf
+from torchrl_cdd.fidelity import FIDELITY_FLAG_NAMES, FIDELITY_MODES, fidelity_flags
 from torchrl_cdd.modules import make_critic
 from torchrl_cdd.modules.distributions import ReferenceTanhNormal
 from torchrl_cdd.trainers import CDDOptimizationStepper, make_agent, make_losses, make_optimizers
@@ -95,9 +97,9 @@ def test_arm_and_its_slabs_have_the_reference_size_and_place() -> None:
     hand_top = slabs["hand_sensor_0_top"]
     assert hand_top.centre[2] == pytest.approx(top.centre[2])  # the hand's top is flush with the arm's top
     assert hand_top.centre[0] - hand_top.size[0] / 2 == pytest.approx(3.7)  # the hand starts where the arm ends
-    for fidelity in FIDELITIES:
-        assert '<box size="3.5 0.4 0.4"/>' in urdf.robot_urdf(fidelity)
-        assert '<box size="7 0.8 0.8"/>' not in urdf.robot_urdf(fidelity)
+    for reference in (False, True):
+        assert '<box size="3.5 0.4 0.4"/>' in urdf.robot_urdf(reference)
+        assert '<box size="7 0.8 0.8"/>' not in urdf.robot_urdf(reference)
 
 
 # ------------------------------------------------------------------------------------------------ update order
@@ -210,16 +212,56 @@ def test_fidelity_is_validated() -> None:
         make_agent(fidelity="paper")
     with pytest.raises(ValueError, match="fidelity"):
         make_losses(make_agent(), fidelity="exact")
+    with pytest.raises(ValueError, match="unknown fidelity flag.*done_handling.*the flags are done_at_time_limit"):
+        fidelity_flags("reference", done_handling=False)
+    with pytest.raises(TypeError, match="fidelity flag sequential_sac must be True or False, got 'no'"):
+        fidelity_flags("improved", sequential_sac="no")
 
 
-@pytest.mark.parametrize(("fidelity", "first"), [("reference", 2), ("improved", 1)])
-def test_in_a_run_the_first_update_is_at_the_fidelitys_epoch(tmp_path, fidelity: str, first: int) -> None:
+# ------------------------------------------------------------------------------------------------ the flags
+def test_a_mode_is_one_named_flag_per_row_of_the_differences_table() -> None:
+    assert set(fidelity_flags("reference").as_dict().values()) == {True}
+    assert set(fidelity_flags("improved").as_dict().values()) == {False}
+    flags = fidelity_flags("reference", done_at_time_limit=False)
+    assert not flags.done_at_time_limit and flags.padding_dilution and fidelity_flags(flags) is flags
+    table = (Path(__file__).parents[1] / "docs" / "differences.rst").read_text()
+    rows = table.split("What differs between the modes")[1].split("Fixed in both modes")[0]
+    named = {name for name in FIDELITY_FLAG_NAMES if f"``{name}``" in rows}
+    assert named == set(FIDELITY_FLAG_NAMES)
+    assert rows.count("   * - ") - 1 == len(FIDELITY_FLAG_NAMES)  # one row per flag, after the header row
+
+
+def test_no_code_outside_the_fidelity_module_compares_a_modes_name() -> None:
+    """The mode's name is read in one function (:func:`fidelity_flags`); everything else reads flags."""
+    import ast
+
+    package = Path(__file__).parents[1] / "torchrl_cdd"
+    found = []
+    for path in package.rglob("*.py"):
+        if path.name == "fidelity.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Compare):
+                operands = [node.left, *node.comparators]
+                if any(isinstance(o, ast.Constant) and o.value in FIDELITY_MODES for o in operands):
+                    found.append(f"{path.relative_to(package)}:{node.lineno}")
+    assert found == []
+
+
+@pytest.mark.parametrize(
+    ("fidelity", "flags", "first"),
+    [("reference", {}, 2), ("improved", {}, 1), ("reference", {"store_after_update": False}, 1)],
+)
+def test_in_a_run_the_first_update_is_at_the_fidelitys_epoch(tmp_path, fidelity: str, flags: dict, first: int) -> None:
+    """Each mode's update timing, and one flag changed alone from the run's config: the rest stays the mode's."""
     from torchrl_cdd.trainers import CDDTrainingRun
 
     run = CDDTrainingRun(
         tmp_path, epochs=3, seed=0, fidelity=fidelity, vocabulary=1, batch_size=2, replay_capacity=8, test_every=0,
-        sweep_every=0, strip_every=0, logger=None, progress_bar=False, checkpoint_every=0, keep_every=0,
+        sweep_every=0, strip_every=0, logger=None, progress_bar=False, checkpoint_every=0, keep_every=0, **flags,
     )  # fmt: skip
+    assert run.stepper.fidelity == fidelity_flags(fidelity, **flags)
+    assert run.losses.sac.tensor_keys.terminated == (keys.DONE if fidelity == "reference" else keys.TERMINATED)
     seen: list[tuple[int, int]] = []
     update = run.stepper.update
 
@@ -229,7 +271,7 @@ def test_in_a_run_the_first_update_is_at_the_fidelitys_epoch(tmp_path, fidelity:
 
     run.stepper.update = spy
     run.train()
-    if fidelity == "reference":
+    if first == 2:
         assert seen == [(2, 1), (3, 2)]  # update k samples episodes 1..k-1; epoch 1 makes none
     else:
         assert seen == [(1, 1), (2, 2), (3, 3)]

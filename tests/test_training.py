@@ -16,6 +16,7 @@ import torch
 import yaml
 from tensordict import TensorDict
 
+from torchrl_cdd.fidelity import FIDELITY_FLAG_NAMES
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint, make_replay_buffer, save_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -369,11 +370,16 @@ def test_stop_signal_checkpoints_exits_non_zero_and_resumes(tmp_path: Path, sign
 def test_train_cli_smoke_preset(tmp_path: Path) -> None:
     env = {k: v for k, v in os.environ.items() if k != "RL_LOGGING_LEVEL"}
     proc = _train_cli(
-        "preset=smoke", "epochs=4", "logger.progress_bar=false", "eval.sweep_every=0", cwd=tmp_path, env=env
-    )
+        "preset=smoke", "epochs=4", "logger.progress_bar=false", "eval.sweep_every=0",
+        "fidelity_flags.done_at_time_limit=false", cwd=tmp_path, env=env,
+    )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "[torchrl][INFO]" not in proc.stdout + proc.stderr  # TorchRL's INFO lines are off in the script
-    assert (tmp_path / "config.yaml").exists()
+    # the run records every fidelity flag as resolved: the reference's, but for the one set on the command line
+    recorded = yaml.safe_load((tmp_path / "config.yaml").read_text())["fidelity_flags"]
+    assert recorded == {**dict.fromkeys(FIDELITY_FLAG_NAMES, True), "done_at_time_limit": False}
+    fingerprint = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)["fingerprint"]
+    assert fingerprint["fidelity"] == "reference" and fingerprint["fidelity_flags"] == {"done_at_time_limit": False}
     assert len([r for r in _read(tmp_path / "episodes.csv") if r["phase"] == "train"]) == 4
     log = (tmp_path / "train_cdd.log").read_text()  # the run's own lines, with their times
     assert f"run folder: {tmp_path}" in log and "rolling success rates: " in log

@@ -91,7 +91,7 @@ def main(cfg: DictConfig) -> None:
         config = validate(cfg)
         if config.threads is not None:
             torch.set_num_threads(config.threads)
-        run = CDDTrainingRun(run_dir, config, hparams=config.flat())
+        run = CDDTrainingRun(run_dir, config, hparams=config.hparams())
     except (ConfigError, CheckpointError, LanguageError, RunFolderError, ValueError) as err:
         _say(f"error: {err}", error=True)
         sys.exit(2)
@@ -99,7 +99,10 @@ def main(cfg: DictConfig) -> None:
         _say(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
         run.close()
         return
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    # the run's record of its settings, with every fidelity flag as resolved (null in the group: the mode's)
+    record = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    record.fidelity_flags = config.flags().as_dict()
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(record))
     _say(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
     if run.state.epoch > 0:
         _say(f"resuming from epoch {run.state.epoch} of {run.epochs}")

@@ -65,7 +65,7 @@ from torchrl.modules import GRUModule, ProbabilisticActor, ValueOperator, set_re
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_cdd import keys
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.modules import (
     ActionEncoder,
     CDDActingPolicy,
@@ -302,7 +302,7 @@ def make_sac_gru_agent(
     *,
     hidden_size: int = HIDDEN_SIZE,
     width: int = 64,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
     device: torch.device | str = "cpu",
 ) -> SACGRUAgent:
     """The SAC-GRU baseline (paper Supplementary "Experiment 1"; reference_code.rst §3.6) at its default sizes.
@@ -318,8 +318,10 @@ def make_sac_gru_agent(
     actor_encoder = RecurrentEncoder(hidden_size=hidden_size, hidden_key=keys.HIDDEN)
     critic_encoder = RecurrentEncoder(hidden_size=hidden_size, hidden_key=keys.CRITIC_HIDDEN)
     actor = make_actor(hidden_size=hidden_size, width=width, in_key=keys.HIDDEN, fidelity=fidelity)
+    # no silent voice in the baseline's Q heads: Xavier-normal on their own fan-in in either fidelity
+    own_fan_in = fidelity_flags(fidelity, silent_voice_init=False)
     critics = tuple(
-        make_critic(hidden_size=hidden_size, width=width, in_key=keys.CRITIC_HIDDEN, fidelity="improved")
+        make_critic(hidden_size=hidden_size, width=width, in_key=keys.CRITIC_HIDDEN, fidelity=own_fan_in)
         for _ in range(2)
     )
     for m in (actor_encoder, critic_encoder):
@@ -343,7 +345,7 @@ def make_sac_gru_losses(
     tau: float = 0.1,
     target_entropy_per_dim: float = -1.5,
     alpha_init: float = 1.0,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
 ) -> SACGRULosses:
     """Stock :class:`~torchrl.objectives.SACLoss` (twin critics, learned α, MSE critic loss, TD(0)) and SoftUpdate.
 
@@ -355,7 +357,7 @@ def make_sac_gru_losses(
     ``fidelity="reference"`` multiplies the critic target by (1 − done), stopping at the 30-step limit too, as the
     reference does (reference_code.rst §4.4); ``"improved"`` bootstraps through the time limit (``truncated``).
     """
-    fidelity = check_fidelity(fidelity)
+    fidelity = fidelity_flags(fidelity)
     if not 0.0 < tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {tau}")
     if not 0.0 <= gamma <= 1.0:
@@ -371,7 +373,7 @@ def make_sac_gru_losses(
         alpha_init=alpha_init,
         target_entropy=action_size * target_entropy_per_dim,
     )
-    if fidelity == "reference":
+    if fidelity.done_at_time_limit:
         sac.set_keys(terminated=keys.DONE)
     sac.make_value_estimator(gamma=gamma)
     return SACGRULosses(sac, SoftUpdate(sac, tau=tau))

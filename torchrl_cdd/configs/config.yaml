@@ -13,6 +13,7 @@ defaults:
   - logger: default
   - eval: default
   - checkpoint: default
+  - fidelity_flags: default
   - _self_
   # last, so that a preset's values (epochs, preset_name, ...) override this file's
   - preset: paper
@@ -21,7 +22,8 @@ defaults:
 epochs: 60000
 seed: 0
 # reference: follow the authors' code in everything that changes what the agent sees, does or learns (every
-# preset of the paper's experiments); improved: this package's corrections (docs/differences.rst).
+# preset of the paper's experiments); improved: this package's corrections (docs/differences.rst). Single flags
+# of the mode: the fidelity_flags group.
 fidelity: reference
 device: cpu
 # torch intra-op threads. 1 measured fastest wherever anything else shares the cores (python -m torchrl_cdd.bench

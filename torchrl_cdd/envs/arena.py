@@ -65,7 +65,7 @@ import pybullet as p
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.actions import validate_action
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
 
 __all__ = ["Arena", "gaussian_prefilter", "DepthMode", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
@@ -203,7 +203,7 @@ class Arena:
         joint_force: float = 30000.0,
         camera_fov: float = 90.0,
         camera_eye_offset: float = 0.1,
-        fidelity: Fidelity = "reference",
+        fidelity: Fidelity | FidelityFlags = "reference",
         camera_near: float | None = None,
         camera_far: float = 9.0,
         camera_supersample: int = 2,
@@ -219,14 +219,13 @@ class Arena:
             raise ValueError(f"image_size must be a positive int, got {image_size!r}")
         if not (isinstance(camera_supersample, int) and camera_supersample >= 1):
             raise ValueError(f"camera_supersample must be a positive int, got {camera_supersample!r}")
-        self.fidelity = check_fidelity(fidelity)
-        reference = self.fidelity == "reference"
+        self.fidelity = flags = fidelity_flags(fidelity)
         if camera_near is None:
-            camera_near = _REFERENCE_CAMERA_NEAR if reference else _IMPROVED_CAMERA_NEAR
+            camera_near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
         if depth is None:
-            depth = "reference" if reference else "linear"
+            depth = "reference" if flags.zbuffer_depth else "linear"
         if stop_at_limits is None:
-            stop_at_limits = not reference
+            stop_at_limits = not flags.joint_overshoot
         if depth not in ("linear", "reference"):
             raise ValueError(f"depth must be 'linear' or 'reference', got {depth!r}")
         if not 0 < camera_near < camera_far:
@@ -271,13 +270,13 @@ class Arena:
         )
         assets = urdf.asset_directory()
         self._floor = p.loadURDF(
-            str(assets / urdf.FLOOR_FILES[self.fidelity]),
+            str(assets / urdf.FLOOR_FILES[flags.white_floor]),
             [0.0, 0.0, self.floor_height],
             useFixedBase=True,
             physicsClientId=cid,
         )
         self._robot_rest_z = self.floor_height + 1.0 + urdf.SLAB_THICKNESS / 2
-        robot_file = assets / urdf.ROBOT_FILES[self.fidelity]
+        robot_file = assets / urdf.ROBOT_FILES[flags.reference_robot]
         self._robot = p.loadURDF(str(robot_file), [0.0, 0.0, self._robot_rest_z], physicsClientId=cid)
         links = {
             p.getJointInfo(self._robot, j, physicsClientId=cid)[12].decode(): j
@@ -614,7 +613,7 @@ class Arena:
         self, width: int, height: int, view: Sequence[float], projection: Sequence[float], figure: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
         """Tiny-renderer RGBA (uint8) and z-buffer; ``figure`` uses stronger directional light and shadows."""
-        if figure or self.fidelity == "improved":
+        if figure or not self.fidelity.default_light:
             light = dict(
                 lightDirection=[-0.5, -0.8, 1.0] if figure else [-0.4, -0.3, 1.0],
                 lightAmbientCoeff=0.45 if figure else 0.6,
@@ -661,7 +660,7 @@ class Arena:
             depth = (zbuf - lo) / (hi - lo) if hi > lo else zbuf
         image = np.concatenate([rgb, depth[..., None].astype(np.float32)], axis=-1)  # (nk, nk, 4)
         if k > 1:
-            if self.fidelity == "reference":
+            if self.fidelity.gaussian_resize:
                 image = gaussian_prefilter(image, sigma=(k - 1) / 2)
             image = image.reshape(n, k, n, k, IMAGE_CHANNELS).mean(axis=(1, 3))
         return np.ascontiguousarray(np.clip(image, 0.0, 1.0).transpose(2, 0, 1), dtype=np.float32)

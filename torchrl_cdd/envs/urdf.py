@@ -400,10 +400,10 @@ _CAMERA_DISCS = (
     (0.025 * _S, 0.503 * _S, "black"),
 )
 _CAMERA_DISC_LENGTH = 0.05 * _S
-#: The robot's URDF per fidelity mode (:func:`robot_urdf`).
-ROBOT_FILES = {"improved": "robot.urdf", "reference": "robot_reference.urdf"}
-#: The floor's URDF per fidelity mode (:func:`floor_urdf`).
-FLOOR_FILES = {"improved": "floor.urdf", "reference": "floor_reference.urdf"}
+#: The robot's URDF by the fidelity flag ``reference_robot`` (:func:`robot_urdf`).
+ROBOT_FILES = {False: "robot.urdf", True: "robot_reference.urdf"}
+#: The floor's URDF by the fidelity flag ``white_floor`` (:func:`floor_urdf`).
+FLOOR_FILES = {False: "floor.urdf", True: "floor_reference.urdf"}
 _ARM_BOX = (_ARM_LENGTH, _ARM_WIDTH, _ARM_WIDTH)  # 3.5 × 0.4 × 0.4: x = 0.2 … 3.7 ahead of the pitch axis
 _ARM_CENTRE = (_ARM_X, 0.0, 0.0)  # in the pitch (joint_2) frame
 _HAND_CENTRE = HAND_CENTRE_OFFSET
@@ -431,7 +431,7 @@ def sensor_slabs() -> tuple[SensorSlab, ...]:
     return tuple(slabs)
 
 
-def robot_urdf(fidelity: str = "improved") -> str:
+def robot_urdf(reference: bool = False) -> str:
     """The truck-crane robot (reference_code.rst §1.3, §1.8), in world units.
 
     Fixed parts are written into the link that moves them (the reference's fixed-joint links merged), which
@@ -439,16 +439,16 @@ def robot_urdf(fidelity: str = "improved") -> str:
     slabs; ``joint_2`` carries its cube, the arm, the hand and their ten slabs. Each slab is a named ``collision``
     element, so the arena attributes a contact point to the slab whose box holds it.
 
-    ``fidelity="improved"`` (``robot.urdf``): the wheels are visual only and the camera lens is drawn on the front
-    face, so nothing opaque stands in front of the eye, and the arm is dark grey. ``fidelity="reference"`` (``robot_reference.urdf``), as the
+    ``reference=False`` (``robot.urdf``): the wheels are visual only and the camera lens is drawn on the front
+    face, so nothing opaque stands in front of the eye, and the arm is dark grey. ``reference=True``
+    (``robot_reference.urdf``, the fidelity flag ``reference_robot``), as the
     authors' robot: the yaw joint's URDF limit is ±π/4 (the software limit ±π/6 is the arena's), the wheels collide (cylinders r 0.4, width 0.2, centre 0.6 below the body centre), and the four
     camera discs (r 0.4, 0.35, 0.2, 0.05, 0.1 long, centred 1.0, 1.002, 1.004 and 1.006 ahead of the body centre;
     black, white at alpha 0.3, white at alpha 0.1, black) are links of their own, every dark part is pure black, that collide, the first standing
     0.02 proud of the front slab; neither wheels nor discs are touch sensors, so a contact there lights none.
     """
-    if fidelity not in ("improved", "reference"):
-        raise ValueError(f"fidelity must be 'improved' or 'reference', got {fidelity!r}")
-    reference = fidelity == "reference"
+    if not isinstance(reference, bool):
+        raise TypeError(f"robot_urdf: reference must be True or False, got {reference!r}")
     grey, dark, black, white = "grey", "dark", "black", "white"
     links: list[str] = []
     joints: list[str] = []
@@ -555,15 +555,15 @@ def shape_obj(shape: int) -> str:
     return revolution_obj(bands)
 
 
-def floor_urdf(size: float = 200.0, thickness: float = 1.0, fidelity: str = "improved") -> str:
+def floor_urdf(size: float = 200.0, thickness: float = 1.0, white: bool = False) -> str:
     """A static slab ``size`` × ``size`` × ``thickness`` whose top face is at the link origin (reference_code.rst §1.2).
 
-    ``fidelity="reference"`` (``floor_reference.urdf``): white, as the reference's plane; ``"improved"``: a light
-    warm grey, so that the floor and the sky differ in the agent's image.
+    ``white=True`` (``floor_reference.urdf``, the fidelity flag ``white_floor``): white, as the reference's plane;
+    ``False``: a light warm grey, so that the floor and the sky differ in the agent's image.
     """
-    if fidelity not in ("improved", "reference"):
-        raise ValueError(f"fidelity must be 'improved' or 'reference', got {fidelity!r}")
-    colour = (1.0, 1.0, 1.0, 1.0) if fidelity == "reference" else (0.86, 0.86, 0.82, 1.0)
+    if not isinstance(white, bool):
+        raise TypeError(f"floor_urdf: white must be True or False, got {white!r}")
+    colour = (1.0, 1.0, 1.0, 1.0) if white else (0.86, 0.86, 0.82, 1.0)
     slab = _Solid("box", (0.0, 0.0, -thickness / 2), 0.0, size=(size, size, thickness))
     return (
         _HEADER
@@ -577,10 +577,8 @@ def floor_urdf(size: float = 200.0, thickness: float = 1.0, fidelity: str = "imp
 def assets() -> dict[str, str]:
     """File name -> text of every shipped asset (URDFs and their OBJ visual meshes)."""
     files = {
-        "robot.urdf": robot_urdf(),
-        ROBOT_FILES["reference"]: robot_urdf("reference"),
-        "floor.urdf": floor_urdf(),
-        FLOOR_FILES["reference"]: floor_urdf(fidelity="reference"),
+        **{ROBOT_FILES[reference]: robot_urdf(reference) for reference in (False, True)},
+        **{FLOOR_FILES[white]: floor_urdf(white=white) for white in (False, True)},
         "wheel.obj": revolution_obj([(_WHEEL_RADIUS, -_WHEEL_WIDTH / 2, _WHEEL_WIDTH / 2)], axis="y"),
         "lens.obj": revolution_obj([(0.35, -0.01, 0.01)], axis="x"),
         "lens_ring.obj": revolution_obj([(0.5, -0.01, 0.01)], axis="x"),

@@ -27,7 +27,7 @@ from torchrl.data import Bounded
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
 from torchrl_cdd import keys
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import DirectTensorDictModule, check_features, xavier_init_, xavier_normal_blocks_
 from torchrl_cdd.modules.distributions import ReferenceTanhNormal
@@ -85,7 +85,7 @@ def make_actor(
     scale_max: float = SCALE_MAX,
     in_key: NestedKey = keys.HIDDEN,
     action_key: NestedKey = keys.ACTION,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
 ) -> ProbabilisticActor:
     """The tanh-normal actor on h_t (reference_code.rst §3.4), as a ``ProbabilisticActor``.
 
@@ -94,7 +94,7 @@ def make_actor(
     (:class:`~torchrl_cdd.modules.distributions.ReferenceTanhNormal`); ``"improved"`` with TorchRL's exact
     :class:`~torchrl.modules.TanhNormal`.
     """
-    distribution = ReferenceTanhNormal if check_fidelity(fidelity) == "reference" else TanhNormal
+    distribution = ReferenceTanhNormal if fidelity_flags(fidelity).reference_tanh else TanhNormal
     net = DirectTensorDictModule(
         ActorNetwork(
             hidden_size=hidden_size, action_size=action_size, width=width, scale_min=scale_min, scale_max=scale_max
@@ -141,7 +141,7 @@ class QNetwork(nn.Module):
         agent_voice: bool = False,
         voice_embedding: int = 256,
         dropout: float = DROPOUT,
-        fidelity: Fidelity = "reference",
+        fidelity: Fidelity | FidelityFlags = "reference",
     ) -> None:
         super().__init__()
         self.hidden_size = hidden_size
@@ -155,7 +155,7 @@ class QNetwork(nn.Module):
             nn.Linear(in_features, width), nn.PReLU(), nn.Linear(width, width), nn.PReLU(), nn.Linear(width, 1)
         )
         xavier_init_(self.net)
-        if check_fidelity(fidelity) == "reference" and not agent_voice:
+        if fidelity_flags(fidelity).silent_voice_init and not agent_voice:
             first = self.net[0]
             xavier_normal_blocks_(first.weight, [first.out_features], in_features + voice_embedding)
 
@@ -178,7 +178,7 @@ def make_critic(
     agent_voice: bool = False,
     in_key: NestedKey = keys.HIDDEN,
     action_key: NestedKey = keys.ACTION,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
 ) -> ValueOperator:
     """One critic Q(h_t, a_t) as a ``ValueOperator`` writing ``state_action_value`` (reference_code.rst §3.5).
 

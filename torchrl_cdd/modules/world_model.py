@@ -36,7 +36,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.modules._utils import check_episode_batch
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
@@ -123,10 +123,10 @@ class CDDWorldModel(TensorDictModuleBase):
         agent_voice: bool = False,
         scale_min: float = SCALE_MIN,
         scale_max: float = SCALE_MAX,
-        fidelity: Fidelity = "reference",
+        fidelity: Fidelity | FidelityFlags = "reference",
     ) -> None:
         super().__init__()
-        self.fidelity = check_fidelity(fidelity)
+        self.fidelity = fidelity_flags(fidelity)
         self.observation_shapes = dict(OBSERVATION_SHAPES)
         self.observation_shapes[keys.VISION] = (tuple(vision_shape), "float")
         self.observation_shapes[keys.TOUCH] = ((touch_size,), "float")
@@ -229,14 +229,15 @@ class CDDWorldModel(TensorDictModuleBase):
 
         # encoders: one batched call per modality, over the valid frames only ("improved") or over every frame,
         # padding included, as the reference (its BatchNorm statistics then include the padded zeros)
-        if in_functorch_transform() and self.fidelity != "reference":
+        if in_functorch_transform() and not self.fidelity.batchnorm_over_padding:
             raise ValueError(
-                "CDDWorldModel under torch.vmap needs fidelity='reference': 'improved' packs each network's valid "
+                "CDDWorldModel under torch.vmap needs the fidelity flag batchnorm_over_padding (fidelity='reference'): "
+                "without it each network's valid "
                 "frames, whose number differs from network to network"
             )
         # unknown where values cannot be read: then mask as if some frame were padded (the same numbers)
         all_valid = can_read_values() and bool(frame_valid.all())
-        every_frame = all_valid or self.fidelity == "reference"
+        every_frame = all_valid or self.fidelity.batchnorm_over_padding
         frame_index = None if every_frame else frame_valid.reshape(-1).nonzero().squeeze(1)
         embeddings = {}
         for m in keys.MODALITIES:
@@ -248,7 +249,7 @@ class CDDWorldModel(TensorDictModuleBase):
         out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
 
         # decoders: from (h_t, enc(a_t)), over the valid steps only or (reference) every step
-        every_step = self.fidelity == "reference" or bool(mask.all())
+        every_step = self.fidelity.batchnorm_over_padding or bool(mask.all())
         step_index = None if every_step else mask.reshape(-1).nonzero().squeeze(1)
         dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
         dec_in = gather_valid(dec_in, step_index)

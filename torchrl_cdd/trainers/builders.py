@@ -22,7 +22,7 @@ from torchrl.trainers import Trainer
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, Split, Vocabulary, restrict_verbs
 from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel, make_acting_policy, make_actor, make_critic
@@ -53,18 +53,19 @@ def make_env(
     seed: int | None = None,
     clip_actions: bool = False,
     reference_control_feedback: bool | None = None,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
     device: torch.device | str = "cpu",
 ) -> CDDEnv:
     """One :class:`~torchrl_cdd.envs.CDDEnv` (reference_code.rst §1-§2 defaults).
 
-    ``fidelity`` picks the arena's robot and camera (:class:`~torchrl_cdd.envs.arena.Arena`), and, when
-    ``reference_control_feedback`` is ``None``, the control condition's feedback: silence for a performed goal in
-    ``"reference"`` (reference_code.rst quirk #6), its name in ``"improved"``.
+    ``fidelity`` (a mode or :class:`~torchrl_cdd.fidelity.FidelityFlags`) picks the arena's robot and camera
+    (:class:`~torchrl_cdd.envs.arena.Arena`), and, when ``reference_control_feedback`` is ``None``, the control
+    condition's feedback (the flag ``silent_control_feedback``): silence for a performed goal as the reference
+    (reference_code.rst quirk #6), or its name.
     """
-    fidelity = check_fidelity(fidelity)
+    fidelity = fidelity_flags(fidelity)
     if reference_control_feedback is None:
-        reference_control_feedback = fidelity == "reference"
+        reference_control_feedback = fidelity.silent_control_feedback
     return CDDEnv(
         vocabulary=vocabulary,
         split=split,
@@ -89,7 +90,7 @@ def make_agent(
     hidden_size: int = 256,
     agent_voice: bool = False,
     num_critics: int = 2,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
     device: torch.device | str = "cpu",
 ) -> CDDAgent:
     """The paper's agent (Tables S2-S7; reference_code.rst §3) with every size at its default.
@@ -99,7 +100,7 @@ def make_agent(
     instead re-sample the copy uniformly between each tensor's min and max, 1.3-2.35× wider.) ``fidelity`` goes to
     the world model, the actor and the critics.
     """
-    fidelity = check_fidelity(fidelity)
+    fidelity = fidelity_flags(fidelity)
     world_model = CDDWorldModel(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity)
     actor = make_actor(hidden_size=hidden_size, fidelity=fidelity)
     critics = tuple(
@@ -121,7 +122,7 @@ def make_losses(
     action_prior_coef: float = 0.05,
     alpha_init: float | None = None,
     td_lambda: float | None = None,
-    fidelity: Fidelity = "reference",
+    fidelity: Fidelity | FidelityFlags = "reference",
 ) -> CDDLosses:
     """Free energy (paper Eq. 1), KL curiosity (Eq. 3, Table S9) and SAC with the Q target of Eq. 4.
 
@@ -133,22 +134,22 @@ def make_losses(
     gradient's scale, at every later step too: the reference's entropy dynamics with a correct (summed) density.
 
     ``fidelity="reference"`` (default) reproduces the reference's losses (:doc:`/differences`): the accuracy,
-    complexity and critic losses averaged over padded steps too (reference_code.rst quirk #8), and the critic target
-    multiplied by (1 − done), so it stops at the 30-step limit as well as at a win (reference_code.rst §4.4).
-    ``"improved"`` averages over valid steps only and bootstraps through the time limit (``truncated``).
+    complexity and critic losses averaged over padded steps too (the flag ``padding_dilution``, reference_code.rst
+    quirk #8), and the critic target multiplied by (1 − done), so it stops at the 30-step limit as well as at a win
+    (``done_at_time_limit``, reference_code.rst §4.4). ``"improved"`` averages over valid steps only and
+    bootstraps through the time limit (``truncated``).
 
     ``td_lambda=None`` (the paper's) gives the critics TD(0) targets (paper Eq. 4); a λ in (0, 1] gives them TorchRL's
     TD(λ) return of the same soft values along each episode (``ValueEstimators.TDLambda``).
     """
-    fidelity = check_fidelity(fidelity)
-    reference = fidelity == "reference"
+    fidelity = fidelity_flags(fidelity)
     if not 0.0 < tau <= 1.0:
         raise ValueError(f"tau must be in (0, 1], got {tau}")
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
     if td_lambda is not None and not 0.0 < td_lambda <= 1.0:
         raise ValueError(f"td_lambda must be None (TD(0)) or in (0, 1], got {td_lambda}")
-    free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=reference)
+    free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=fidelity.padding_dilution)
     # the curiosity writes r^int only: CuriositySACLoss.q_target sums it with the reward, once (Eq. 4)
     kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max, total_reward_key=None)
     action_size = agent.world_model.action_size
@@ -158,10 +159,10 @@ def make_losses(
         num_qvalue_nets=len(agent.critics),
         action_prior_coef=action_prior_coef,
         target_entropy=action_size * target_entropy_per_dim,
-        reference_padding_dilution=reference,
+        reference_padding_dilution=fidelity.padding_dilution,
         alpha_init=1.0 / action_size if alpha_init is None else alpha_init,
     )
-    if reference:
+    if fidelity.done_at_time_limit:
         sac.set_keys(terminated=keys.DONE)
     if td_lambda is None:
         sac.make_value_estimator(gamma=gamma)

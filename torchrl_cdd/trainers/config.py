@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from torchrl_cdd.devices import device_name_is_valid
-from torchrl_cdd.fidelity import FIDELITY_MODES
+from torchrl_cdd.fidelity import FIDELITY_FLAG_NAMES, FIDELITY_MODES, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import (
     VERBS,
     ExceptionMap,
@@ -46,6 +46,7 @@ __all__ = [
     "LoggerConfig",
     "EvalConfig",
     "CheckpointConfig",
+    "FidelityFlagsConfig",
     "TrainConfig",
     "ARCHITECTURES",
     "RESUME_FIXED",
@@ -60,7 +61,7 @@ ARCHITECTURES: tuple[str, ...] = ("cdd", "sac_gru")
 #: (:meth:`TrainConfig.fingerprint`). The epochs and the logging, evaluation and checkpoint intervals can change.
 RESUME_FIXED: tuple[str, ...] = (
     *("seed", "env.max_steps", "env.num_envs", "agent.agent_voice", "loss.curiosity", "replay.batch_size"),
-    *("agent.architecture", "fidelity", "env.clip_actions", "env.reference_control_feedback", "loss.dkl_max"),
+    *("agent.architecture", "fidelity", "env.clip_actions", "loss.dkl_max"),
     *("loss.gamma", "loss.tau", "loss.actor_delay", "loss.target_entropy_per_dim", "loss.alpha_init"),
     *("loss.action_prior_coef", "collector.updates_per_epoch", "optim.lr", "optim.weight_decay"),
     *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr", "loss.sac_updates", "loss.td_lambda"),
@@ -136,7 +137,6 @@ class EnvConfig:
     max_steps: int = _value(30, POSITIVE_INT)
     num_envs: int = _value(1, POSITIVE_INT)
     clip_actions: bool = _value(False, BOOLEAN)
-    reference_control_feedback: Any = _value(None, (lambda v: v is None or isinstance(v, bool), "null, true or false"))
 
 
 @dataclass
@@ -236,6 +236,15 @@ class CheckpointConfig:
     overwrite: bool = _value(False, BOOLEAN)
 
 
+#: One key per :class:`~torchrl_cdd.fidelity.FidelityFlags` flag: null (the default) keeps the value of the run's
+#: ``fidelity`` mode, true or false sets that flag alone (``fidelity=reference fidelity_flags.done_at_time_limit=false``)
+FidelityFlagsConfig = dataclasses.make_dataclass(
+    "FidelityFlagsConfig",
+    [(name, Any, _value(None, _optional(BOOLEAN, "the fidelity mode's"))) for name in FIDELITY_FLAG_NAMES],
+    namespace={"__doc__": "Single fidelity flags over the mode's (:mod:`torchrl_cdd.fidelity`, :doc:`/differences`)."},
+)
+FidelityFlagsConfig.__module__ = __name__
+
 GROUPS: dict[str, type] = {
     "env": EnvConfig,
     "agent": AgentConfig,
@@ -246,6 +255,7 @@ GROUPS: dict[str, type] = {
     "logger": LoggerConfig,
     "eval": EvalConfig,
     "checkpoint": CheckpointConfig,
+    "fidelity_flags": FidelityFlagsConfig,
 }
 
 
@@ -269,6 +279,7 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    fidelity_flags: FidelityFlagsConfig = field(default_factory=FidelityFlagsConfig)  # type: ignore[valid-type]
 
     # ------------------------------------------------------------------------------------------ building
     @classmethod
@@ -322,6 +333,11 @@ class TrainConfig:
         """``{"optim.lr": 3e-4, ...}``: every value by its dotted key (hyperparameters, fingerprints)."""
         return {".".join(path): self.get(path) for path in self.short_names().values()}
 
+    def hparams(self) -> dict[str, Any]:
+        """:meth:`flat` with each ``fidelity_flags`` entry as resolved (the run's hyperparameters)."""
+        resolved = {f"fidelity_flags.{name}": value for name, value in self.flags().as_dict().items()}
+        return {**self.flat(), **resolved}
+
     def get(self, path: tuple[str, ...]) -> Any:
         return getattr(self if len(path) == 1 else getattr(self, path[0]), path[-1])
 
@@ -343,9 +359,18 @@ class TrainConfig:
             exceptions=exceptions,
             max_steps=env.max_steps,
             clip_actions=env.clip_actions,
-            reference_control_feedback=env.reference_control_feedback,
-            fidelity=self.fidelity,
+            fidelity=self.flags(),
         )
+
+    def flag_overrides(self) -> dict[str, bool]:
+        """The ``fidelity_flags`` keys set to true or false (the flags that differ from the mode's choice)."""
+        given = dataclasses.asdict(self.fidelity_flags)
+        return {name: value for name, value in given.items() if value is not None}
+
+    def flags(self) -> FidelityFlags:
+        """The run's :class:`~torchrl_cdd.fidelity.FidelityFlags`: the ``fidelity`` mode's, with the
+        ``fidelity_flags`` keys that are set."""
+        return fidelity_flags(self.fidelity, **self.flag_overrides())
 
     @staticmethod
     def fingerprint_names() -> dict[str, str]:
@@ -357,6 +382,7 @@ class TrainConfig:
             hidden_size="agent.hidden_size",
             verbs="env.verbs",
             replay_capacity="replay.capacity",
+            fidelity_flags="fidelity_flags",
         )
         return names
 
@@ -371,6 +397,7 @@ class TrainConfig:
             hidden_size=hidden_size,
             verbs=None if self.env.verbs is None else sorted(str(v) for v in self.env.verbs),
             replay_capacity=self.replay.capacity,
+            fidelity_flags=self.flag_overrides(),
         )
         return out
 

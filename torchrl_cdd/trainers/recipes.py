@@ -112,7 +112,7 @@ class CDDRecipe(Recipe):
         agent = make_agent(
             hidden_size=self.hidden_size(config),
             agent_voice=config.agent.agent_voice,
-            fidelity=config.fidelity,
+            fidelity=config.flags(),
             device=device,
         )
         losses = make_losses(
@@ -125,7 +125,7 @@ class CDDRecipe(Recipe):
             alpha_init=loss.alpha_init,
             action_prior_coef=loss.action_prior_coef,
             td_lambda=loss.td_lambda,
-            fidelity=config.fidelity,
+            fidelity=config.flags(),
         )
         o = config.optim
         optimizers = make_optimizers(losses, lr=o.lr, weight_decay=o.weight_decay, alpha_lr=o.alpha_lr)
@@ -133,7 +133,7 @@ class CDDRecipe(Recipe):
             losses,
             optimizers,
             actor_delay=loss.actor_delay,
-            fidelity=config.fidelity,
+            fidelity=config.flags(),
             precision=config.optim.precision,
             sac_updates=loss.sac_updates,
         )
@@ -159,13 +159,13 @@ class SACGRURecipe(Recipe):
 
     def build(self, config: TrainConfig, device: torch.device) -> BuiltAgent:
         loss = config.loss
-        agent = make_sac_gru_agent(hidden_size=self.hidden_size(config), fidelity=config.fidelity, device=device)
+        agent = make_sac_gru_agent(hidden_size=self.hidden_size(config), fidelity=config.flags(), device=device)
         losses = make_sac_gru_losses(
             agent,
             gamma=loss.gamma,
             tau=loss.tau,
             target_entropy_per_dim=loss.target_entropy_per_dim,
-            fidelity=config.fidelity,
+            fidelity=config.flags(),
             **({} if loss.alpha_init is None else {"alpha_init": loss.alpha_init}),
         )
         o = config.optim
@@ -175,7 +175,7 @@ class SACGRURecipe(Recipe):
             losses,
             optimizers,
             actor_delay=loss.actor_delay,
-            first_update_epoch=2 if config.fidelity == "reference" else 1,
+            first_update_epoch=config.flags().first_update_epoch,
         )
         return BuiltAgent(agent, losses, optimizers, stepper)
 

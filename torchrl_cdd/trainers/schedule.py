@@ -168,7 +168,7 @@ def _trainer_with_replay(
         frames_per_epoch=config.env.max_steps * config.env.num_envs,
         updates_per_epoch=config.collector.updates_per_epoch,
     )
-    store_after_update = config.fidelity == "reference"
+    store_after_update = config.flags().store_after_update
     replay_hook = EpisodeReplayTrainer(
         replay, batch_size=config.replay.batch_size, store_after_update=store_after_update
     )

@@ -27,7 +27,7 @@ from torch.profiler import record_function
 from torchrl import timeit
 
 from torchrl_cdd import keys
-from torchrl_cdd.fidelity import Fidelity, check_fidelity
+from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.tensor_ops import masked_mean
 from torchrl_cdd.trainers.builders import CDDLosses
@@ -57,10 +57,12 @@ class CDDOptimizationStepper(DelayedActorStepper):
         losses: the loss modules and target updater (:func:`~torchrl_cdd.trainers.make_losses`).
         optimizers: ``{"world_model", "critic", "actor", "alpha"}`` (:func:`~torchrl_cdd.trainers.make_optimizers`).
         actor_delay: the actor steps on every ``actor_delay``-th update (the reference: 2); α steps on every update.
-        fidelity: ``"reference"`` (default) runs the reference's order of steps (reference_code.rst §4.9): critics and their
-            soft update, then the actor on the updated critics, then α on a fresh sample of the updated actor.
-            ``"improved"`` computes the three SAC terms in one forward pass on the same critics and steps them
-            together (one backward pass; TorchRL's SAC detaches what each term must not train).
+        fidelity: a mode or :class:`~torchrl_cdd.fidelity.FidelityFlags`. With ``sequential_sac`` (``"reference"``,
+            the default) the reference's order of steps (reference_code.rst §4.9): critics and their soft update,
+            then the actor on the updated critics, then α on a fresh sample of the updated actor; without
+            (``"improved"``) the three SAC terms in one forward pass on the same critics, stepped together (one
+            backward pass; TorchRL's SAC detaches what each term must not train). ``store_after_update`` puts the
+            first update at epoch 2 (:attr:`~torchrl_cdd.fidelity.FidelityFlags.first_update_epoch`).
         precision: ``"fp32"`` (default) or ``"bf16"``: the world model's forward pass under bf16 autocast (an
             option for speed on CPUs with bf16 matrix units, and GPUs; not the paper's arithmetic).
         sac_updates: SAC steps per update on the world model's latents of the one batch (default 1, the paper's).
@@ -76,11 +78,11 @@ class CDDOptimizationStepper(DelayedActorStepper):
         optimizers: Mapping[str, torch.optim.Optimizer],
         *,
         actor_delay: int = 2,
-        fidelity: Fidelity = "reference",
+        fidelity: Fidelity | FidelityFlags = "reference",
         precision: str = "fp32",
         sac_updates: int = 1,
     ) -> None:
-        fidelity = check_fidelity(fidelity)
+        fidelity = fidelity_flags(fidelity)
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         if isinstance(sac_updates, bool) or not isinstance(sac_updates, int) or sac_updates < 1:
@@ -88,7 +90,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
         self.precision = precision
         self.sac_updates = sac_updates
         # the reference's first update is at epoch 2 (epoch 1 has an empty replay), where its actor steps
-        super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=2 if fidelity == "reference" else 1)
+        super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=fidelity.first_update_epoch)
         self.losses = losses
         self.fidelity = fidelity
 
@@ -129,7 +131,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
             for k in range(per_update):
                 if per_update > 1:  # the actor steps on every actor_delay-th SAC step; with one, on those epochs
                     actor_step = ((epoch - 1) * per_update + k + 1) % self.actor_delay == 0
-                if self.fidelity == "reference":
+                if self.fidelity.sequential_sac:
                     sac = self._reference_sac_steps(batch, actor_step)
                 else:
                     sac = self._joint_sac_steps(batch, actor_step)

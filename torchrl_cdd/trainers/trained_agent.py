@@ -4,11 +4,11 @@ for watching it (``python -m torchrl_cdd.play``).
 A checkpoint of :class:`~torchrl_cdd.trainers.CDDTrainingRun` (``run_dir/checkpoints/last.pt`` or
 ``epoch_<N>.pt``, see :mod:`torchrl_cdd.trainers.checkpoint`) holds:
 
-* ``fingerprint``: the run's settings; :func:`load_agent` reads ``hidden_size``, ``agent_voice`` and ``fidelity`` to
-  rebuild the agent with :func:`~torchrl_cdd.trainers.make_agent`, and ``vocabulary``, ``exceptions``,
-  ``max_steps``, ``fidelity``, ``clip_actions`` and ``reference_control_feedback`` to rebuild its environment with
-  :func:`~torchrl_cdd.trainers.make_env` (so an ``improved`` run plays with its own tanh distribution, camera and
-  depth);
+* ``fingerprint``: the run's settings; :func:`load_agent` reads ``hidden_size``, ``agent_voice`` and the fidelity
+  (``fidelity`` and the ``fidelity_flags`` set over it) to rebuild the agent with
+  :func:`~torchrl_cdd.trainers.make_agent`, and ``vocabulary``, ``exceptions``, ``max_steps``, the fidelity and
+  ``clip_actions`` to rebuild its environment with :func:`~torchrl_cdd.trainers.make_env` (so an ``improved`` run
+  plays with its own tanh distribution, camera and depth);
 * ``state["world_model"]``: the world model's ``state_dict`` (encoders, VRNN, decoders);
 * ``state["sac"]``: the SAC loss's ``state_dict``; the actor's weights are its ``actor_network_params.*`` entries
   (TorchRL's :class:`~torchrl.objectives.SACLoss` keeps the actor's parameters under that name).
@@ -31,7 +31,7 @@ from torch import nn
 
 from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs.cdd_env import CDDEnv
-from torchrl_cdd.fidelity import FIDELITY_MODES, Fidelity
+from torchrl_cdd.fidelity import FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDWorldModel
 from torchrl_cdd.trainers.builders import CDDAgent, make_agent, make_env
@@ -84,7 +84,7 @@ class LoadedAgent:
         fingerprint: the run's settings (see :class:`~torchrl_cdd.trainers.CDDTrainingRun`).
         vocabulary, exceptions, max_steps: the run's task.
         path: the checkpoint file.
-        fidelity: the run's fidelity mode (its agent and arena are rebuilt in it).
+        fidelity: the run's fidelity flags (its agent and arena are rebuilt with them).
     """
 
     agent: CDDAgent
@@ -95,7 +95,7 @@ class LoadedAgent:
     max_steps: int
     path: Path
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
-    fidelity: Fidelity = "reference"
+    fidelity: FidelityFlags = field(default_factory=fidelity_flags)
 
     @property
     def world_model(self) -> CDDWorldModel:
@@ -122,7 +122,6 @@ class LoadedAgent:
             max_steps=self.max_steps if max_steps is None else max_steps,
             seed=seed,
             clip_actions=bool(self.fingerprint.get("clip_actions", False)),
-            reference_control_feedback=self.fingerprint.get("reference_control_feedback"),
             fidelity=self.fidelity,
             device=self.device,
         )
@@ -169,27 +168,8 @@ def load_agent(
     hidden_size, agent_voice = fingerprint["hidden_size"], fingerprint["agent_voice"]
     if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: bad hidden_size {hidden_size!r} in the fingerprint")
-
-    if vocabulary_override is not None:
-        vocab = vocabulary_override
-    else:
-        try:
-            vocab = vocabulary(fingerprint.get("vocabulary", 3))
-        except LanguageError as err:
-            raise CheckpointError(
-                f"checkpoint {str(ckpt)!r}: vocabulary {fingerprint.get('vocabulary')!r} is not one of the paper's "
-                "sets; pass the run's Vocabulary as vocabulary_override"
-            ) from err
-    try:
-        exceptions = exception_map(fingerprint.get("exceptions", "none"))
-    except LanguageError as err:
-        raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err}") from err
-
-    fidelity = fingerprint.get("fidelity", "reference")  # checkpoints from before the improved mode: reference
-    if fidelity not in FIDELITY_MODES:
-        raise CheckpointError(
-            f"checkpoint {str(ckpt)!r}: fidelity {fidelity!r} in the fingerprint is not one of {FIDELITY_MODES}"
-        )
+    vocab, exceptions = _task(fingerprint, ckpt, vocabulary_override)
+    fidelity = _fidelity(fingerprint, ckpt)
     agent = make_agent(hidden_size=hidden_size, agent_voice=bool(agent_voice), fidelity=fidelity, device="cpu")
     _load_weights(agent.world_model, state["world_model"], "world model", ckpt)
     _load_weights(agent.actor, actor_state_dict(state["sac"]), "actor", ckpt)
@@ -207,3 +187,37 @@ def load_agent(
         device=device,
         fidelity=fidelity,
     )
+
+
+def _task(
+    fingerprint: Mapping[str, Any], ckpt: Path, vocabulary_override: Vocabulary | None
+) -> tuple[Vocabulary, ExceptionMap]:
+    """The run's vocabulary (its name in the fingerprint, or the override) and exception map."""
+    if vocabulary_override is not None:
+        vocab = vocabulary_override
+    else:
+        try:
+            vocab = vocabulary(fingerprint.get("vocabulary", 3))
+        except LanguageError as err:
+            raise CheckpointError(
+                f"checkpoint {str(ckpt)!r}: vocabulary {fingerprint.get('vocabulary')!r} is not one of the paper's "
+                "sets; pass the run's Vocabulary as vocabulary_override"
+            ) from err
+    try:
+        return vocab, exception_map(fingerprint.get("exceptions", "none"))
+    except LanguageError as err:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err}") from err
+
+
+def _fidelity(fingerprint: Mapping[str, Any], ckpt: Path) -> FidelityFlags:
+    """The run's fidelity flags: its mode (``reference`` in checkpoints from before the improved mode) with the
+    single flags it set (``fidelity_flags``; older checkpoints recorded the control feedback as
+    ``reference_control_feedback``)."""
+    overrides = dict(fingerprint.get("fidelity_flags") or {})
+    legacy_feedback = fingerprint.get("reference_control_feedback")
+    if legacy_feedback is not None:
+        overrides.setdefault("silent_control_feedback", bool(legacy_feedback))
+    try:
+        return fidelity_flags(fingerprint.get("fidelity", "reference"), **overrides)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: the fingerprint's fidelity is invalid: {err}") from err

@@ -6,4 +6,3 @@ max_steps: 30          # steps per episode
 num_envs: 1            # parallel training environments (1 = the paper's one episode per epoch); with more, each epoch
                        # takes one whole episode from each, every worker starting afresh (docs/training.rst)
 clip_actions: false    # raise on out-of-range actions (the policy's tanh keeps them in range)
-reference_control_feedback: null    # null: as the fidelity (reference: silence feedback in the control, quirk #6)
