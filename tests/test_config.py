@@ -103,10 +103,8 @@ def test_the_fingerprint_holds_every_setting_a_resume_cannot_change() -> None:
 
 
 def test_the_checkpointer_keeps_the_previous_checkpoint_and_verifies_settings(tmp_path: Path) -> None:
-    checkpointer = Checkpointer(tmp_path, {"seed": 0}, every=2, keep_every=4, defaults={"architecture": "cdd"})
+    checkpointer = Checkpointer(tmp_path, {"seed": 0}, keep_every=4, defaults={"architecture": "cdd"})
     assert checkpointer.find("auto") is None and checkpointer.find("never") is None
-    assert [e for e in range(1, 6) if checkpointer.due(e, epochs=5, stopping=False)] == [2, 4, 5]
-    assert checkpointer.due(3, epochs=5, stopping=True)
     for epoch in (2, 4):
         checkpointer.save(epoch, {"w": torch.full((2,), float(epoch))})
     assert load_checkpoint(checkpointer.last_path)["epoch"] == 4

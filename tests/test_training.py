@@ -530,7 +530,7 @@ def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(
     ):
         CDDTrainingRun(tmp_path, epochs=4, seed=0, lr=1e-3, gamma=0.8, **SMALL)
     run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **{**SMALL, "scalar_every": 1})
-    assert run.loss_logger.every == 1  # a changeable setting is applied
+    assert run.epoch.clocks.log.every == 1  # a changeable setting is applied
     run.train()
     launches = _read(tmp_path / "launches.csv")
     assert [(r["start_epoch"], r["epochs"]) for r in launches] == [("0", "2"), ("2", "4")]
@@ -681,30 +681,26 @@ def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
 
 def test_progress_is_plain_lines_where_stderr_is_not_a_terminal(capsys) -> None:
     """No carriage-return bar in a log file: a line at most every PROGRESS_LINE_SECONDS, and one at the last epoch."""
-    from torchrl_cdd.trainers import hooks
+    from torchrl_cdd.trainers.clocks import RunState
+    from torchrl_cdd.trainers.progress import Progress
 
     class _Stats:
         def summary(self) -> dict[str, float]:
             return {"train/success": 0.25}
 
-    class _Trainer:
-        def request_stop(self, reason: str) -> None:
-            self.reason = reason
-
-    state = hooks.RunState(epochs=5)
-    trainer = _Trainer()
-    progress = hooks.ProgressHook(state, trainer, _Stats(), progress_bar=True)
+    state = RunState(epochs=5)
+    progress = Progress(state, _Stats(), progress_bar=True)
     progress.setup()  # pytest's captured stderr is not a terminal
     try:
         for _ in range(5):
-            progress.count_epoch()
-            progress.end_epoch()
+            state.count_epoch(0.01)
+            progress.show()
     finally:
         progress.shutdown()
     err = capsys.readouterr().err
     assert "\r" not in err
     assert err.splitlines() == [err.splitlines()[0]] and err.startswith("epoch 5/5: ")
-    assert "train=0.25" in err and trainer.reason == "epochs reached"
+    assert "train=0.25" in err
 
 
 def test_check_finite_passes_finite_state_and_names_a_non_finite_term_or_parameter() -> None:

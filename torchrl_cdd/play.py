@@ -6,7 +6,7 @@
     python -m torchrl_cdd.play --checkpoint outputs/smoke/seed0 --split test
 
 With ``--command``, one episode of the commanded goal is played and filmed (shoulder view, the agent's 16 × 16
-view and its world model's one-step prediction side by side; :func:`~torchrl_cdd.trainers.film.film_episode`), written to
+view and its world model's one-step prediction side by side; :func:`~torchrl_cdd.playback.film.film_episode`), written to
 ``--out`` (MP4 or GIF; default ``<run>/videos/play_<verb>_<colour>_<shape>.mp4``, beside the run it came from), and
 the command prints whether it succeeded,
 in how many steps, and what the robot heard. With ``--split train|test|all``, every goal of that split of the
@@ -30,10 +30,10 @@ from torchrl.modules.utils import get_env_transforms_from_module
 
 from torchrl_cdd.devices import device_argument
 from torchrl_cdd.language import Goal, LanguageError
+from torchrl_cdd.playback.film import EpisodeFilm, film_episode
+from torchrl_cdd.playback.trained_agent import LoadedAgent, load_agent
+from torchrl_cdd.playback.video_file import VideoError, check_video_path, write_video
 from torchrl_cdd.trainers.checkpoint import CheckpointError
-from torchrl_cdd.trainers.film import EpisodeFilm, film_episode
-from torchrl_cdd.trainers.trained_agent import LoadedAgent, load_agent
-from torchrl_cdd.trainers.video_file import VideoError, check_video_path, write_video
 
 __all__ = ["main", "play_goal", "heard_words"]
 

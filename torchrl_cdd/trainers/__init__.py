@@ -1,5 +1,6 @@
-"""Training: the typed config, recipes, builders, episode replay, the optimisation stepper, the epoch schedule,
-evaluation and checkpoints."""
+"""Training: the typed config, recipes, builders, episode replay, the optimisation stepper, one epoch
+(:mod:`~torchrl_cdd.trainers.epoch`), evaluation and checkpoints. A trained robot's playback is
+:mod:`torchrl_cdd.playback`."""
 
 from torchrl_cdd.trainers.builders import CDDAgent as CDDAgent  # documented with torchrl_cdd.modules
 from torchrl_cdd.trainers.builders import CDDLosses as CDDLosses  # documented with torchrl_cdd.losses
@@ -11,13 +12,19 @@ from torchrl_cdd.trainers.builders import (
     make_losses,
     make_optimizers,
 )
-from torchrl_cdd.trainers.checkpoint import Checkpointer, CheckpointError, load_checkpoint, save_checkpoint
+from torchrl_cdd.trainers.checkpoint import (
+    Checkpointer,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+    seed_everything,
+)
 from torchrl_cdd.trainers.config import ConfigError, TrainConfig
 from torchrl_cdd.trainers.evaluation import Evaluator, run_episode
 from torchrl_cdd.trainers.recipes import RECIPES, CDDRecipe, Recipe, SACGRURecipe
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeSampler, make_replay_buffer
 from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter
-from torchrl_cdd.trainers.run import CDDTrainingRun, seed_everything
+from torchrl_cdd.trainers.run import CDDTrainingRun
 from torchrl_cdd.trainers.stepper import CDDOptimizationStepper
 
 __all__ = [

@@ -220,7 +220,8 @@ def warn_if_other_threads(saved_threads: int | None) -> None:
 class Checkpointer:
     """A run's checkpoints: finding and verifying the one to resume from, and writing them.
 
-    * ``last.pt``: every ``every`` epochs, on a stop request and at the end; the one it replaces is kept as
+    * ``last.pt``: at each :meth:`save` (the run's checkpoint clock, a stop request and the end,
+      :class:`~torchrl_cdd.trainers.epoch.TrainingEpoch`); the one it replaces is kept as
       ``previous.pt`` (so a bad last write never leaves the run without a good state: the rotation is a hard link
       and two atomic renames, and ``last.pt`` exists throughout);
     * ``epoch_<N>.pt``: a copy every ``keep_every`` epochs (0: none).
@@ -238,14 +239,12 @@ class Checkpointer:
         directory: str | os.PathLike,
         fingerprint: Mapping[str, Any],
         *,
-        every: int = 1000,
         keep_every: int = 0,
         defaults: Mapping[str, Any] | None = None,
         names: Mapping[str, str] | None = None,
     ) -> None:
         self.directory = Path(directory)
         self.fingerprint = dict(fingerprint)
-        self.every = every
         self.keep_every = keep_every
         self.defaults = dict(defaults or {})
         self.names = dict(names or {})
@@ -282,10 +281,6 @@ class Checkpointer:
                 part.load_state_dict(state[name])
             except (KeyError, RuntimeError, ValueError) as err:
                 raise CheckpointError(f"checkpoint does not match this run's {name}: {err}") from err
-
-    def due(self, epoch: int, *, epochs: int, stopping: bool) -> bool:
-        """Whether a checkpoint is written after ``epoch``: periodic, on a stop, or at the end."""
-        return bool((self.every and epoch % self.every == 0) or stopping or epoch >= epochs)
 
     def save(self, epoch: int, state: Mapping[str, Any]) -> Path:
         """Write ``last.pt`` (keeping the one it replaces as ``previous.pt``) and, every ``keep_every`` epochs,

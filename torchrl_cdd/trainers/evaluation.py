@@ -5,11 +5,14 @@
 * :class:`Evaluator` owns an evaluation environment (one per split) wrapped with the policy's primers and runs the
   reference's "one stochastic episode on an unlearned goal every 50 epochs" (reference_code.rst §4.8) and sweeps over
   every learned and unlearned goal with both action modes.
+* :class:`PeriodicEvaluation` is a training run's evaluate step: those two, and the dashboard's behaviour film, on
+  their clocks, rolled back when a stop interrupts a sweep.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import copy
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,9 +25,12 @@ from torchrl.modules.utils import get_env_transforms_from_module
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import Goal, Vocabulary
+from torchrl_cdd.trainers.checkpoint import capture_rng_state, restore_rng_state
+from torchrl_cdd.trainers.clocks import Clock, RunState
 from torchrl_cdd.trainers.results import EpisodeRecord
+from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
-__all__ = ["EpisodeOutcome", "run_episode", "Evaluator", "EvaluationInterrupted"]
+__all__ = ["EpisodeOutcome", "run_episode", "Evaluator", "EvaluationInterrupted", "PeriodicEvaluation"]
 
 
 @dataclass(frozen=True)
@@ -170,3 +176,85 @@ class Evaluator:
     def close(self) -> None:
         for env in self.envs.values():
             env.close()
+
+
+class PeriodicEvaluation:
+    """The evaluate step of :mod:`~torchrl_cdd.trainers.epoch`, on three clocks: the reference's generalisation
+    test (``test``: one stochastic episode on an unlearned goal, epoch 0 included), full sweeps of every goal in
+    both action modes (``sweep``), and the dashboard's behaviour film (``strip``).
+
+    A stop request (:attr:`~torchrl_cdd.trainers.clocks.RunState.stop_requested`) during a sweep ends it at once:
+    the evaluation's effects (its episodes' rows, the rolling rates, every random state it drew from) are rolled
+    back to where the epoch's evaluation began and :attr:`~torchrl_cdd.trainers.clocks.RunState.evaluation_pending`
+    records the epoch, so that the epoch skips its log and writes its checkpoint at once. The resumed run evaluates
+    that epoch first, so its results equal an uninterrupted run's.
+    """
+
+    def __init__(
+        self,
+        state: RunState,
+        evaluator: Evaluator,
+        statistics: EpisodeStatistics,
+        *,
+        test: Clock,
+        sweep: Clock,
+        strip: Clock,
+        sweep_max_goals: int | None = None,
+        strip_writer: Callable[[int], None] | None = None,
+    ) -> None:
+        self.state = state
+        self.evaluator = evaluator
+        self.statistics = statistics
+        self.test, self.sweep, self.strip = test, sweep, strip
+        self.sweep_max_goals = sweep_max_goals
+        self.strip_writer = strip_writer
+
+    def _snapshot(self) -> dict[str, Any]:
+        return {
+            "rng": capture_rng_state(),
+            "evaluator": copy.deepcopy(self.evaluator.state_dict()),
+            "statistics": copy.deepcopy(self.statistics.state_dict()),
+            "results": self.statistics.results.sizes(),
+        }
+
+    def _roll_back(self, snapshot: Mapping[str, Any]) -> None:
+        restore_rng_state(snapshot["rng"])
+        self.evaluator.load_state_dict(snapshot["evaluator"])
+        self.statistics.load_state_dict(snapshot["statistics"])
+        self.statistics.results.truncate_to(snapshot["results"])
+
+    def __call__(self) -> None:
+        """Evaluate the epoch just trained (:attr:`RunState.epoch`)."""
+        epoch = self.state.epoch
+        try:
+            self.run(epoch)
+        except EvaluationInterrupted:
+            print(f"the evaluation of epoch {epoch} was interrupted: it runs first on resume", flush=True)
+
+    def run(self, epoch: int) -> None:
+        # strictly periodic (no extra sweep at the last epoch): a run that stops and resumes stays on the straight
+        # run's random stream
+        sweep_due = self.sweep.due(epoch)
+        snapshot = self._snapshot() if sweep_due else None
+        try:
+            if self.test.due(epoch):
+                self.statistics.add([self.evaluator.generalisation_test(epoch)])
+            if sweep_due:
+                records = self.evaluator.sweep(
+                    epoch, max_goals=self.sweep_max_goals, should_stop=lambda: self.state.stop_requested
+                )
+                self.statistics.add(records)
+        except EvaluationInterrupted:
+            self._roll_back(snapshot)
+            self.state.evaluation_pending = epoch
+            raise
+        self.state.evaluation_pending = None
+        if self.strip_writer is not None and self.strip.due(epoch):
+            self.strip_writer(epoch)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"evaluator": self.evaluator.state_dict(), "pending": self.state.evaluation_pending}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.evaluator.load_state_dict(state_dict["evaluator"])
+        self.state.evaluation_pending = state_dict.get("pending")

@@ -3,6 +3,8 @@
 * **Lock.** :class:`RunFolderLock` creates ``<run>/.lock`` atomically (``O_CREAT | O_EXCL``) holding the owner's
   pid, host and start time. A second launch on the same folder is refused with a message that names the holder.
   A lock whose process is gone (same host, pid not running) is stale: it is taken over, with a message.
+* **Resume or start.** :func:`open_checkpoints` finds the checkpoint to resume from, verified against the run's
+  settings, or prepares a fresh start.
 * **Fresh starts.** :func:`prepare_fresh_start` refuses to start a run from scratch in a folder that already holds
   results (``episodes.csv``, ``scalars.csv``, TensorBoard events or a checkpoint), since the new run would append to
   or replace them; with ``overwrite=True`` the old run is moved aside into ``<run>/previous/<time>/``, never
@@ -21,6 +23,9 @@ import sys
 from pathlib import Path
 
 import torch
+
+from torchrl_cdd.trainers.checkpoint import Checkpointer, SettingsMismatchError
+from torchrl_cdd.trainers.config import TrainConfig
 
 __all__ = [
     "RunFolderError",
@@ -165,3 +170,38 @@ def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path 
         os.replace(run_dir / name, aside / name)
     print(f"moved the previous results of {str(run_dir)!r} to {str(aside)!r}", flush=True)
     return aside
+
+
+#: Fingerprint entries that older checkpoints lack: every checkpoint from before the baseline is the paper's model.
+LEGACY = {
+    "architecture": "cdd",
+    "hindsight": 0.0,
+    "alpha_lr": None,
+    "sac_updates": 1,
+    "td_lambda": None,
+    "fidelity_flags": {},
+}
+
+
+def open_checkpoints(run_dir: Path, config: TrainConfig, *, hidden_size: int) -> tuple[Checkpointer, dict | None]:
+    """The run's :class:`~torchrl_cdd.trainers.checkpoint.Checkpointer` and the checkpoint to resume from
+    (``checkpoint.resume``), refused naming each setting that differs from the run's; with none, a clean folder
+    (:func:`prepare_fresh_start`)."""
+    c = config.checkpoint
+    checkpointer = Checkpointer(
+        Path(run_dir) / "checkpoints",
+        config.fingerprint(hidden_size=hidden_size),
+        keep_every=c.keep_every,
+        defaults=LEGACY,
+        names=TrainConfig.fingerprint_names(),
+    )
+    try:
+        checkpoint = checkpointer.find(c.resume)
+    except SettingsMismatchError as err:
+        raise SettingsMismatchError(
+            f"{err}. Resume with the checkpoint's values, give another run folder, or start this one afresh with "
+            "checkpoint.resume=never checkpoint.overwrite=true (the old results move to previous/)"
+        ) from None
+    if checkpoint is None:
+        prepare_fresh_start(run_dir, overwrite=c.overwrite)
+    return checkpointer, checkpoint

@@ -3,7 +3,7 @@ predicted it would see, and a caption with the step, the command, the feedback h
 
 :func:`film_episode` plays the episode (with :func:`~torchrl_cdd.trainers.evaluation.run_episode`, so it is the
 same episode an evaluation plays) and renders each frame as it goes; :class:`EpisodeFilm` holds the frames as an
-``(F, H, W, 3)`` uint8 array, ready for :func:`~torchrl_cdd.trainers.video_file.write_video`, TensorBoard's
+``(F, H, W, 3)`` uint8 array, ready for :func:`~torchrl_cdd.playback.video_file.write_video`, TensorBoard's
 ``log_video`` or a strip (:func:`film_strip`; :func:`behaviour_strip` plays and lays out one episode, for
 TensorBoard's image tab where it cannot show videos, and for figures).
 

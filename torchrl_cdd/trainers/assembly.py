@@ -1,0 +1,216 @@
+"""A run's parts, built from its config: the replay (:func:`make_run_replay`), the training environments and
+their collector (:func:`make_training_collection`), and around the epoch the logger, the results files, the
+evaluator, the Trainer and the :class:`~torchrl_cdd.trainers.epoch.TrainingEpoch` on its stages
+(:func:`build_epoch`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.record.loggers import CSVLogger, Logger
+
+from torchrl_cdd.devices import parse_device
+from torchrl_cdd.envs import CDDEnv
+from torchrl_cdd.language import ExceptionMap, Vocabulary
+from torchrl_cdd.optimization import DelayedActorStepper
+from torchrl_cdd.playback.film import film_episode, film_strip
+from torchrl_cdd.playback.video_file import tensorboard_video_supported
+from torchrl_cdd.trainers.builders import make_collector, make_env, make_replay_buffer, make_trainer
+from torchrl_cdd.trainers.checkpoint import Checkpointer
+from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.collection import TrainingEnvs
+from torchrl_cdd.trainers.config import TrainConfig
+from torchrl_cdd.trainers.epoch import EpochClocks, TrainingEpoch
+from torchrl_cdd.trainers.evaluation import Evaluator, PeriodicEvaluation
+from torchrl_cdd.trainers.hindsight import FeedbackHindsight
+from torchrl_cdd.trainers.metrics import LossLogger
+from torchrl_cdd.trainers.progress import Progress
+from torchrl_cdd.trainers.recipes import Agent, Losses, Recipe
+from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeReplayTrainer
+from torchrl_cdd.trainers.results import ResultsWriter
+from torchrl_cdd.trainers.statistics import EpisodeStatistics
+from torchrl_cdd.trainers.tensorboard import ResumableTensorboardLogger
+
+__all__ = [
+    "build_epoch",
+    "make_evaluator",
+    "make_logger",
+    "make_run_replay",
+    "make_training_collection",
+    "BEHAVIOUR_FPS",
+]
+
+#: frames per second of the dashboard's behaviour video (one frame per agent step)
+BEHAVIOUR_FPS = 4
+
+
+def make_run_replay(
+    config: TrainConfig, task: tuple[Vocabulary, ExceptionMap], device: torch.device
+) -> EpisodeReplayBuffer:
+    """The run's episode replay (``replay.*``), seeded ``seed + 1``, on the update's device (the collector hands
+    over its episodes there), with the feedback-voice hindsight where ``replay.hindsight`` > 0."""
+    r = config.replay
+    replay = make_replay_buffer(
+        capacity=r.capacity,
+        max_steps=config.env.max_steps,
+        batch_size=r.batch_size,
+        seed=config.seed + 1,
+        device=device,
+    )
+    if r.hindsight > 0:
+        vocabulary, exceptions = task
+        replay.append_transform(FeedbackHindsight(vocabulary, probability=r.hindsight, exceptions=exceptions))
+    return replay
+
+
+def make_training_collection(
+    config: TrainConfig, recipe: Recipe, agent: Agent, *, saved: Mapping[str, Any] | None, device: torch.device
+) -> tuple[TrainingEnvs, Collector]:
+    """The training environment(s), rewound to a checkpoint's ``saved`` state, and the collector acting with the
+    recipe's policy."""
+    envs = TrainingEnvs(config, saved=saved, device=device)
+    policy, compile_policy = recipe.collector_policy(agent, config)
+    collector = make_collector(
+        envs.env,
+        policy,
+        num_envs=config.env.num_envs,
+        max_steps=config.env.max_steps,
+        device=device,
+        compile_policy=compile_policy,
+    )
+    return envs, collector
+
+
+def make_evaluator(
+    config: TrainConfig, policy: nn.Module, *, vocabulary: Vocabulary, exceptions: ExceptionMap
+) -> Evaluator:
+    """The run's :class:`~torchrl_cdd.trainers.evaluation.Evaluator`: one environment per split, seeded apart from
+    the training environment (``seed + 1000`` for the learned goals, ``seed + 2000`` for the unlearned)."""
+    kwargs, seed, device = config.env_kwargs(), config.seed, parse_device(config.device)
+
+    def make_split_env(split: str) -> CDDEnv:
+        return make_env(split=split, seed=seed + (1000 if split == "train" else 2000), device=device, **kwargs)
+
+    return Evaluator(
+        make_split_env,
+        policy,
+        vocabulary=vocabulary,
+        is_exception=exceptions.is_exception,
+        max_steps=config.env.max_steps,
+    )
+
+
+def make_logger(config: TrainConfig, run_dir: Path, *, resumed_epoch: int | None) -> Logger | None:
+    """TensorBoard (its events after the checkpoint's epoch purged on a resume), TorchRL's CSV logger, or none."""
+    if config.logger.backend == "tensorboard":
+        purge = None if resumed_epoch is None else resumed_epoch + 1
+        return ResumableTensorboardLogger(exp_name="tb", log_dir=str(run_dir), purge_step=purge)
+    if config.logger.backend == "csv":
+        # TorchRL's CSVLogger: one CSV file per tag under <run>/csv/scalars/, videos as .pt tensors under
+        # <run>/csv/videos/; it appends, so after a resume the epochs since the checkpoint appear twice there
+        # (scalars.csv, which every run writes, is truncated to the checkpoint instead)
+        return CSVLogger(exp_name="csv", log_dir=str(run_dir))
+    return None
+
+
+def build_epoch(
+    config: TrainConfig,
+    run_dir: Path,
+    *,
+    collector: Collector,
+    recipe: Recipe,
+    agent: Agent,
+    losses: Losses,
+    stepper: DelayedActorStepper,
+    replay: EpisodeReplayBuffer,
+    task: tuple[Vocabulary, ExceptionMap],
+    checkpointer: Checkpointer,
+    gather: Callable[[], dict[str, Any]],
+    resumed_epoch: int | None,
+) -> tuple[TrainingEpoch, Logger | None, ResultsWriter]:
+    """The run's epoch on TorchRL's Trainer (registered), its logger and its results files."""
+    logger = make_logger(config, run_dir, resumed_epoch=resumed_epoch)
+    results = ResultsWriter(run_dir)
+    trainer = make_trainer(
+        collector,
+        losses.sac,
+        stepper,
+        epochs=config.epochs,
+        frames_per_epoch=config.env.max_steps * config.env.num_envs,
+        updates_per_epoch=config.collector.updates_per_epoch,
+    )
+    lg = config.logger
+    clocks = EpochClocks.of(
+        test_every=config.eval.test_every,
+        sweep_every=config.eval.sweep_every,
+        strip_every=lg.strip_every if logger is not None else 0,
+        log_every=lg.scalar_every,
+        checkpoint_every=config.checkpoint.every,
+    )
+    state = RunState(epochs=config.epochs)
+    vocabulary, exceptions = task
+    statistics = EpisodeStatistics(
+        state, results, vocabulary=vocabulary, exceptions=exceptions, window=config.eval.rolling_window
+    )
+    evaluation = _periodic_evaluation(config, agent.policy, state, statistics, clocks, task=task, logger=logger)
+    epoch = TrainingEpoch(
+        state=state,
+        trainer=trainer,
+        clocks=clocks,
+        batch_process=recipe.batch_process,
+        replay=EpisodeReplayTrainer(
+            replay, batch_size=config.replay.batch_size, store_after_update=config.flags().store_after_update
+        ),
+        statistics=statistics,
+        evaluation=evaluation,
+        metrics=LossLogger(state, results, statistics, logger, every=lg.scalar_every or config.epochs),
+        checkpointer=checkpointer,
+        gather=gather,
+        progress_display=Progress(state, statistics, progress_bar=lg.progress_bar),
+        reset_envs=collector.reset if config.env.num_envs > 1 else None,
+    )
+    epoch.register(trainer)
+    return epoch, logger, results
+
+
+def _periodic_evaluation(
+    config: TrainConfig,
+    policy: nn.Module,
+    state: RunState,
+    statistics: EpisodeStatistics,
+    clocks: EpochClocks,
+    *,
+    task: tuple[Vocabulary, ExceptionMap],
+    logger: Logger | None,
+) -> PeriodicEvaluation:
+    """The evaluate step: the run's evaluator on the test, sweep and strip clocks."""
+    vocabulary, exceptions = task
+    evaluator = make_evaluator(config, policy, vocabulary=vocabulary, exceptions=exceptions)
+    return PeriodicEvaluation(
+        state,
+        evaluator,
+        statistics,
+        test=clocks.test,
+        sweep=clocks.sweep,
+        strip=clocks.strip,
+        sweep_max_goals=config.eval.sweep_max_goals,
+        strip_writer=partial(_write_behaviour, evaluator, policy, logger, config.env.max_steps),
+    )
+
+
+def _write_behaviour(evaluator: Evaluator, policy: nn.Module, logger: Logger, max_steps: int, epoch: int) -> None:
+    """One filmed episode on a learned goal (:func:`~torchrl_cdd.playback.film.film_episode`): a TensorBoard video,
+    ``behaviour/video``, through TorchRL's ``log_video`` where TensorBoard can encode one (moviepy 1.x,
+    :func:`~torchrl_cdd.playback.video_file.tensorboard_video_supported`), else the same frames as an image strip,
+    ``behaviour/strip``."""
+    film = film_episode(evaluator.envs["train"], policy, max_steps=max_steps)
+    if isinstance(logger, CSVLogger) or tensorboard_video_supported():
+        logger.log_video("behaviour/video", film.video, step=epoch, fps=BEHAVIOUR_FPS)
+    else:
+        logger.experiment.add_image("behaviour/strip", film_strip(film), global_step=epoch, dataformats="HWC")

@@ -1,0 +1,67 @@
+"""The run's counters and the named clocks of its epoch (:mod:`~torchrl_cdd.trainers.epoch`).
+
+TorchRL's :class:`~torchrl.trainers.Trainer` counts frames; the paper's schedule counts epochs (one epoch = one
+collected episode and its update, pseudocode Algorithm 1). :class:`RunState` holds the epoch count and a stop
+request for every step of the epoch; a :class:`Clock` says at which epochs a periodic step runs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+__all__ = ["Clock", "RunState", "TIMING_HISTORY"]
+
+#: how many recent epochs' timings and step counts :class:`RunState` keeps
+TIMING_HISTORY = 1000
+
+
+@dataclass(frozen=True)
+class Clock:
+    """A periodic step: due at every ``every``-th epoch (never where ``every`` is 0), at epoch 0 too unless
+    ``skip_zero``, and at the run's last epoch too if ``at_end``."""
+
+    name: str
+    every: int
+    skip_zero: bool = True
+    at_end: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 0:
+            raise ValueError(f"clock {self.name}: every must be a non-negative int, got {self.every!r}")
+
+    def due(self, epoch: int, *, epochs: int | None = None) -> bool:
+        """Whether the step runs after ``epoch`` (of ``epochs``, for ``at_end``)."""
+        if self.at_end and epochs is not None and epoch >= epochs:
+            return True
+        if not self.every or (self.skip_zero and epoch == 0):
+            return False
+        return epoch % self.every == 0
+
+
+@dataclass
+class RunState:
+    """Shared by the epoch's steps: the completed epochs, the target, and a stop request (a signal)."""
+
+    epochs: int
+    epoch: int = 0
+    stop_requested: bool = False
+    #: the signal that asked for the stop (``signal.SIGINT``, ``SIGTERM`` or ``SIGHUP``), or None
+    stop_signal: int | None = None
+    started: float = field(default_factory=time.monotonic)
+    epoch_times: list[float] = field(default_factory=list)
+    #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
+    epoch_steps: list[int] = field(default_factory=list)
+    #: the epoch whose evaluation a stop interrupted (rolled back; evaluated first on resume), or None
+    evaluation_pending: int | None = None
+
+    def count_epoch(self, seconds: float) -> None:
+        """The epoch just trained took ``seconds``: :attr:`epoch` + 1."""
+        self.epoch_times.append(seconds)
+        del self.epoch_times[:-TIMING_HISTORY]
+        self.epoch += 1
+
+    def count_steps(self, steps: int) -> None:
+        """The environment steps of the coming epoch's training episodes."""
+        self.epoch_steps.append(steps)
+        del self.epoch_steps[:-TIMING_HISTORY]

@@ -1,0 +1,203 @@
+"""One epoch of a training run, top to bottom (pseudocode Algorithm 1; :doc:`/architecture`).
+
+TorchRL's :class:`~torchrl.trainers.Trainer` iterates the collector and calls the stepper. :class:`TrainingEpoch`
+is everything else an epoch does, one method per step, in the order they run; :meth:`TrainingEpoch.register` is
+the only code that knows the Trainer's stages, and plugs each step into the one that runs it:
+
+==========  ===============================================================  ==============================
+step        what it does                                                     Trainer stage
+==========  ===============================================================  ==============================
+collect     the Collector yields one whole episode (the acting policy)       the Trainer's loop
+store       the replay stores it now, or after the update (fidelity flag     ``batch_process``
+            ``store_after_update``)
+record      ``episodes.csv`` and the rolling success rates                   ``pre_steps_log``
+update      a batch of 32 episodes from the replay; the stepper's update     ``process_optim_batch``; the
+            (world model, curiosity, SAC); its metrics kept for the log      stepper; ``post_optim_complete_log``
+evaluate    the ``test``, ``sweep`` and ``strip`` clocks                     ``post_steps``
+log         the ``log`` clock: TensorBoard and ``scalars.csv``               ``post_steps``
+checkpoint  the ``checkpoint`` clock, a stop request, the last epoch         ``post_steps``
+progress    the bar or line; the Trainer's stop after the last epoch         ``post_steps``
+==========  ===============================================================  ==============================
+
+Each step is timed under its name (TorchRL's ``timeit``: ``time/<step>_s`` on the dashboard; the stepper times
+``update``).
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from tensordict import TensorDictBase
+from torchrl import timeit
+from torchrl.trainers import Trainer
+
+from torchrl_cdd.trainers.checkpoint import Checkpointer
+from torchrl_cdd.trainers.clocks import Clock, RunState
+from torchrl_cdd.trainers.evaluation import EvaluationInterrupted, Evaluator, PeriodicEvaluation
+from torchrl_cdd.trainers.metrics import LossLogger
+from torchrl_cdd.trainers.progress import Progress
+from torchrl_cdd.trainers.replay import EpisodeReplayTrainer
+from torchrl_cdd.trainers.statistics import EpisodeStatistics
+
+__all__ = ["EpochClocks", "TrainingEpoch"]
+
+
+@dataclass(frozen=True)
+class EpochClocks:
+    """The epoch's periodic steps (config keys in brackets): the generalisation test (``eval.test_every``, epoch 0
+    included), the sweeps (``eval.sweep_every``), the behaviour film (``logger.strip_every``), the metrics log
+    (``logger.scalar_every``, and the last epoch) and the checkpoint (``checkpoint.every``, and the last epoch)."""
+
+    test: Clock
+    sweep: Clock
+    strip: Clock
+    log: Clock
+    checkpoint: Clock
+
+    @classmethod
+    def of(
+        cls, *, test_every: int, sweep_every: int, strip_every: int, log_every: int, checkpoint_every: int
+    ) -> EpochClocks:
+        return cls(
+            test=Clock("test", test_every, skip_zero=False),
+            sweep=Clock("sweep", sweep_every),
+            strip=Clock("strip", strip_every),
+            log=Clock("log", log_every, at_end=True),
+            checkpoint=Clock("checkpoint", checkpoint_every, at_end=True),
+        )
+
+
+class TrainingEpoch:
+    """The steps of one epoch (see the module docstring), sharing the run's :class:`RunState`.
+
+    Args:
+        state: the epoch count and the stop request.
+        trainer: TorchRL's Trainer, which drives the loop (and which :meth:`progress` stops).
+        clocks: when the periodic steps run.
+        batch_process: the recipe's trim of a collected batch (what every update recomputes).
+        replay: the replay hook: store (now or after the update) and sample.
+        statistics: the record step's ``episodes.csv`` and rates.
+        evaluation: the evaluate step.
+        metrics: the log step.
+        checkpointer (~torchrl_cdd.trainers.checkpoint.Checkpointer): the checkpoint step's files.
+        gather: returns the state the checkpoint step saves.
+        progress_display: the progress step's bar and stop signals.
+        reset_envs: between epochs, for several training environments: restart every one (their episodes end
+            at different steps).
+    """
+
+    def __init__(
+        self,
+        *,
+        state: RunState,
+        trainer: Trainer,
+        clocks: EpochClocks,
+        batch_process: Callable[[TensorDictBase], TensorDictBase],
+        replay: EpisodeReplayTrainer,
+        statistics: EpisodeStatistics,
+        evaluation: PeriodicEvaluation,
+        metrics: LossLogger,
+        checkpointer: Checkpointer,
+        gather: Callable[[], dict[str, Any]],
+        progress_display: Progress,
+        reset_envs: Callable[[], Any] | None = None,
+    ) -> None:
+        self.state, self.trainer, self.clocks = state, trainer, clocks
+        self.batch_process, self.replay, self.statistics = batch_process, replay, statistics
+        self.evaluation, self.metrics, self.progress_display = evaluation, metrics, progress_display
+        self.checkpointer, self.gather, self.reset_envs = checkpointer, gather, reset_envs
+        self._collecting: timeit | None = None
+        self._epoch_start = time.monotonic()
+
+    @property
+    def evaluator(self) -> Evaluator:
+        return self.evaluation.evaluator
+
+    # ------------------------------------------------------------------------------------------ the epoch
+    def collected(self, batch: TensorDictBase) -> TensorDictBase:
+        """collect → store: the episode arrives (the collection's clock stops); the replay stores it, or holds it
+        until after the update. The Trainer's later steps get a host copy."""
+        if self._collecting is not None:
+            self._collecting.__exit__(None, None, None)  # records the collection's time under "collect"
+            self._collecting = None
+        with timeit("replay"):
+            return self.replay.extend(self.batch_process(batch))
+
+    def record(self, batch: TensorDictBase) -> None:
+        """record: the episode's row in ``episodes.csv`` and the rolling rates (it belongs to the coming epoch)."""
+        with timeit("logging"):
+            self.statistics.record_training(batch)
+
+    def sample(self, batch: TensorDictBase) -> TensorDictBase:
+        """update, first half: the update's batch (``StopIteration`` where the replay is still empty: no update)."""
+        with timeit("replay"):
+            return self.replay.sample(batch)
+
+    def updated(self, optim_steps: int, average_losses: TensorDictBase | None) -> None:
+        """update, second half: the stepper's metrics (the Trainer's average over the epoch's steps), for the log."""
+        with timeit("logging"):
+            self.metrics.add(average_losses)
+
+    def end(self) -> None:
+        """The epoch is trained: count it, then evaluate, log, checkpoint (:meth:`finish`) and show the progress."""
+        if self.reset_envs is not None:
+            self.reset_envs()
+        now = time.monotonic()
+        self.state.count_epoch(now - self._epoch_start)
+        self._epoch_start = now
+        self.finish()
+        self.progress()
+        self._collecting = timeit("collect").start()  # the next epoch's collection
+
+    def finish(self) -> None:
+        """evaluate → log → checkpoint for :attr:`RunState.epoch` (a resumed run calls this first for an epoch
+        whose evaluation a stop interrupted)."""
+        epoch, epochs = self.state.epoch, self.state.epochs
+        with timeit("evaluation"):
+            try:
+                self.evaluation.run(epoch)
+            except EvaluationInterrupted:
+                print(f"the evaluation of epoch {epoch} was interrupted: it runs first on resume", flush=True)
+        if self.state.evaluation_pending is None and self.clocks.log.due(epoch, epochs=epochs):
+            with timeit("logging"):
+                self.metrics.flush()
+        if self.clocks.checkpoint.due(epoch, epochs=epochs) or self.state.stop_requested:
+            with timeit("checkpoint"):
+                self.checkpointer.save(epoch, self.gather())
+
+    def progress(self) -> None:
+        """progress: the bar or line; after the last epoch or a stop signal, the Trainer's stop."""
+        self.progress_display.show()
+        if self.state.epoch >= self.state.epochs or self.state.stop_requested:
+            signum = self.state.stop_signal
+            self.trainer.request_stop("epochs reached" if signum is None else signal.Signals(signum).name)
+
+    def before_first(self) -> None:
+        """Before a launch's first epoch: the epoch whose evaluation a stop interrupted (rolled back), finished
+        first; at epoch 0, the generalisation test (the reference also tests before training)."""
+        if self.state.evaluation_pending is not None:
+            self.finish()
+        if self.state.epoch == 0 and self.clocks.test.due(0):
+            self.statistics.add([self.evaluator.generalisation_test(0)])
+
+    # ------------------------------------------------------------------------------------------ the Trainer
+    def setup(self) -> None:
+        """Before the first epoch of a launch: the timing window, the stop signals, the collection's clock."""
+        self.metrics.reset_timing_window()
+        self.progress_display.setup()
+        self._epoch_start = time.monotonic()
+        self._collecting = timeit("collect").start()
+
+    def register(self, trainer: Trainer) -> None:
+        """Each step on the Trainer's stage that runs it (the table of the module docstring)."""
+        trainer.register_op("setup", self.setup)
+        trainer.register_op("batch_process", self.collected)
+        trainer.register_op("pre_steps_log", self.record)
+        trainer.register_op("process_optim_batch", self.sample)
+        trainer.register_op("post_optim_complete_log", self.updated)
+        trainer.register_op("post_steps", self.end)
+        trainer.register_op("shutdown", self.progress_display.shutdown)

@@ -1,0 +1,108 @@
+"""The run's metrics log: the update's losses and curiosity, the success rates and the timings, every
+``logger.scalar_every`` epochs, to TensorBoard and ``scalars.csv`` (the log step of
+:mod:`~torchrl_cdd.trainers.epoch`).
+
+Tags: ``loss/<term>``, ``curiosity/<modality>``, ``train/*``, ``time/*`` (docs/training.rst, "Dashboards").
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from tensordict import TensorDictBase
+from torchrl import timeit
+
+from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.results import ResultsWriter
+from torchrl_cdd.trainers.statistics import EpisodeStatistics
+
+__all__ = ["LossLogger", "TIMED_SECTIONS"]
+
+
+#: The sections of an epoch that the dashboards time (``time/<section>_s``, seconds per epoch): each a TorchRL
+#: ``timeit`` name, timed by :class:`~torchrl_cdd.trainers.epoch.TrainingEpoch` (the stepper times ``update``).
+TIMED_SECTIONS: tuple[str, ...] = ("collect", "replay", "update", "evaluation", "logging", "checkpoint")
+
+
+def _section_totals() -> dict[str, float]:
+    totals = timeit.todict(percall=False)
+    return {section: totals.get(section, 0.0) for section in TIMED_SECTIONS}
+
+
+class LossLogger:
+    """Collects the stepper's metrics (:meth:`add`); :meth:`flush` writes their means, the rolling success rates and
+    the timings to TensorBoard and ``scalars.csv`` (the epoch's log clock says when). ``every``: the epochs a flush
+    normally covers, the window of ``time/epoch_s``."""
+
+    def __init__(
+        self,
+        state: RunState,
+        results: ResultsWriter,
+        statistics: EpisodeStatistics,
+        logger: Any | None,
+        *,
+        every: int = 10,
+    ) -> None:
+        self.state = state
+        self.results = results
+        self.statistics = statistics
+        self.logger = logger
+        self.every = every
+        self._sums: dict[str, float] = {}
+        self._count = 0
+        # timeit's totals (process-wide) when the current window of epochs began, and that epoch
+        self._section_start = _section_totals()
+        self._window_start = state.epoch
+
+    def reset_timing_window(self) -> None:
+        """Start the window of the ``time/<section>_s`` averages at the current epoch (the run's start or resume)."""
+        self._section_start = _section_totals()
+        self._window_start = self.state.epoch
+
+    @staticmethod
+    def tag(name: str) -> str:
+        if name.startswith("curiosity_"):
+            return "curiosity/" + name.removeprefix("curiosity_")
+        if name.startswith("loss_"):
+            return "loss/" + name.removeprefix("loss_")
+        return "train/" + name
+
+    def add(self, average_losses: TensorDictBase | None) -> None:
+        """One update's metrics (the Trainer's average over the epoch's optimisation steps; None: no update)."""
+        if average_losses is None:
+            return
+        for k, v in average_losses.items():
+            self._sums[k] = self._sums.get(k, 0.0) + float(v)
+        self._count += 1
+
+    def flush(self) -> None:
+        """Write the averages since the last flush, the rolling success rates and the timings."""
+        epoch = self.state.epoch
+        values = {self.tag(k): v / self._count for k, v in self._sums.items()} if self._count else {}
+        values.update(self.statistics.summary())
+        if self.statistics.sweep_unlogged:  # once per sweep, at the flush after it
+            values.update(self.statistics.last_sweep)
+            self.statistics.sweep_unlogged = False
+        times = self.state.epoch_times[-self.every :]
+        if times:
+            values["time/epoch_s"] = float(np.mean(times))
+            steps = self.state.epoch_steps[-len(times) :]
+            values["time/steps_per_s"] = float(sum(steps) / sum(times))
+        epochs = epoch - self._window_start
+        if epochs > 0:
+            now = _section_totals()
+            for section, total in now.items():
+                values[f"time/{section}_s"] = (total - self._section_start[section]) / epochs
+            self._section_start, self._window_start = now, epoch
+        self.results.scalars(epoch, values)
+        if self.logger is not None:
+            for tag, v in values.items():
+                self.logger.log_scalar(tag, v, step=epoch)
+        self._sums, self._count = {}, 0
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"sums": dict(self._sums), "count": self._count}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self._sums, self._count = dict(state_dict["sums"]), int(state_dict["count"])

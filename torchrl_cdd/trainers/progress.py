@@ -1,0 +1,108 @@
+"""The run's progress: a bar or plain lines, and the signals that stop it cleanly (the progress step of
+:mod:`~torchrl_cdd.trainers.epoch`)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import Any
+
+from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.statistics import EpisodeStatistics
+
+__all__ = ["Progress", "STOP_SIGNALS", "PROGRESS_LINE_SECONDS"]
+
+
+#: The signals that ask a run for a checkpoint and a clean stop after the current epoch: Ctrl-C, ``kill`` and
+#: SLURM's preemption notice (``--signal=TERM@<seconds>``), and a closed terminal.
+STOP_SIGNALS: tuple[int, ...] = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
+#: seconds between two progress lines where stderr is not a terminal
+PROGRESS_LINE_SECONDS = 30.0
+
+
+class Progress:
+    """The progress bar (ETA, success rates), or a plain line where stderr is not a terminal, and the stop
+    signals (:data:`STOP_SIGNALS`: the first asks for a checkpoint after the current epoch and a clean stop, a
+    second Ctrl-C interrupts at once). :meth:`setup` installs the handlers, :meth:`shutdown` restores the old ones.
+    """
+
+    def __init__(self, state: RunState, statistics: EpisodeStatistics, *, progress_bar: bool = True) -> None:
+        self.state = state
+        self.statistics = statistics
+        self.progress_bar = progress_bar
+        self._bar = None
+        self._last_line = time.monotonic()
+        self._line_epoch = state.epoch
+        self._previous_handlers: dict[int, Any] = {}
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        if self.state.stop_requested:
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            return  # a repeated SIGTERM/SIGHUP: the checkpoint is already on its way
+        self.state.stop_requested = True
+        self.state.stop_signal = signum
+        name = signal.Signals(signum).name
+        again = " (Ctrl-C again to abort at once)" if signum == signal.SIGINT else ""
+        print(f"\n{name}: saving a checkpoint after this epoch and stopping{again}", flush=True)
+
+    def setup(self) -> None:
+        self._previous_handlers = {}
+        for signum in STOP_SIGNALS:
+            try:
+                self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
+            except ValueError:  # not the main thread: leave the signals alone
+                break
+        self._bar = None
+        if self.progress_bar and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=self.state.epochs, initial=self.state.epoch, unit="epoch", dynamic_ncols=True)
+        self._last_line = time.monotonic()
+        self._line_epoch = self.state.epoch
+
+    def shutdown(self) -> None:
+        for signum, handler in self._previous_handlers.items():
+            signal.signal(signum, handler)
+        self._previous_handlers = {}
+        if self._bar is not None:
+            self._bar.close()
+
+    def _rates(self) -> dict[str, str]:
+        s = self.statistics.summary()
+        return {
+            k.split("/")[-1] if k != "train/success" else "train": f"{v:.2f}"
+            for k, v in s.items()
+            if k in ("train/success", "train/learned", "eval/unlearned")
+        }
+
+    def _progress_line(self) -> None:
+        """Where stderr is not a terminal (a log file, a pipe, SLURM): a plain line every
+        :data:`PROGRESS_LINE_SECONDS` and at the last epoch, instead of a bar redrawn with carriage returns."""
+        now = time.monotonic()
+        last = self.state.epoch >= self.state.epochs
+        if not last and now - self._last_line < PROGRESS_LINE_SECONDS:
+            return
+        rate = (self.state.epoch - self._line_epoch) / max(now - self._last_line, 1e-9)
+        eta = (self.state.epochs - self.state.epoch) / rate if rate > 0 else float("nan")
+        rates = ", ".join(f"{k}={v}" for k, v in self._rates().items())
+        print(
+            f"epoch {self.state.epoch}/{self.state.epochs}: {rate:.2f} epochs/s, ETA {eta / 3600:.1f} h"
+            + (f", {rates}" if rates else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+        self._last_line, self._line_epoch = now, self.state.epoch
+
+    def show(self) -> None:
+        """The progress bar (or line) after an epoch."""
+        if self._bar is not None:
+            self._bar.set_postfix(self._rates(), refresh=False)
+            self._bar.update(1)
+        elif self.progress_bar:
+            self._progress_line()
