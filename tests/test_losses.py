@@ -184,6 +184,25 @@ def test_td_lambda_targets_equal_torchrl_sacloss_with_the_same_estimator(lmbda: 
     torch.testing.assert_close(target[rows, last], td0[rows, last], rtol=1e-6, atol=1e-6)
 
 
+def test_alpha_loss_keeps_sacloss_signature_and_an_unsupported_estimator_is_refused() -> None:
+    """``alpha_loss(log_prob)`` as in TorchRL (per step; the loss's reduction is ``masked_mean``), and a value
+    estimator SAC cannot use (GAE needs a state-value network) is refused, naming the supported ones."""
+    import inspect
+
+    from torchrl.objectives import SACLoss
+
+    ours, stock = _twin_losses(curiosity=KLCuriosity("none"), action_prior_coef=0.0, qvalue_loss_coef=1.0)
+    assert list(inspect.signature(ours.alpha_loss).parameters) == list(inspect.signature(stock.alpha_loss).parameters)
+    data = sac_batch()
+    log_prob, valid = torch.randn(data.shape), data.get(keys.MASK)
+    torch.testing.assert_close(ours.alpha_loss(log_prob), SACLoss.alpha_loss(stock, log_prob))
+    torch.testing.assert_close(
+        ours.masked_mean(ours.alpha_loss(log_prob), data), stock.alpha_loss(log_prob)[valid].mean()
+    )
+    with pytest.raises(NotImplementedError, match="GAE"):
+        ours.make_value_estimator(ValueEstimators.GAE, gamma=0.9, lmbda=0.95)
+
+
 def test_defaults_are_the_reference_values() -> None:
     loss = CuriositySACLoss(make_actor(), make_critic())
     assert loss.loss_function == "l2"

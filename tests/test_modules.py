@@ -554,3 +554,25 @@ def test_sparse_dropout_matches_dropout_statistics():
     out.backward(torch.ones_like(out))
     assert torch.equal(out == 0, z.grad == 0)
     assert drop.eval()(x) is x
+
+
+def test_one_sizes_dataclass_builds_the_world_model_its_vrnn_and_the_baselines_encoders() -> None:
+    """WorldModelSizes is the one place of the sizes: a smaller model is built from it end to end, the VRNN and the
+    SAC-GRU encoders read the same sizes, and a bad size is refused naming it."""
+    from torchrl_cdd.baselines.sac_gru import RecurrentEncoder
+    from torchrl_cdd.modules import WorldModelSizes
+
+    sizes = WorldModelSizes(hidden_size=32, vision_latent=8, feedback_latent=12, vision_embedding=24)
+    wm = CDDWorldModel(sizes).train()
+    assert wm.vrnn.sizes is sizes and wm.vrnn.core.hidden_size == 32
+    assert wm.vrnn.latent_sizes[keys.VISION] == 8 and wm.encoders[keys.VISION].out_features == 24
+    from _episodes import padded_episodes
+
+    td = padded_episodes(lengths=(4, 2))
+    out = wm(td)
+    assert out.get(keys.HIDDEN).shape == (*td.shape, 32)
+    assert out.get(("next", keys.latent(keys.FEEDBACK))).shape == (*td.shape, 12)
+    encoder = RecurrentEncoder(sizes.replace(hidden_size=40))
+    assert encoder.input_size == 24 + 20 + 4 + 2 * 256 + 8 and encoder.gru.gru.hidden_size == 40
+    with pytest.raises(ValueError, match="WorldModelSizes: touch_latent must be a positive int, got 0"):
+        WorldModelSizes(touch_latent=0)

@@ -74,7 +74,8 @@ from torchrl_cdd.modules import (
 )
 from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
-from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES
+from torchrl_cdd.modules.sizes import WorldModelSizes
+from torchrl_cdd.modules.world_model import observation_shapes
 from torchrl_cdd.optimization import make_adam
 from torchrl_cdd.tensor_ops import gather_valid, scatter_valid
 
@@ -108,65 +109,34 @@ class RecurrentEncoder(TensorDictModuleBase):
     For acting, :class:`RecurrentInput` (the encoders) and :attr:`gru` (in its default single-step mode) run one step.
 
     Args:
-        hidden_size: the GRU width (384).
-        vision_shape, touch_size, proprioception_size, action_size: observation and action sizes.
-        vision_embedding, touch_embedding, proprioception_embedding, voice_embedding, action_embedding: encoder
-            output sizes (128, 20, 4, 256, 8: the world model's, reference_code.rst §3.1).
-        voice_hidden, token_embedding: the voice encoders' widths (64, 8).
+        sizes: the senses and their encoders, the world model's (:class:`~torchrl_cdd.modules.sizes.WorldModelSizes`,
+            reference_code.rst §3.1), with the baseline's GRU width as ``hidden_size`` (384, :data:`HIDDEN_SIZE`);
+            the latent sizes do not apply.
         dropout: dropout probability of the vision and voice encoders (0.001).
         hidden_key: where h_t goes (``"hidden"`` for the actor, ``"critic_hidden"`` for the critics).
     """
 
     def __init__(
         self,
+        sizes: WorldModelSizes = WorldModelSizes(hidden_size=HIDDEN_SIZE),
         *,
-        hidden_size: int = HIDDEN_SIZE,
-        vision_shape: tuple[int, int, int] = (4, 16, 16),
-        touch_size: int = 16,
-        proprioception_size: int = 4,
-        action_size: int = 4,
-        vision_embedding: int = 128,
-        touch_embedding: int = 20,
-        proprioception_embedding: int = 4,
-        voice_embedding: int = 256,
-        action_embedding: int = 8,
-        voice_hidden: int = 64,
-        token_embedding: int = 8,
         dropout: float = DROPOUT,
         hidden_key: NestedKey = keys.HIDDEN,
     ) -> None:
         super().__init__()
-        if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
-            raise ValueError(f"hidden_size must be a positive int, got {hidden_size!r}")
-        self.hidden_size = hidden_size
-        self.action_size = action_size
+        self.sizes = sizes
+        self.hidden_size = sizes.hidden_size
+        self.action_size = sizes.action_size
         self.hidden_key = hidden_key
-        self.observation_shapes = dict(OBSERVATION_SHAPES)
-        self.observation_shapes[keys.VISION] = (tuple(vision_shape), "float")
-        self.observation_shapes[keys.TOUCH] = ((touch_size,), "float")
-        self.observation_shapes[keys.PROPRIOCEPTION] = ((proprioception_size,), "float")
-
-        self.encoders = make_observation_encoders(
-            vision_shape=vision_shape,
-            touch_size=touch_size,
-            proprioception_size=proprioception_size,
-            vision_embedding=vision_embedding,
-            touch_embedding=touch_embedding,
-            proprioception_embedding=proprioception_embedding,
-            voice_embedding=voice_embedding,
-            voice_hidden=voice_hidden,
-            token_embedding=token_embedding,
-            dropout=dropout,
-        )
+        self.observation_shapes = observation_shapes(sizes)
+        self.encoders = make_observation_encoders(sizes, dropout=dropout)
         self.action_encoder = ActionEncoder(
-            in_features=action_size, out_features=action_embedding, name=keys.PREV_ACTION
+            in_features=sizes.action_size, out_features=sizes.action_embedding, name=keys.PREV_ACTION
         )
-        self.input_size = (
-            vision_embedding + touch_embedding + proprioception_embedding + 2 * voice_embedding + action_embedding
-        )
+        self.input_size = sizes.encoding_size
         self.gru = GRUModule(
             input_size=self.input_size,
-            hidden_size=hidden_size,
+            hidden_size=sizes.hidden_size,
             in_keys=[keys.RECURRENT_INPUT, keys.BELIEF, keys.IS_INIT],
             out_keys=[hidden_key, ("next", keys.BELIEF)],
         )
@@ -315,8 +285,9 @@ def make_sac_gru_agent(
             in the reference's baseline enters the recurrent core instead).
         device: where the networks live.
     """
-    actor_encoder = RecurrentEncoder(hidden_size=hidden_size, hidden_key=keys.HIDDEN)
-    critic_encoder = RecurrentEncoder(hidden_size=hidden_size, hidden_key=keys.CRITIC_HIDDEN)
+    sizes = WorldModelSizes(hidden_size=hidden_size)
+    actor_encoder = RecurrentEncoder(sizes, hidden_key=keys.HIDDEN)
+    critic_encoder = RecurrentEncoder(sizes, hidden_key=keys.CRITIC_HIDDEN)
     actor = make_actor(hidden_size=hidden_size, width=width, in_key=keys.HIDDEN, fidelity=fidelity)
     # no silent voice in the baseline's Q heads: Xavier-normal on their own fan-in in either fidelity
     own_fan_in = fidelity_flags(fidelity, silent_voice_init=False)

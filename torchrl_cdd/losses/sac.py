@@ -80,6 +80,14 @@ class CuriositySACLoss(SACLoss):
     ``("next", "terminated")``, the correct treatment of the 30-step time limit. The reference multiplies by
     (1 − done), i.e. it stops at the time limit too; ``loss.set_keys(terminated="done")`` reproduces that.
 
+    Its relationship with ``SACLoss`` is TorchRL's subclassing contract: it overrides the hooks TorchRL's own losses
+    override (``_AcceptedKeys``, ``_forward_value_estimator_keys``, ``_set_in_keys``, ``_compute_target_v2``,
+    ``_alpha``, ``_alpha_loss``) and the public terms (``actor_loss``, ``qvalue_v2_loss``, ``alpha_loss`` with
+    ``SACLoss``'s signature), and calls the inherited helpers (``_reduce_loss`` through :meth:`masked_mean`,
+    ``_vmap_qnetworkN0``); no other code reads a private name of it. The critics' target goes through the loss's
+    value estimator (:meth:`q_target`), so ``make_value_estimator`` works as in TorchRL (TD(0), TD(1), TD(λ); any
+    other estimator is refused by TorchRL's dispatch, naming the supported ones).
+
     Args:
         actor_network: a probabilistic actor on ``hidden`` (e.g. ``ProbabilisticActor`` with ``TanhNormal``).
         qvalue_network: Q(h, a) writing ``"state_action_value"``, or a list of ``num_qvalue_nets`` critics built
@@ -336,10 +344,19 @@ class CuriositySACLoss(SACLoss):
             _, log_prob = compute_rsample_log_prob(self.actor_network.get_dist(tensordict))
         return log_prob
 
-    def alpha_loss(self, log_prob: torch.Tensor, tensordict: TensorDictBase) -> torch.Tensor:
-        """−log α·(log π + target entropy), averaged over the valid steps (reference_code.rst §4.6)."""
-        loss = self._alpha_loss(log_prob.detach())
-        return self._reduce_loss(loss, tensordict=tensordict, weights=self._maybe_get_priority_weight(tensordict))
+    def alpha_loss(self, log_prob: torch.Tensor) -> torch.Tensor:
+        """−log α·(log π + target entropy) per step (reference_code.rst §4.6), as ``SACLoss.alpha_loss`` (the same
+        signature; log π on the reference's scale, ``log_prob_scale``); :meth:`masked_mean` reduces it."""
+        return self._alpha_loss(log_prob.detach())
+
+    def masked_mean(
+        self, values: torch.Tensor, tensordict: TensorDictBase, *, weighted: bool = True, reduction: str | None = None
+    ) -> torch.Tensor:
+        """Per-step ``values`` reduced as the loss reduces its terms: over the valid steps of ``tensordict``'s mask
+        (``("collector", "mask")``), with the replay's priority weights where ``weighted`` and the batch has them;
+        ``reduction`` (default: the loss's own, ``"mean"``) as TorchRL's."""
+        weights = self._maybe_get_priority_weight(tensordict) if weighted else None
+        return self._reduce_loss(values, tensordict=tensordict, weights=weights, reduction=reduction)
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """``α·log π(a | h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I)``, with ``a ~ π(· | h)`` reparameterised.
@@ -413,8 +430,10 @@ class SequentialSACLosses:
         """The α loss on a fresh sample of the current (already stepped) actor; α is read before its own step."""
         self.values["alpha"] = self.loss.log_alpha.detach().exp()
         log_prob = self.loss.fresh_log_prob(self.tensordict)
-        self.values["alpha_log_prob"] = self.loss._reduce_loss(log_prob, tensordict=self.tensordict, reduction="mean")
-        self.values["loss_alpha"] = self.loss.alpha_loss(log_prob, self.tensordict)
+        self.values["alpha_log_prob"] = self.loss.masked_mean(
+            log_prob, self.tensordict, weighted=False, reduction="mean"
+        )
+        self.values["loss_alpha"] = self.loss.masked_mean(self.loss.alpha_loss(log_prob), self.tensordict)
         return self.values["loss_alpha"]
 
     def metrics(self) -> TensorDictBase:

@@ -33,6 +33,7 @@ from torchrl_cdd.modules.encoders import (
 )
 from torchrl_cdd.modules.params import agent_parameter_counts, count_parameters
 from torchrl_cdd.modules.policy import CDDActingPolicy, VRNNCell, make_acting_policy
+from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.transition_ensemble import TransitionEnsemble
 from torchrl_cdd.modules.transition_model import GaussianTransitionModel
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
@@ -54,6 +55,7 @@ __all__ = [
     "SCALE_MIN",
     "SCALE_MAX",
     "CDDWorldModel",
+    "WorldModelSizes",
     "GaussianTransitionModel",
     "TransitionEnsemble",
     "ActorNetwork",

@@ -37,7 +37,7 @@ from torchrl_cdd.modules.actor_critic import ACTOR_LOC, ACTOR_SCALE, ActorNetwor
 from torchrl_cdd.modules.encoders import VoiceEncoder
 from torchrl_cdd.modules.policy import VRNNCell
 from torchrl_cdd.modules.vrnn import CORE_ORDER
-from torchrl_cdd.modules.world_model import OBSERVATION_SHAPES, CDDWorldModel
+from torchrl_cdd.modules.world_model import CDDWorldModel
 
 __all__ = ["LeanActingStep", "ACTION_LOG_PROB"]
 
@@ -177,9 +177,7 @@ class LeanActingStep(TensorDictModuleBase):
                 "reference_code.rst §4.7); call world_model.eval() after the update"
             )
         obs = {m: tensordict.get(m) for m in keys.MODALITIES}
-        for m, (shape, kind) in OBSERVATION_SHAPES.items():
-            if m == keys.VISION:
-                shape = self.world_model.observation_shapes[m][0]
+        for m, (shape, kind) in self.world_model.observation_shapes.items():
             value = obs[m]
             if tuple(value.shape) != tuple(shape) or value.is_floating_point() != (kind == "float"):
                 raise ValueError(

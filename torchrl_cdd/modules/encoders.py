@@ -27,6 +27,7 @@ from torchrl_cdd.modules._utils import (
     run_gru,
     xavier_init_,
 )
+from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.tensor_ops import can_read_values
 
 __all__ = [
@@ -196,36 +197,27 @@ class ActionEncoder(nn.Module):
         return self.net(action)
 
 
-def make_observation_encoders(
-    *,
-    vision_shape: tuple[int, int, int] = (4, 16, 16),
-    touch_size: int = 16,
-    proprioception_size: int = 4,
-    vision_embedding: int = 128,
-    touch_embedding: int = 20,
-    proprioception_embedding: int = 4,
-    voice_embedding: int = 256,
-    voice_hidden: int = 64,
-    token_embedding: int = 8,
-    dropout: float = DROPOUT,
-) -> nn.ModuleDict:
-    """One encoder per observed modality, keyed by :data:`torchrl_cdd.keys.MODALITIES` (paper Tables S2-S6)."""
+def make_observation_encoders(sizes: WorldModelSizes = WorldModelSizes(), *, dropout: float = DROPOUT) -> nn.ModuleDict:
+    """One encoder per observed modality, keyed by :data:`torchrl_cdd.keys.MODALITIES` (paper Tables S2-S6), with
+    the senses' and encoders' ``sizes``."""
 
     def voice(name: str) -> VoiceEncoder:
         return VoiceEncoder(
-            embedding_dim=token_embedding,
-            hidden_size=voice_hidden,
-            out_features=voice_embedding,
+            embedding_dim=sizes.token_embedding,
+            hidden_size=sizes.voice_hidden,
+            out_features=sizes.voice_embedding,
             dropout=dropout,
             name=name,
         )
 
     return nn.ModuleDict(
         {
-            keys.VISION: VisionEncoder(image_shape=vision_shape, out_features=vision_embedding, dropout=dropout),
-            keys.TOUCH: TouchEncoder(in_features=touch_size, out_features=touch_embedding),
+            keys.VISION: VisionEncoder(
+                image_shape=sizes.vision_shape, out_features=sizes.vision_embedding, dropout=dropout
+            ),
+            keys.TOUCH: TouchEncoder(in_features=sizes.touch_size, out_features=sizes.touch_embedding),
             keys.PROPRIOCEPTION: ProprioceptionEncoder(
-                in_features=proprioception_size, out_features=proprioception_embedding
+                in_features=sizes.proprioception_size, out_features=sizes.proprioception_embedding
             ),
             keys.COMMAND: voice(keys.COMMAND),
             keys.FEEDBACK: voice(keys.FEEDBACK),

@@ -37,6 +37,7 @@ from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import check_features, gru_cell, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
+from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.tensor_ops import can_read_values, gaussian_kl, standard_normal_kl
 
 __all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "STATE_MODALITIES", "CORE_ORDER"]
@@ -60,12 +61,9 @@ class VRNN(nn.Module):
     (Xavier-normal per original layer, zero biases) are the reference's.
 
     Args:
-        vision_embedding, touch_embedding, proprioception_embedding, voice_embedding: encoder output sizes e_m.
-        vision_latent, touch_latent, proprioception_latent, feedback_latent, command_latent: latent sizes d_m
-            (128, 20, 4, 256, 16).
-        hidden_size: GRU core width (``pvrnn_mtrnn_size`` 256).
-        action_size: action dimensions (4).
-        action_embedding: enc(a) size (8).
+        sizes: the world model's sizes (:class:`~torchrl_cdd.modules.sizes.WorldModelSizes`); the VRNN reads the
+            encoder output sizes e_m, the latent sizes d_m (128, 20, 4, 256, 16), the GRU core's width
+            (``pvrnn_mtrnn_size`` 256), the action's dimensions (4) and enc(a)'s size (8).
         agent_voice: if ``True``, reproduce the reference's layer shapes: the robot's own voice output (always
             silence in the paper's "parenting" mode) is encoded by a third :class:`VoiceEncoder` and appended to
             every prior/posterior condition (264 → 520). Off by default: the paper's model has no such input.
@@ -79,19 +77,8 @@ class VRNN(nn.Module):
 
     def __init__(
         self,
+        sizes: WorldModelSizes = WorldModelSizes(),
         *,
-        vision_embedding: int = 128,
-        touch_embedding: int = 20,
-        proprioception_embedding: int = 4,
-        voice_embedding: int = 256,
-        vision_latent: int = 128,
-        touch_latent: int = 20,
-        proprioception_latent: int = 4,
-        feedback_latent: int = 256,
-        command_latent: int = 16,
-        hidden_size: int = 256,
-        action_size: int = 4,
-        action_embedding: int = 8,
         agent_voice: bool = False,
         scale_min: float = SCALE_MIN,
         scale_max: float = SCALE_MAX,
@@ -101,29 +88,23 @@ class VRNN(nn.Module):
         super().__init__()
         if not 0.0 < scale_min < scale_max:
             raise ValueError(f"need 0 < scale_min < scale_max, got {scale_min} and {scale_max}")
-        self.hidden_size = hidden_size
-        self.action_size = action_size
+        self.sizes = sizes
+        self.hidden_size = hidden_size = sizes.hidden_size
+        self.action_size = sizes.action_size
         self.scale_min = float(scale_min)
         self.scale_max = float(scale_max)
-        self.embedding_sizes: dict[str, int] = {
-            keys.VISION: vision_embedding,
-            keys.TOUCH: touch_embedding,
-            keys.PROPRIOCEPTION: proprioception_embedding,
-            keys.COMMAND: voice_embedding,
-            keys.FEEDBACK: voice_embedding,
-        }
-        self.latent_sizes: dict[str, int] = {
-            keys.VISION: vision_latent,
-            keys.TOUCH: touch_latent,
-            keys.PROPRIOCEPTION: proprioception_latent,
-            keys.COMMAND: command_latent,
-            keys.FEEDBACK: feedback_latent,
-        }
+        self.embedding_sizes: dict[str, int] = sizes.embedding_sizes
+        self.latent_sizes: dict[str, int] = sizes.latent_sizes
+        voice_embedding, action_embedding, command_latent = (
+            sizes.voice_embedding,
+            sizes.action_embedding,
+            sizes.command_latent,
+        )
         self._state_sizes = [self.latent_sizes[m] for m in STATE_MODALITIES]
         self.state_latent = sum(self._state_sizes)  # D = 408 by default
         self.agent_voice = agent_voice
 
-        self.action_encoder = ActionEncoder(in_features=action_size, out_features=action_embedding)
+        self.action_encoder = ActionEncoder(in_features=sizes.action_size, out_features=action_embedding)
         self.agent_voice_encoder = (
             VoiceEncoder(out_features=voice_embedding, dropout=dropout, name="agent voice") if agent_voice else None
         )

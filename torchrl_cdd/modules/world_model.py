@@ -40,10 +40,11 @@ from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.modules._utils import check_episode_batch
 from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
+from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
 from torchrl_cdd.tensor_ops import can_read_values, gather_valid, in_functorch_transform, scatter_valid
 
-__all__ = ["CDDWorldModel", "OBSERVATION_SHAPES"]
+__all__ = ["CDDWorldModel", "OBSERVATION_SHAPES", "observation_shapes"]
 
 #: Per-modality observation shape and dtype kind (docs/keys.rst).
 OBSERVATION_SHAPES: dict[str, tuple[tuple[int, ...], str]] = {
@@ -53,6 +54,14 @@ OBSERVATION_SHAPES: dict[str, tuple[tuple[int, ...], str]] = {
     keys.COMMAND: ((3,), "int"),
     keys.FEEDBACK: ((3,), "int"),
 }
+
+
+def observation_shapes(sizes: WorldModelSizes) -> dict[str, tuple[tuple[int, ...], str]]:
+    """:data:`OBSERVATION_SHAPES` with the senses' shapes of ``sizes`` (what a model checks its batches against)."""
+    shapes = dict(OBSERVATION_SHAPES)
+    for m, shape in sizes.observation_sizes.items():
+        shapes[m] = (shape, "float")
+    return shapes
 
 
 def _per_frame_keys(prefix: tuple[str, ...] = ()) -> list[NestedKey]:
@@ -73,16 +82,8 @@ class CDDWorldModel(TensorDictModuleBase):
     """Per-modality VRNN forward model of the paper (Materials and Methods; Tables S2-S7; reference_code.rst §3).
 
     Args:
-        vision_shape: channel-first image shape (4, 16, 16).
-        touch_size, proprioception_size, action_size: vector sizes (16, 4, 4).
-        vision_embedding, touch_embedding, proprioception_embedding, voice_embedding, action_embedding:
-            encoder output sizes (128, 20, 4, 256, 8).
-        vision_latent, touch_latent, proprioception_latent, feedback_latent, command_latent: latent sizes
-            (128, 20, 4, 256, 16).
-        hidden_size: GRU core width (256).
-        voice_hidden: width of the voices' per-token layers and GRUs (64).
-        token_embedding: token embedding size of the voice encoders (8).
-        vision_decoder_channels: channels of the vision decoder's 8 × 8 grid (64).
+        sizes: every size of the model (:class:`~torchrl_cdd.modules.sizes.WorldModelSizes`; the paper's by
+            default: images (4, 16, 16), encodings (128, 20, 4, 256, 8), latents (128, 20, 4, 256, 16), h 256).
         dropout: dropout probability (0.001).
         agent_voice: reproduce the reference's layer shapes with the robot's own (always-silent) voice as an extra
             input to every prior/posterior head (see :class:`~torchrl_cdd.modules.vrnn.VRNN`). Default ``False``.
@@ -100,25 +101,8 @@ class CDDWorldModel(TensorDictModuleBase):
 
     def __init__(
         self,
+        sizes: WorldModelSizes = WorldModelSizes(),
         *,
-        vision_shape: tuple[int, int, int] = (4, 16, 16),
-        touch_size: int = 16,
-        proprioception_size: int = 4,
-        action_size: int = 4,
-        vision_embedding: int = 128,
-        touch_embedding: int = 20,
-        proprioception_embedding: int = 4,
-        voice_embedding: int = 256,
-        action_embedding: int = 8,
-        vision_latent: int = 128,
-        touch_latent: int = 20,
-        proprioception_latent: int = 4,
-        feedback_latent: int = 256,
-        command_latent: int = 16,
-        hidden_size: int = 256,
-        voice_hidden: int = 64,
-        token_embedding: int = 8,
-        vision_decoder_channels: int = 64,
         dropout: float = DROPOUT,
         agent_voice: bool = False,
         scale_min: float = SCALE_MIN,
@@ -127,52 +111,31 @@ class CDDWorldModel(TensorDictModuleBase):
     ) -> None:
         super().__init__()
         self.fidelity = fidelity_flags(fidelity)
-        self.observation_shapes = dict(OBSERVATION_SHAPES)
-        self.observation_shapes[keys.VISION] = (tuple(vision_shape), "float")
-        self.observation_shapes[keys.TOUCH] = ((touch_size,), "float")
-        self.observation_shapes[keys.PROPRIOCEPTION] = ((proprioception_size,), "float")
-        self.action_size = action_size
-        self.hidden_size = hidden_size
+        self.sizes = sizes
+        self.observation_shapes = observation_shapes(sizes)
+        self.action_size = sizes.action_size
+        self.hidden_size = sizes.hidden_size
 
-        self.encoders = make_observation_encoders(
-            vision_shape=vision_shape,
-            touch_size=touch_size,
-            proprioception_size=proprioception_size,
-            vision_embedding=vision_embedding,
-            touch_embedding=touch_embedding,
-            proprioception_embedding=proprioception_embedding,
-            voice_embedding=voice_embedding,
-            voice_hidden=voice_hidden,
-            token_embedding=token_embedding,
-            dropout=dropout,
-        )
+        self.encoders = make_observation_encoders(sizes, dropout=dropout)
         self.vrnn = VRNN(
-            vision_embedding=vision_embedding,
-            touch_embedding=touch_embedding,
-            proprioception_embedding=proprioception_embedding,
-            voice_embedding=voice_embedding,
-            vision_latent=vision_latent,
-            touch_latent=touch_latent,
-            proprioception_latent=proprioception_latent,
-            feedback_latent=feedback_latent,
-            command_latent=command_latent,
-            hidden_size=hidden_size,
-            action_size=action_size,
-            action_embedding=action_embedding,
+            sizes,
             agent_voice=agent_voice,
             scale_min=scale_min,
             scale_max=scale_max,
             dropout=dropout,
-            fidelity=fidelity,
+            fidelity=self.fidelity,
         )
-        dec_in = hidden_size + action_embedding
+        dec_in, voice_hidden = sizes.hidden_size + sizes.action_embedding, sizes.voice_hidden
         self.decoders = nn.ModuleDict(
             {
                 keys.VISION: VisionDecoder(
-                    in_features=dec_in, image_shape=vision_shape, channels=vision_decoder_channels, dropout=dropout
+                    in_features=dec_in,
+                    image_shape=sizes.vision_shape,
+                    channels=sizes.vision_decoder_channels,
+                    dropout=dropout,
                 ),
-                keys.TOUCH: TouchDecoder(in_features=dec_in, out_features=touch_size),
-                keys.PROPRIOCEPTION: ProprioceptionDecoder(in_features=dec_in, out_features=proprioception_size),
+                keys.TOUCH: TouchDecoder(in_features=dec_in, out_features=sizes.touch_size),
+                keys.PROPRIOCEPTION: ProprioceptionDecoder(in_features=dec_in, out_features=sizes.proprioception_size),
                 keys.COMMAND: VoiceDecoder(in_features=dec_in, hidden_size=voice_hidden, dropout=dropout),
                 keys.FEEDBACK: VoiceDecoder(in_features=dec_in, hidden_size=voice_hidden, dropout=dropout),
             }

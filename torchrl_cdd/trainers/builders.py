@@ -25,7 +25,7 @@ from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, Split, Vocabulary, restrict_verbs
 from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
-from torchrl_cdd.modules import CDDAgent, CDDWorldModel, make_acting_policy, make_actor, make_critic
+from torchrl_cdd.modules import CDDAgent, CDDWorldModel, WorldModelSizes, make_acting_policy, make_actor, make_critic
 from torchrl_cdd.optimization import make_adam
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 
@@ -101,7 +101,7 @@ def make_agent(
     the world model, the actor and the critics.
     """
     fidelity = fidelity_flags(fidelity)
-    world_model = CDDWorldModel(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity)
+    world_model = CDDWorldModel(WorldModelSizes(hidden_size=hidden_size), agent_voice=agent_voice, fidelity=fidelity)
     actor = make_actor(hidden_size=hidden_size, fidelity=fidelity)
     critics = tuple(
         make_critic(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity) for _ in range(num_critics)
