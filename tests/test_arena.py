@@ -9,6 +9,7 @@ import pytest
 
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.arena import Arena
+from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings
 from torchrl_cdd.language import COLOURS, SHAPES
 
 RED, GREEN, BLUE, CYAN = 0, 1, 2, 3
@@ -338,7 +339,7 @@ def test_no_self_occlusion_in_the_camera_centre(improved_arena):
 
 
 def test_reference_depth_is_min_max_normalised_per_image():
-    a = Arena(fidelity="improved", depth="reference")
+    a = Arena(camera=CameraSettings(depth="reference"), fidelity="improved")
     try:
         a.reset([(RED, PILLAR)], [(5.0, 0.0)])
         d = a.vision()[3]
@@ -451,5 +452,7 @@ def test_bad_input_raises_clear_errors(arena):
         arena.set_robot_pose(math.inf, 0.0, 0.0)
     with pytest.raises(IndexError):
         arena.set_object_position(3, 0.0, 0.0)
-    with pytest.raises(ValueError, match="depth"):
-        Arena(depth="log")
+    with pytest.raises(ValueError, match="CameraSettings: depth must be 'linear' or 'reference', got 'log'"):
+        Arena(camera=CameraSettings(depth="log"))
+    with pytest.raises(ValueError, match="ArenaPhysics: n_substeps must be a positive int, got 0"):
+        ArenaPhysics(n_substeps=0)

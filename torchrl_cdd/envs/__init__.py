@@ -3,6 +3,7 @@
 Importing this package registers the gymnasium id ``"torchrl_cdd/CDD-v0"`` (:class:`CDDGymEnv`).
 """
 
+from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.envs.core import CDDCore, validate_action
 from torchrl_cdd.envs.gym import GYM_ID, CDDGymEnv, register_gym_env
@@ -13,6 +14,8 @@ from torchrl_cdd.envs.task import EpisodeTask, sample_task
 register_gym_env()
 
 __all__ = [
+    "ArenaPhysics",
+    "CameraSettings",
     "CDDEnv",
     "CDDGymEnv",
     "CDDCore",

@@ -54,6 +54,7 @@ into place, gives them their mass back and colours them (fast resets, reference_
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -64,13 +65,13 @@ import pybullet as p
 
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.actions import validate_action
+from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings, DepthMode
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
 
 __all__ = ["Arena", "gaussian_prefilter", "DepthMode", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
 
-DepthMode = Literal["linear", "reference"]
 RenderView = Literal["shoulder", "agent", "above"]
 
 NUM_TOUCH_SENSORS = len(urdf.SENSOR_NAMES)
@@ -148,107 +149,60 @@ class Arena:
     """The paper's world: one robot, two task objects, a floor, in one PyBullet client (reference_code.rst §1).
 
     Args:
-        n_substeps: physics substeps per agent step (reference ``steps_per_step = 20``). Not called ``frame_skip``
-            on purpose (TorchRL would wrap an env carrying that name, torchrl notes §1.1).
-        time_step: physics time step in seconds (0.005, reference_code.rst §1.1).
-        image_size: side of the agent's square camera image (16, reference_code.rst §1.7).
+        physics: PyBullet's settings and the robot's drive (:class:`~torchrl_cdd.envs.arena_settings.ArenaPhysics`,
+            the reference's by default).
+        camera: the agent's camera (:class:`~torchrl_cdd.envs.arena_settings.CameraSettings`); its ``near`` and
+            ``depth`` left ``None`` follow the fidelity.
         gui: open a PyBullet GUI window instead of a DIRECT client.
-        solver_iterations: ``numSolverIterations`` (1, reference_code.rst §1.1).
-        gravity: gravity along z (-9.8).
-        floor_height: z of the floor's top surface (1.0, reference_code.rst §1.2).
-        object_linear_damping, object_angular_damping: object damping (1 and 100, reference_code.rst §1.1).
-        max_wheel_speed: wheel speed at action ±1 (10, reference_code.rst §1.4); top speed is 1 unit per agent step.
-        angular_scaler: yaw rate = (right − left)·``angular_scaler`` (0.4, reference_code.rst §1.4).
-        max_joint_speed: arm joint speed at action ±1 and the speed clamp (8 rad/s, reference_code.rst §1.4).
-        joint_force: velocity-motor force of the arm joints (30000, reference_code.rst §1.4).
-        camera_fov: vertical and horizontal field of view in degrees (90, reference_code.rst §1.7).
-        camera_eye_offset: the eye's distance ahead of the body centre along the heading (0.1, reference_code.rst §1.7).
-        fidelity: ``"reference"`` (default) or ``"improved"``; sets the robot model and the camera's defaults below
-            (:doc:`/differences`). ``"reference"``: the authors' robot (colliding wheels and camera discs,
-            :func:`~torchrl_cdd.envs.urdf.robot_urdf`), near plane 0.91, PyBullet's default lighting, the
-            per-image min-max depth, and the 32 → 16 resize of ``skimage.transform.resize`` (a Gaussian pre-filter
-            of σ 0.5 with mirrored edges, then bilinear sampling, i.e. the mean of each 2×2 block).
-            ``"improved"``: the lens drawn on the front face and visual-only wheels, near plane 0.92, a fixed
-            directional light, metric depth and a plain 2×2 block mean.
-        camera_near: near plane from the eye; ``None``: the fidelity's (reference 0.91; improved 0.92, so that the
-            near plane, 1.02 ahead of the body centre, lies beyond every part of the robot's own front, cosmetic
-            edge outlines included, yet before the front touch slab's face at 1.03 where a touching object starts).
-        camera_far: far plane from the eye (9, reference_code.rst §1.7); it also normalises linear depth.
-        camera_supersample: render at ``image_size·camera_supersample`` and average blocks (2, as the reference
-            rendered 32×32 and resized to 16×16).
-        depth: ``"linear"`` (metric depth / far) or ``"reference"`` (per-image min-max of the raw z-buffer);
-            ``None``: the fidelity's.
+        fidelity: a mode or :class:`~torchrl_cdd.fidelity.FidelityFlags` (:doc:`/differences`): the robot's body
+            and the floor (``reference_robot``, ``white_floor``: :func:`~torchrl_cdd.envs.urdf.robot_urdf`), the
+            camera's light, resize, depth and near plane (``default_light``, ``gaussian_resize``,
+            ``zbuffer_depth``, ``reference_near_plane``: PyBullet's default light, skimage's Gaussian pre-filter of
+            σ 0.5 before the 2×2 block mean, the per-image min-max depth, 0.91), and the joints (``joint_overshoot``).
         touch_squash: apply the reference's tanh squash to touch (True, reference_code.rst §1.8).
         stop_at_limits: also cap each substep's joint speed target so that it would not carry the joint past a
-            software limit within the substep; ``None``: the fidelity's (improved ``True``, reference ``False``).
-            The reference only restored a joint once it was past a limit, so its joints overshot by up to about
-            0.04 rad.
+            software limit within the substep; ``None``: the fidelity's (``joint_overshoot``: False). The reference
+            only restored a joint once it was past a limit, so its joints overshot by up to about 0.04 rad.
     """
 
     def __init__(
         self,
+        physics: ArenaPhysics = ArenaPhysics(),
+        camera: CameraSettings = CameraSettings(),
         *,
-        n_substeps: int = 20,
-        time_step: float = 0.005,
-        image_size: int = 16,
         gui: bool = False,
-        solver_iterations: int = 1,
-        gravity: float = -9.8,
-        floor_height: float = 1.0,
-        object_linear_damping: float = 1.0,
-        object_angular_damping: float = 100.0,
-        max_wheel_speed: float = 10.0,
-        angular_scaler: float = 0.4,
-        max_joint_speed: float = urdf.JOINT_MAX_SPEED,
-        joint_force: float = 30000.0,
-        camera_fov: float = 90.0,
-        camera_eye_offset: float = 0.1,
         fidelity: Fidelity | FidelityFlags = "reference",
-        camera_near: float | None = None,
-        camera_far: float = 9.0,
-        camera_supersample: int = 2,
-        depth: DepthMode | None = None,
         touch_squash: bool = True,
         stop_at_limits: bool | None = None,
     ) -> None:
-        if not (isinstance(n_substeps, int) and n_substeps >= 1):
-            raise ValueError(f"n_substeps must be a positive int, got {n_substeps!r}")
-        if not time_step > 0:
-            raise ValueError(f"time_step must be > 0, got {time_step!r}")
-        if not (isinstance(image_size, int) and image_size >= 1):
-            raise ValueError(f"image_size must be a positive int, got {image_size!r}")
-        if not (isinstance(camera_supersample, int) and camera_supersample >= 1):
-            raise ValueError(f"camera_supersample must be a positive int, got {camera_supersample!r}")
         self.fidelity = flags = fidelity_flags(fidelity)
-        if camera_near is None:
-            camera_near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
-        if depth is None:
-            depth = "reference" if flags.zbuffer_depth else "linear"
+        self.physics, self.camera = physics, camera
+        if camera.near is None:
+            near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
+            if not near < camera.far:
+                raise ValueError(f"need 0 < camera near < far, got {near!r}, {camera.far!r}")
+            camera = dataclasses.replace(camera, near=near)
+        if camera.depth is None:
+            camera = dataclasses.replace(camera, depth="reference" if flags.zbuffer_depth else "linear")
         if stop_at_limits is None:
             stop_at_limits = not flags.joint_overshoot
-        if depth not in ("linear", "reference"):
-            raise ValueError(f"depth must be 'linear' or 'reference', got {depth!r}")
-        if not 0 < camera_near < camera_far:
-            raise ValueError(f"need 0 < camera_near < camera_far, got {camera_near!r}, {camera_far!r}")
-        if not 0 < camera_fov < 180:
-            raise ValueError(f"camera_fov must be in (0, 180) degrees, got {camera_fov!r}")
-        self.n_substeps = n_substeps
-        self.time_step = float(time_step)
-        self.image_size = image_size
-        self.floor_height = float(floor_height)
-        self.max_wheel_speed = float(max_wheel_speed)
-        self.angular_scaler = float(angular_scaler)
-        self.max_joint_speed = float(max_joint_speed)
-        self.joint_force = float(joint_force)
-        self.camera_fov = float(camera_fov)
-        self.camera_near = float(camera_near)
-        self.camera_far = float(camera_far)
-        self.camera_supersample = camera_supersample
-        self.depth = depth
+        self.n_substeps = physics.n_substeps
+        self.time_step = float(physics.time_step)
+        self.image_size = camera.image_size
+        self.floor_height = float(physics.floor_height)
+        self.max_wheel_speed = float(physics.max_wheel_speed)
+        self.angular_scaler = float(physics.angular_scaler)
+        self.max_joint_speed = float(physics.max_joint_speed)
+        self.joint_force = float(physics.joint_force)
+        self.camera_fov = float(camera.fov)
+        self.camera_near = float(camera.near)
+        self.camera_far = float(camera.far)
+        self.camera_supersample = camera.supersample
+        self.depth = camera.depth
         self.touch_squash = bool(touch_squash)
         self.stop_at_limits = bool(stop_at_limits)
-        self.object_linear_damping = float(object_linear_damping)
-        self.object_angular_damping = float(object_angular_damping)
+        self.object_linear_damping = float(physics.object_linear_damping)
+        self.object_angular_damping = float(physics.object_angular_damping)
         #: Accumulated seconds per phase ("physics", "contacts", "camera") when ``profile`` is True, measured with
         #: ``profile_clock`` (wall clock by default; ``time.process_time`` gives CPU time, robust to a busy machine).
         self.profile = False
@@ -260,10 +214,10 @@ class Arena:
             raise RuntimeError("could not connect to PyBullet")
         cid = self._client
         p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, float(gravity), physicsClientId=cid)
+        p.setGravity(0.0, 0.0, float(physics.gravity), physicsClientId=cid)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.time_step,
-            numSolverIterations=int(solver_iterations),
+            numSolverIterations=int(physics.solver_iterations),
             numSubSteps=1,
             deterministicOverlappingPairs=1,
             physicsClientId=cid,
@@ -330,7 +284,7 @@ class Arena:
         self._projection = p.computeProjectionMatrix(
             -half, half, -half, half, self.camera_near, self.camera_far, physicsClientId=cid
         )
-        self._eye_offset = float(camera_eye_offset)
+        self._eye_offset = float(camera.eye_offset)
 
         self._objects: list[tuple[int, int]] = []
         self._bodies: list[int] = []
