@@ -37,9 +37,8 @@ import torch
 from _cli import nonnegative_int, positive_int
 
 from torchrl_cdd.fidelity import FIDELITY_MODES
-from torchrl_cdd.language import VERBS, Goal, Vocabulary
+from torchrl_cdd.language import VERBS, Goal, Vocabulary, restrict_verbs
 from torchrl_cdd.trainers import CDDTrainingRun, make_env
-from torchrl_cdd.trainers.builders import restrict_verbs
 
 VOCABULARY = Vocabulary.custom(
     ["watch red pillar", "watch green pole", "be near green pillar", "be near red pole"],

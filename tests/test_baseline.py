@@ -19,9 +19,8 @@ from torchrl_cdd.baselines import (
     sac_gru_parameter_counts,
 )
 from torchrl_cdd.baselines.sac_gru import parameter_groups
-from torchrl_cdd.language import LanguageError, vocabulary
+from torchrl_cdd.language import LanguageError, restrict_verbs, vocabulary
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, make_collector, make_env, save_checkpoint
-from torchrl_cdd.trainers.builders import restrict_verbs
 
 #: Paper Supplementary "Experiment 1": "the number of learning parameters was set as 2,874,013".
 PAPER_BASELINE_PARAMETERS = 2_874_013

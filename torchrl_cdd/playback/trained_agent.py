@@ -33,8 +33,8 @@ from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Vocabulary, exception_map, vocabulary
-from torchrl_cdd.modules import CDDWorldModel
-from torchrl_cdd.trainers.builders import CDDAgent, make_agent, make_env
+from torchrl_cdd.modules import CDDAgent, CDDWorldModel
+from torchrl_cdd.trainers.builders import make_agent, make_env
 from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint
 
 __all__ = ["LoadedAgent", "load_agent", "resolve_checkpoint", "actor_state_dict", "ACTOR_PREFIX"]

@@ -2,8 +2,8 @@
 (:mod:`~torchrl_cdd.trainers.epoch`), evaluation and checkpoints. A trained robot's playback is
 :mod:`torchrl_cdd.playback`."""
 
-from torchrl_cdd.trainers.builders import CDDAgent as CDDAgent  # documented with torchrl_cdd.modules
-from torchrl_cdd.trainers.builders import CDDLosses as CDDLosses  # documented with torchrl_cdd.losses
+from torchrl_cdd.losses import CDDLosses as CDDLosses  # documented with torchrl_cdd.losses
+from torchrl_cdd.modules import CDDAgent as CDDAgent  # documented with torchrl_cdd.modules
 from torchrl_cdd.trainers.builders import (
     make_agent,
     make_collector,

@@ -21,7 +21,7 @@ from torchrl_cdd.language import ExceptionMap, Vocabulary
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.playback.film import film_episode, film_strip
 from torchrl_cdd.playback.video_file import tensorboard_video_supported
-from torchrl_cdd.trainers.builders import make_collector, make_env, make_replay_buffer, make_trainer
+from torchrl_cdd.trainers.builders import make_collector, make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
 from torchrl_cdd.trainers.clocks import RunState
 from torchrl_cdd.trainers.collection import TrainingEnvs
@@ -32,7 +32,7 @@ from torchrl_cdd.trainers.hindsight import FeedbackHindsight
 from torchrl_cdd.trainers.metrics import LossLogger
 from torchrl_cdd.trainers.progress import Progress
 from torchrl_cdd.trainers.recipes import Agent, Losses, Recipe
-from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeReplayTrainer
+from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeReplayTrainer, make_replay_buffer
 from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 from torchrl_cdd.trainers.tensorboard import ResumableTensorboardLogger

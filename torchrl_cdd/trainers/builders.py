@@ -23,23 +23,19 @@ from torchrl.trainers import Trainer
 from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
-from torchrl_cdd.language import ExceptionMap, Split, Vocabulary, restrict_verbs
+from torchrl_cdd.language import ExceptionMap, Split, Vocabulary
 from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel, WorldModelSizes, make_acting_policy, make_actor, make_critic
 from torchrl_cdd.optimization import make_adam
-from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, make_replay_buffer
 
 __all__ = [
-    "CDDAgent",
-    "CDDLosses",
-    "restrict_verbs",
     "make_env",
     "make_env_factory",
     "make_agent",
     "make_losses",
     "make_collector",
-    "make_replay_buffer",
     "make_optimizers",
+    "make_trainer",
 ]
 
 
@@ -263,6 +259,3 @@ def make_trainer(
         log_interval=math.inf,
         auto_log_optim_steps=False,
     )
-
-
-__all__ += ["EpisodeReplayBuffer", "make_trainer"]

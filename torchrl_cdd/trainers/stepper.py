@@ -28,9 +28,9 @@ from torchrl import timeit
 
 from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
+from torchrl_cdd.losses import CDDLosses
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.tensor_ops import masked_mean
-from torchrl_cdd.trainers.builders import CDDLosses
 
 __all__ = ["CDDOptimizationStepper", "DelayedActorStepper", "PROFILE_LABELS", "PRECISIONS"]
 
