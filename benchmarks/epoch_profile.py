@@ -11,13 +11,18 @@ One epoch is what :mod:`epoch_speed` times: one training episode through the Tor
    The profiler slows every op down, so the split is reported as shares, applied to pass 1's wall times.
 
     python benchmarks/epoch_profile.py --threads 2 --epochs 40 --profiled 10 [--precision fp32 bf16]
-        [--compile-policy] [--json FILE]
+        [--compile-policy] [--cpu-time] [--json FILE]
 
 With several ``--precision`` values each gets its own fresh set-up in the same process; pass 1 takes their epochs in
 turn (A, B, A, B, ...), so that a slow spell of the machine falls on all of them alike, and the last lines give each
 one's speed against the first. ``--compile-policy`` adds one more set-up: the first
 precision with the acting step compiled (``collector.compile_policy``; it compiles during the warm-up). Its
 ``cdd/policy`` label is not recorded inside the compiled graph, so its policy time shows under "other".
+
+The last two lines give the floor under the update: the self time of its matrix kernels (mm, addmm, bmm and the
+convolutions, forward and backward) at the update's own shapes, which no removal of overhead goes below while the
+arithmetic stays the same, and an epoch of nothing but the environment step and those kernels. ``--cpu-time``
+times everything in the process's CPU seconds (one thread), which a busy machine's other processes do not inflate.
 
 The matmul rate is a 1024 × 1024 fp32 ``torch.mm`` at the same thread count, the best this CPU does on one large
 product; the update's achieved GFLOP/s over it is the share of the update that is arithmetic at that rate.
@@ -28,12 +33,13 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import time
 from pathlib import Path
 from typing import Any
 
 import torch
 from _cli import apply_threads_and_seed, benchmark_parser, positive_int
-from epoch_speed import build, one_epoch
+from epoch_speed import CLOCK, build, one_epoch
 from torch.profiler import ProfilerActivity, profile
 
 from torchrl_cdd.bench import matmul_gflops
@@ -41,6 +47,9 @@ from torchrl_cdd.devices import device_argument
 from torchrl_cdd.trainers.stepper import PROFILE_LABELS
 
 COLLECTION_LABELS = {"environment step": "cdd/env_step", "policy": "cdd/policy"}
+#: the update's matrix kernels: their own (self) time is the update's arithmetic at its shapes, the floor that no
+#: removal of overhead goes below while the arithmetic stays the same
+MATRIX_KERNELS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::mkldnn_convolution", "aten::convolution_backward")
 UPDATE_LABELS = {name.replace("_", " "): label for name, label in PROFILE_LABELS.items()}
 
 
@@ -63,15 +72,24 @@ def profile_epochs(
     epoch = statistics.median(sum(w[:3]) for w in walls)
 
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if args.device.startswith("cuda") else [])
-    with profile(activities=activities, with_flops=True) as prof:
-        prof_walls = [one_epoch(episodes, replay, stepper) for _ in range(args.profiled)]
+    # the profiler's op times are wall times: the profiled epochs are timed in wall time too, so that each share is
+    # a ratio of like to like (applied to pass 1's times, in either clock)
+    clock, CLOCK[0] = CLOCK[0], time.perf_counter
+    try:
+        with profile(activities=activities, with_flops=True) as prof:
+            prof_walls = [one_epoch(episodes, replay, stepper) for _ in range(args.profiled)]
+    finally:
+        CLOCK[0] = clock
     batch = replay.sample()
     with profile(activities=activities, with_flops=True) as update_prof:
         for _ in range(args.profiled):
             stepper.update(batch.clone())
     collector.shutdown()
     events = {e.key: e for e in prof.key_averages()}
-    flops = sum(e.flops for e in update_prof.key_averages()) / args.profiled
+    update_events = update_prof.key_averages()
+    flops = sum(e.flops for e in update_events) / args.profiled
+    self_total = sum(e.self_cpu_time_total for e in update_events)
+    matrix = sum(e.self_cpu_time_total for e in update_events if e.key in MATRIX_KERNELS)
 
     def share(labels: dict[str, str], total: float) -> dict[str, float]:
         return {
@@ -94,13 +112,15 @@ def profile_epochs(
         "update_shares": share(UPDATE_LABELS, sum(w[2] for w in prof_walls)),
         "update_gflop": flops / 1e9,
         "update_gflops": flops / update / 1e9,
+        "update_matrix_share": matrix / self_total if self_total else 0.0,
+        "clock": "CPU seconds" if args.cpu_time else "wall seconds",
     }
 
 
 def print_profile(r: dict[str, Any], peak: float) -> None:
     print(
         f"epoch_profile: fidelity={r['fidelity']}, {r['setup']}, device={r['device']}, "
-        f"{r['threads']} thread(s), median of {r['epochs']} epochs"
+        f"{r['threads']} thread(s), median of {r['epochs']} epochs, {r['clock']}"
     )
     epoch = r["epoch_s"]
     print(f"{'part':<42}{'s/epoch':>9}{'share':>8}")
@@ -118,6 +138,13 @@ def print_profile(r: dict[str, Any], peak: float) -> None:
     print(f"update FLOPs: {r['update_gflop']:.1f} GFLOP per update (torch.profiler's count: mm, addmm, conv, ...)")
     print(f"update rate: {r['update_gflops']:.1f} GFLOP/s; a 1024x1024 fp32 matmul here: {peak:.1f} GFLOP/s")
     print(f"share of the update at that matmul rate: {r['update_gflops'] / peak:.0%} (the rest: small ops, overhead)")
+    matrix = r["update_matrix_share"] * r["update_s"]
+    env = r["collect_shares"].get("environment step", 0.0) * r["collect_s"]
+    print(
+        f"the update's matrix kernels (mm, addmm, bmm, conv forward and backward) at its shapes: "
+        f"{r['update_matrix_share']:.0%} of its self time, {matrix:.3f} s; the rest {r['update_s'] - matrix:.3f} s"
+    )
+    print(f"an epoch of nothing but the environment step and those kernels: {env + matrix:.3f} s (the floor)")
 
 
 def main() -> None:
@@ -139,9 +166,17 @@ def main() -> None:
     parser.add_argument(
         "--compile-policy", action="store_true", help="also measure the first precision with the policy compiled"
     )
+    parser.add_argument(
+        "--cpu-time",
+        action="store_true",
+        help="time in the process's CPU seconds (one thread; what a busy machine's other processes do not inflate), "
+        "the matmul rate too",
+    )
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args()
     apply_threads_and_seed(args)
+    clock = time.process_time if args.cpu_time else time.perf_counter
+    CLOCK[0] = clock
 
     choices = [(precision, False) for precision in args.precision]
     choices += [(args.precision[0], True)] if args.compile_policy else []
@@ -152,7 +187,7 @@ def main() -> None:
     walls = time_interleaved(setups, args.epochs)
     labels = [precision + (", compiled policy" if compiled else "") for precision, compiled in choices]
     results = [profile_epochs(args, *item) for item in zip(setups, walls, labels, strict=True)]
-    peak = matmul_gflops(args.device)
+    peak = matmul_gflops(args.device, clock=clock)
     for r in results:
         print_profile(r, peak)
         print()
