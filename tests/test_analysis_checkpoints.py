@@ -184,8 +184,12 @@ def test_bad_checkpoints_raise_clear_errors(small_checkpoint, tmp_path):
         load_agent(rewrite("nofp.pt", fingerprint={k: v for k, v in fp.items() if k != "hidden_size"}))
     with pytest.raises(CheckpointError, match="'sac_gru' agent"):
         load_agent(rewrite("gru.pt", fingerprint={**fp, "architecture": "sac_gru"}))
-    with pytest.raises(CheckpointError, match="fidelity 'exact' in the fingerprint is not one of"):
+    with pytest.raises(
+        CheckpointError, match="fidelity is invalid: fidelity must be one of reference, improved, got 'exact'"
+    ):
         load_agent(rewrite("fidelity.pt", fingerprint={**fp, "fidelity": "exact"}))
+    with pytest.raises(CheckpointError, match="fidelity is invalid: unknown fidelity flag.s. done_handling"):
+        load_agent(rewrite("flags.pt", fingerprint={**fp, "fidelity_flags": {"done_handling": False}}))
     with pytest.raises(CheckpointError, match="not one of the paper's sets"):
         load_agent(rewrite("vocab.pt", fingerprint={**fp, "vocabulary": "my_words"}))
     sac = dict(payload["state"]["sac"])
