@@ -148,9 +148,9 @@ def test_improved_fidelity_is_refused_under_vmap() -> None:
 
 
 def test_value_reads_are_skipped_only_inside_transforms() -> None:
-    assert can_read_values()
+    assert can_read_values(torch.ones(2, 3))
     seen = []
-    torch.vmap(lambda x: seen.append(can_read_values()) or x)(torch.ones(2, 3))
+    torch.vmap(lambda x: seen.append(can_read_values(x)) or x)(torch.ones(2, 3))
     assert seen == [False]
     # the branch-free masked mean gives the boolean-indexed one's value
     value, mask = torch.rand(3, 4, 5), torch.rand(3, 4) > 0.3

@@ -10,7 +10,6 @@ import torch
 
 __all__ = [
     "can_read_values",
-    "in_functorch_transform",
     "gaussian_kl",
     "standard_normal_kl",
     "broadcast_mask",
@@ -20,20 +19,23 @@ __all__ = [
 ]
 
 
-def can_read_values() -> bool:
-    """Whether code may read tensor values on the host here (``bool(x.any())``, ``nonzero``, ``tolist``).
+def can_read_values(probe: torch.Tensor) -> bool:
+    """Whether code may read the values of ``probe`` (the tensor it is about to read) on the host here
+    (``bool(x.any())``, ``nonzero``, ``tolist``).
 
-    Not while ``torch.compile`` traces, nor inside a ``torch.func`` transform such as ``torch.vmap`` (a population of
-    stacked networks), where data-dependent control flow is not allowed. There the modules skip their value checks
-    (NaN, token range; shapes and dtypes are still checked) and take their branch-free path, which gives the same
-    numbers.
+    Not while ``torch.compile`` traces (``torch.compiler.is_compiling``), nor inside a ``torch.func`` transform such
+    as ``torch.vmap`` (a population of stacked networks), where reading a transformed tensor raises: data-dependent
+    control flow is not allowed there. There the modules skip their value checks (NaN, token range; shapes and
+    dtypes are still checked) and take their branch-free path, which gives the same numbers. The test reads one
+    element of ``probe``.
     """
-    return not torch.compiler.is_compiling() and not in_functorch_transform()
-
-
-def in_functorch_transform() -> bool:
-    """Whether a ``torch.func`` transform (``torch.vmap``, ``grad``) is running."""
-    return torch._C._functorch.peek_interpreter_stack() is not None
+    if torch.compiler.is_compiling():
+        return False
+    try:
+        bool(probe.reshape(-1)[:1].any())
+    except RuntimeError:  # torch.func's wrapped tensors refuse a read on the host
+        return False
+    return True
 
 
 def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:
@@ -73,7 +75,7 @@ def masked_mean(value: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     if mask is None:
         return value.mean()
     valid = broadcast_mask(mask, value)
-    if not can_read_values():
+    if not can_read_values(valid):
         return torch.where(valid, value, torch.zeros_like(value)).sum() / valid.sum().clamp_min(1)
     return value[valid].mean() if valid.any() else value.new_zeros(())
 

@@ -21,7 +21,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
-from torchrl_cdd.tensor_ops import can_read_values, in_functorch_transform
+from torchrl_cdd.tensor_ops import can_read_values
 
 __all__ = [
     "xavier_init_",
@@ -127,7 +127,7 @@ def _dims(shape: Sequence[int]) -> str:
 def check_finite(name: str, x: torch.Tensor) -> None:
     """Raise a :class:`ValueError` if ``x`` holds NaN or infinity (skipped where values cannot be read:
     :func:`~torchrl_cdd.tensor_ops.can_read_values`)."""
-    if not can_read_values():
+    if not can_read_values(x):
         return
     if not bool(torch.isfinite(x).all()):
         raise ValueError(f"{name}: the input holds NaN or infinite values")
@@ -140,14 +140,12 @@ def flatten_batch(x: torch.Tensor, feature_dims: int) -> tuple[torch.Tensor, tor
 
 
 def gru_cell(cell: nn.GRUCell, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """``cell(x, h)``; inside ``torch.vmap`` the same GRU written out from its gates.
+    """``cell(x, h)`` written out from its gates (r, z, n as in :class:`torch.nn.GRUCell`).
 
-    ``torch.vmap`` has no batching rule for ``aten::gru_cell`` and falls back to a Python loop over the stacked
-    networks; the gate form (r, z, n as in :class:`torch.nn.GRUCell`) is batched like any matmul. Outside a transform
-    the fused kernel runs, so a single network's numbers do not change.
+    On CPU these are the operations of ATen's own GRU cell, in its order: the same numbers bit for bit, forward and
+    backward. ``torch.vmap`` has no batching rule for ``aten::gru_cell`` (it falls back to a Python loop over the
+    stacked networks), while the gate form is batched like any matmul.
     """
-    if not in_functorch_transform():
-        return cell(x, h)
     gates_x = F.linear(x, cell.weight_ih, cell.bias_ih)
     gates_h = F.linear(h, cell.weight_hh, cell.bias_hh)
     x_r, x_z, x_n = gates_x.chunk(3, -1)
@@ -201,7 +199,7 @@ class SparseDropout(nn.Dropout):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0.0:
             return x
-        if self.p > 0.01 or self.inplace or not can_read_values():
+        if self.p > 0.01 or self.inplace or not can_read_values(x):
             return super().forward(x)  # also under torch.vmap: one Bernoulli draw per element and network
         n = x.numel()
         if n == 0:

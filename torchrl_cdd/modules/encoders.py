@@ -161,7 +161,7 @@ class VoiceEncoder(nn.Module):
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
         check_features(self.name, tokens, (self.sequence_length,), kind="int")
         if (
-            can_read_values()
+            can_read_values(tokens)
             and tokens.numel()
             and (bool((tokens < 0).any()) or bool((tokens >= self.num_tokens).any()))
         ):

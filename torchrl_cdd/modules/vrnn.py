@@ -326,7 +326,7 @@ class VRNN(nn.Module):
             prev_action = prev_action * keep
             # frames where some row restarts (one host sync here instead of a multiply at every frame); where values
             # cannot be read (torch.vmap), every frame multiplies: by 1 where no row restarts, the same numbers
-            if can_read_values():
+            if can_read_values(keep):
                 resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
             else:
                 resets = set(range(t_len))

@@ -42,7 +42,7 @@ from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, Vi
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
-from torchrl_cdd.tensor_ops import can_read_values, gather_valid, in_functorch_transform, scatter_valid
+from torchrl_cdd.tensor_ops import can_read_values, gather_valid, scatter_valid
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES", "observation_shapes"]
 
@@ -181,7 +181,7 @@ class CDDWorldModel(TensorDictModuleBase):
         is_init = td.get(keys.IS_INIT, None)
         if is_init is not None:
             is_init = is_init.reshape(b, t).bool()
-            if can_read_values() and bool((is_init[:, 1:] & mask[:, 1:]).any()):
+            if can_read_values(is_init) and bool((is_init[:, 1:] & mask[:, 1:]).any()):
                 raise ValueError(
                     "CDDWorldModel expects one episode per row (the collector's padded layout, rows starting at an "
                     "episode start), but 'is_init' is set at a valid step t > 0"
@@ -192,14 +192,15 @@ class CDDWorldModel(TensorDictModuleBase):
 
         # encoders: one batched call per modality, over the valid frames only ("improved") or over every frame,
         # padding included, as the reference (its BatchNorm statistics then include the padded zeros)
-        if in_functorch_transform() and not self.fidelity.batchnorm_over_padding:
+        readable = can_read_values(frame_valid)
+        if not readable and not torch.compiler.is_compiling() and not self.fidelity.batchnorm_over_padding:
             raise ValueError(
                 "CDDWorldModel under torch.vmap needs the fidelity flag batchnorm_over_padding (fidelity='reference'): "
                 "without it each network's valid "
                 "frames, whose number differs from network to network"
             )
         # unknown where values cannot be read: then mask as if some frame were padded (the same numbers)
-        all_valid = can_read_values() and bool(frame_valid.all())
+        all_valid = readable and bool(frame_valid.all())
         every_frame = all_valid or self.fidelity.batchnorm_over_padding
         frame_index = None if every_frame else frame_valid.reshape(-1).nonzero().squeeze(1)
         embeddings = {}
