@@ -108,11 +108,11 @@ class CDDRecipe(Recipe):
     model_modules = ("world_model",)
 
     def build(self, config: TrainConfig, device: torch.device) -> BuiltAgent:
-        loss = config.loss
+        loss, flags = config.loss, config.flags()
         agent = make_agent(
             hidden_size=self.hidden_size(config),
             agent_voice=config.agent.agent_voice,
-            fidelity=config.flags(),
+            fidelity=flags,
             device=device,
         )
         losses = make_losses(
@@ -125,7 +125,7 @@ class CDDRecipe(Recipe):
             alpha_init=loss.alpha_init,
             action_prior_coef=loss.action_prior_coef,
             td_lambda=loss.td_lambda,
-            fidelity=config.flags(),
+            fidelity=flags,
         )
         o = config.optim
         optimizers = make_optimizers(losses, lr=o.lr, weight_decay=o.weight_decay, alpha_lr=o.alpha_lr)
@@ -133,7 +133,7 @@ class CDDRecipe(Recipe):
             losses,
             optimizers,
             actor_delay=loss.actor_delay,
-            fidelity=config.flags(),
+            fidelity=flags,
             precision=config.optim.precision,
             sac_updates=loss.sac_updates,
         )
@@ -158,14 +158,14 @@ class SACGRURecipe(Recipe):
     model_modules = ("actor_encoder", "critic_encoder")
 
     def build(self, config: TrainConfig, device: torch.device) -> BuiltAgent:
-        loss = config.loss
-        agent = make_sac_gru_agent(hidden_size=self.hidden_size(config), fidelity=config.flags(), device=device)
+        loss, flags = config.loss, config.flags()
+        agent = make_sac_gru_agent(hidden_size=self.hidden_size(config), fidelity=flags, device=device)
         losses = make_sac_gru_losses(
             agent,
             gamma=loss.gamma,
             tau=loss.tau,
             target_entropy_per_dim=loss.target_entropy_per_dim,
-            fidelity=config.flags(),
+            fidelity=flags,
             **({} if loss.alpha_init is None else {"alpha_init": loss.alpha_init}),
         )
         o = config.optim
@@ -175,7 +175,7 @@ class SACGRURecipe(Recipe):
             losses,
             optimizers,
             actor_delay=loss.actor_delay,
-            first_update_epoch=config.flags().first_update_epoch,
+            first_update_epoch=flags.first_update_epoch,
         )
         return BuiltAgent(agent, losses, optimizers, stepper)
 
