@@ -1,7 +1,8 @@
 """The development of several presets side by side: success per block, the sweeps, a random policy, the cost.
 
 Reads a folder laid out as ``<root>/<preset>/seed<N>/`` (each a run's ``episodes.csv`` and ``scalars.csv``, plain
-or gzip-compressed, and the ``time.txt`` that ``/usr/bin/time -v`` wrote for the run's one command), and writes
+or gzip-compressed, and the ``time.txt`` that ``/usr/bin/time -v`` wrote for the run's command, one record per launch when the run
+was stopped and resumed), and writes
 ``<root>/development.md`` and ``<root>/development.png``:
 
 * per run and per block of ``--block`` epochs (default 1,000): the training-episode success on the **learned**
@@ -65,18 +66,21 @@ def rate(wins: int, n: int) -> str:
 
 
 def parse_time_file(path: Path) -> tuple[float | None, float | None]:
-    """(wall seconds, user + system seconds) from ``/usr/bin/time -v`` output."""
+    """(wall seconds, user + system seconds) from ``/usr/bin/time -v`` output, summed over its records.
+
+    A run stopped by SIGTERM and resumed with the same command has one record per launch, appended in order to
+    one ``time.txt``; its cost is their sum. A file with no complete record gives ``(None, None)``.
+    """
     if not path.exists():
         return None, None
     text = path.read_text()
-    wall = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): ([\d:.]+)", text)
-    user = re.search(r"User time \(seconds\): ([\d.]+)", text)
-    system = re.search(r"System time \(seconds\): ([\d.]+)", text)
-    wall_s = None
-    if wall:
-        parts = [float(p) for p in wall.group(1).split(":")]
-        wall_s = sum(p * 60**i for i, p in enumerate(reversed(parts)))
-    cpu_s = float(user.group(1)) + float(system.group(1)) if user and system else None
+    walls = re.findall(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): ([\d:.]+)", text)
+    users = re.findall(r"User time \(seconds\): ([\d.]+)", text)
+    systems = re.findall(r"System time \(seconds\): ([\d.]+)", text)
+    if not walls or not len(walls) == len(users) == len(systems):
+        return None, None
+    wall_s = sum(sum(float(p) * 60**i for i, p in enumerate(reversed(w.split(":")))) for w in walls)
+    cpu_s = sum(float(u) + float(s) for u, s in zip(users, systems, strict=True))
     return wall_s, cpu_s
 
 
@@ -214,8 +218,10 @@ def figure(runs: list[Run], random: dict[str, dict[str, float]], block: int, pat
     presets = [p for p in PRESET_FIDELITY if any(r.preset == p for r in runs)]
     presets += sorted({r.preset for r in runs} - set(presets))
     fig, axes = plt.subplots(1, len(presets), figsize=(4.2 * len(presets), 3.8), sharey=True, squeeze=False)
+    colour = {seed: i for i, seed in enumerate(sorted({r.seed for r in runs}))}
     for ax, preset in zip(axes[0], presets, strict=True):
-        for i, run in enumerate(r for r in runs if r.preset == preset):
+        for run in (r for r in runs if r.preset == preset):
+            i = colour[run.seed]
             ends = [b["end"] for b in run.blocks]
             learned = [b["learned"][0] / max(1, b["learned"][1]) for b in run.blocks]
             test = [b["test"][0] / max(1, b["test"][1]) for b in run.blocks]
@@ -232,8 +238,8 @@ def figure(runs: list[Run], random: dict[str, dict[str, float]], block: int, pat
         ax.set_xlabel("epoch (end of block)")
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
     axes[0][0].set_ylabel(f"success per {block:,}-epoch block")
-    axes[0][-1].legend(fontsize=7, loc="upper left")
     fig.text(0.5, 0.005, "stars: deterministic sweep of the unlearned goals", ha="center", fontsize=8)
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(path, dpi=110)

@@ -86,3 +86,27 @@ def test_vmap_update_speed_prints_its_table() -> None:
     row = next(line for line in proc.stdout.splitlines() if line.startswith("| 2 |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert float(cells[1]) > 0 and float(cells[2]) > 0 and cells[-1].endswith("x")
+
+
+def _time_record(wall: str, user: float, system: float, status: int | None = None) -> str:
+    head = f"Command exited with non-zero status {status}\n" if status is not None else ""
+    return (
+        f'{head}\tCommand being timed: "python -m torchrl_cdd.train preset=fast seed=2"\n'
+        f"\tUser time (seconds): {user}\n\tSystem time (seconds): {system}\n"
+        f"\tElapsed (wall clock) time (h:mm:ss or m:ss): {wall}\n\tMaximum resident set size (kbytes): 1\n"
+    )
+
+
+def test_development_report_sums_the_launches_of_a_resumed_run(tmp_path: Path) -> None:
+    import development_report
+
+    one = tmp_path / "one.txt"
+    one.write_text(_time_record("2:10:05", 7000.5, 20.0, status=143))
+    assert development_report.parse_time_file(one) == pytest.approx((7805.0, 7020.5))
+    both = tmp_path / "both.txt"
+    both.write_text(_time_record("2:10:05", 7000.5, 20.0, status=143) + _time_record("40:00.50", 2000.0, 5.5))
+    assert development_report.parse_time_file(both) == pytest.approx((7805.0 + 2400.5, 7020.5 + 2005.5))
+    torn = tmp_path / "torn.txt"
+    torn.write_text(_time_record("2:10:05", 7000.5, 20.0) + "\tUser time (seconds): 3.0\n")
+    assert development_report.parse_time_file(torn) == (None, None)
+    assert development_report.parse_time_file(tmp_path / "missing.txt") == (None, None)
