@@ -14,6 +14,9 @@ was stopped and resumed), and writes
 * per run: wall time, CPU time and epochs per second (from ``time.txt``), and the first block whose learned-goal
   success reaches 50% with the core-hours that took at the run's own speed.
 
+Rows after ``--epochs`` (default 10,000, the measurement's span) are left out: a run of a longer preset (``paper``
+has 60,000) stopped by SIGTERM after its sweep at 10,000 still finishes the epoch it is in.
+
 ``--pack RUN --preset NAME --seed N`` first copies a run folder's CSVs (gzip-compressed), its ``config.yaml`` and
 its ``time.txt`` into ``<root>/NAME/seedN/``.
 
@@ -84,8 +87,8 @@ def parse_time_file(path: Path) -> tuple[float | None, float | None]:
     return wall_s, cpu_s
 
 
-def read_run(folder: Path, preset: str, seed: int, block: int) -> Run:
-    rows = read_rows(folder, "episodes.csv")
+def read_run(folder: Path, preset: str, seed: int, block: int, last_epoch: int) -> Run:
+    rows = [r for r in read_rows(folder, "episodes.csv") if int(r["epoch"]) <= last_epoch]
     run = Run(preset, seed, rows)
     run.wall_s, run.cpu_s = parse_time_file(folder / "time.txt")
     train = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "train" and r["is_exception"] == "0"]
@@ -250,6 +253,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("root", type=Path, help="the folder of <preset>/seed<N>/ runs")
     parser.add_argument("--block", type=positive_int, default=1000)
+    parser.add_argument("--epochs", type=positive_int, default=10_000, help="the last epoch the report reads")
     parser.add_argument("--random-episodes", type=positive_int, default=600)
     parser.add_argument("--random-seed", type=nonnegative_int, default=0)
     parser.add_argument("--pack", type=Path, default=None, help="a run folder to copy into the layout first")
@@ -267,7 +271,7 @@ def main() -> None:
         parser.error(f"no <preset>/seed<N>/ folders under {str(args.root)!r}")
     order = {p: i for i, p in enumerate(PRESET_FIDELITY)}
     runs = [
-        read_run(f, f.parent.name, int(f.name.removeprefix("seed")), args.block)
+        read_run(f, f.parent.name, int(f.name.removeprefix("seed")), args.block, args.epochs)
         for f in sorted(folders, key=lambda f: (order.get(f.parent.name, 99), f.parent.name, f.name))
     ]
     fidelities = sorted({PRESET_FIDELITY.get(r.preset, "improved") for r in runs})

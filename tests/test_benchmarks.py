@@ -110,3 +110,20 @@ def test_development_report_sums_the_launches_of_a_resumed_run(tmp_path: Path) -
     torn.write_text(_time_record("2:10:05", 7000.5, 20.0) + "\tUser time (seconds): 3.0\n")
     assert development_report.parse_time_file(torn) == (None, None)
     assert development_report.parse_time_file(tmp_path / "missing.txt") == (None, None)
+
+
+def test_development_report_reads_a_run_up_to_the_measurements_last_epoch(tmp_path: Path) -> None:
+    import development_report
+
+    header = "epoch,phase,verb,colour,shape,split,is_exception,success,reward,steps\n"
+    rows = [f"{e},train,0,0,0,train,0,{e % 2},0.0,30\n" for e in range(1, 6)]
+    rows.insert(2, "2,sweep_deterministic,0,0,1,test,0,1,10.0,3\n")
+    (tmp_path / "episodes.csv").write_text(header + "".join(rows) + "6,train,0,0,0,train,0,1,9.0,4\n")
+    run = development_report.read_run(tmp_path, "fast", 1, block=2, last_epoch=5)
+    assert run.epochs == 5
+    assert [(b["start"], b["end"], b["learned"]) for b in run.blocks] == [
+        (1, 2, (1, 2)),
+        (3, 4, (1, 2)),
+        (5, 5, (1, 1)),
+    ]
+    assert run.sweeps == {2: {"unlearned_deterministic": (1, 1)}}
