@@ -1,9 +1,9 @@
 """A digest of every parameter and buffer after N epochs of a training run at a fixed seed.
 
-A refactoring that must not change behaviour is checked by running this before and after it (on CPU, with the
-same thread count) and comparing the digests: equal digests mean bit-identical weights, optimiser moments excluded
-(they follow from the weights' history). It also prints the sum of each state's absolute values, to see where two
-runs part when they do::
+A refactoring that must not change behaviour is checked by running this before and after it (on CPU, on one
+machine, with the same thread count: another CPU model's kernels round differently) and comparing the digests:
+equal digests mean bit-identical weights, optimiser moments excluded (they follow from the weights' history).
+It also prints the sum of each state's absolute values, to see where two runs part when they do::
 
     python benchmarks/params_digest.py --epochs 100 --seed 0 --threads 1 --out digest_run
 
