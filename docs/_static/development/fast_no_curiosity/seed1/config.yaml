@@ -12,7 +12,6 @@ env:
   max_steps: 30
   num_envs: 1
   clip_actions: false
-  reference_control_feedback: null
 agent:
   architecture: cdd
   hidden_size: null
@@ -56,3 +55,19 @@ checkpoint:
   keep_every: 10000
   resume: auto
   overwrite: false
+fidelity_flags:
+  done_at_time_limit: false
+  padding_dilution: false
+  batchnorm_over_padding: false
+  sequential_sac: false
+  store_after_update: false
+  reference_tanh: false
+  silent_voice_init: false
+  reference_robot: false
+  white_floor: false
+  default_light: false
+  gaussian_resize: false
+  zbuffer_depth: false
+  reference_near_plane: false
+  joint_overshoot: false
+  silent_control_feedback: false
