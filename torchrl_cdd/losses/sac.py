@@ -349,6 +349,20 @@ class CuriositySACLoss(SACLoss):
         signature; log π on the reference's scale, ``log_prob_scale``); :meth:`masked_mean` reduces it."""
         return self._alpha_loss(log_prob.detach())
 
+    @torch.no_grad()
+    def q_action_spread(self, tensordict: TensorDictBase, actions: torch.Tensor) -> torch.Tensor:
+        """How much the critics' value depends on the action: at each valid step of ``tensordict``, the standard
+        deviation of min_i Q_i(h_t, a) over the ``[K, action]`` ``actions``; its mean over the valid steps. A
+        diagnostic (no gradient, no random draw): near 0, the critics cannot tell the actor which way to move."""
+        action_key = self.tensor_keys.action
+        states = tensordict.select(*(k for k in self.qvalue_network.in_keys if k != action_key), strict=False)
+        k = actions.shape[0]
+        q_input = states.unsqueeze(0).expand(k, *states.batch_size).clone(recurse=False)
+        q_input.set(action_key, actions.reshape(k, *(1,) * states.batch_dims, -1).expand(k, *states.batch_size, -1))
+        q = self._vmap_qnetworkN0(q_input, self._cached_detached_qvalue_params)
+        min_q = q.get(self.tensor_keys.state_action_value).min(0)[0].squeeze(-1)  # [K, *batch]
+        return self.masked_mean(min_q.std(0), tensordict, weighted=False)
+
     def masked_mean(
         self, values: torch.Tensor, tensordict: TensorDictBase, *, weighted: bool = True, reduction: str | None = None
     ) -> torch.Tensor:

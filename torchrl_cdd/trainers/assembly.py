@@ -101,6 +101,7 @@ def make_evaluator(
         vocabulary=vocabulary,
         is_exception=exceptions.is_exception,
         max_steps=config.env.max_steps,
+        seed=seed,
     )
 
 
@@ -147,6 +148,7 @@ def build_epoch(
     clocks = EpochClocks.of(
         test_every=config.eval.test_every,
         sweep_every=config.eval.sweep_every,
+        unlearned_every=config.eval.unlearned_every,
         strip_every=lg.strip_every if logger is not None else 0,
         log_every=lg.scalar_every,
         checkpoint_every=config.checkpoint.every,
@@ -197,6 +199,7 @@ def _periodic_evaluation(
         test=clocks.test,
         sweep=clocks.sweep,
         strip=clocks.strip,
+        unlearned=clocks.unlearned,
         sweep_max_goals=config.eval.sweep_max_goals,
         strip_writer=partial(_write_behaviour, evaluator, policy, logger, config.env.max_steps),
     )

@@ -57,13 +57,22 @@ class SettingsMismatchError(CheckpointError):
 
 
 def save_checkpoint(
-    path: str | os.PathLike, *, epoch: int, state: Mapping[str, Any], fingerprint: Mapping[str, Any]
+    path: str | os.PathLike,
+    *,
+    epoch: int,
+    state: Mapping[str, Any],
+    fingerprint: Mapping[str, Any],
+    format: str = FORMAT,
+    extra: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write a checkpoint atomically (temporary file + fsync + rename) and return its path."""
+    """Write a checkpoint atomically (temporary file + fsync + rename) and return its path. ``format`` tags the
+    file's kind (a training checkpoint, or :mod:`~torchrl_cdd.trainers.weights`' compact weights), ``extra``
+    adds top-level entries."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
-        "format": FORMAT,
+        **dict(extra or {}),
+        "format": format,
         "version": VERSION,
         "epoch": int(epoch),
         "fingerprint": dict(fingerprint),
@@ -98,6 +107,7 @@ def load_checkpoint(
     fingerprint: Mapping[str, Any] | None = None,
     defaults: Mapping[str, Any] | None = None,
     names: Mapping[str, str] | None = None,
+    formats: tuple[str, ...] = (FORMAT,),
 ) -> dict[str, Any]:
     """Read and validate a checkpoint.
 
@@ -107,6 +117,7 @@ def load_checkpoint(
         defaults: the value of a fingerprint entry that checkpoints written before it existed lack (e.g. every
             checkpoint from before the baseline was the paper's ``architecture="cdd"``).
         names: how the messages name each fingerprint entry (e.g. ``{"lr": "optim.lr"}``); by default its key.
+        formats: the kinds of file accepted (a training checkpoint by default).
 
     Raises:
         torchrl_cdd.trainers.CheckpointError: the file is missing, unreadable, truncated, of another format or version, or was written
@@ -130,8 +141,10 @@ def load_checkpoint(
         ) from err
     except (EOFError, RuntimeError, zipfile.BadZipFile, ValueError, OSError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or truncated: {err}") from err
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{str(path)!r} is not a torchrl-cdd checkpoint")
+    if not isinstance(payload, dict) or payload.get("format") not in formats:
+        found = payload.get("format") if isinstance(payload, dict) else None
+        kind = f"a {found!r} file" if isinstance(found, str) else "not a torchrl-cdd checkpoint"
+        raise CheckpointError(f"{str(path)!r} is {kind}; expected {' or '.join(repr(f) for f in formats)}")
     if payload.get("version") != VERSION:
         raise CheckpointError(
             f"checkpoint {str(path)!r} has format version {payload.get('version')}, this code reads {VERSION}"

@@ -217,6 +217,9 @@ class EvalConfig:
     test_every: int = _value(50, NON_NEGATIVE_INT)
     rolling_window: int = _value(500, POSITIVE_INT)
     sweep_every: int = _value(5000, NON_NEGATIVE_INT)
+    #: the unlearned curve: a deterministic sweep of every unlearned goal every this many epochs and at the last
+    #: (0: never); where a full sweep is due it covers it
+    unlearned_every: int = _value(1000, NON_NEGATIVE_INT)
     sweep_max_goals: Any = _value(None, _optional(POSITIVE_INT, "all"))
 
 
@@ -234,6 +237,9 @@ class CheckpointConfig:
         ),
     )
     overwrite: bool = _value(False, BOOLEAN)
+    #: resume a checkpoint written by other code (another package source or torch, torchrl, tensordict version;
+    #: :mod:`torchrl_cdd.provenance`): false refuses it, naming what differs
+    allow_other_code: bool = _value(False, BOOLEAN)
 
 
 #: One key per :class:`~torchrl_cdd.fidelity.FidelityFlags` flag: null (the default) keeps the value of the run's

@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -30,7 +31,14 @@ from torchrl_cdd.trainers.clocks import Clock, RunState
 from torchrl_cdd.trainers.results import EpisodeRecord
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
-__all__ = ["EpisodeOutcome", "run_episode", "Evaluator", "EvaluationInterrupted", "PeriodicEvaluation"]
+__all__ = [
+    "EpisodeOutcome",
+    "run_episode",
+    "Evaluator",
+    "EvaluationInterrupted",
+    "PeriodicEvaluation",
+    "sweep_seed",
+]
 
 
 @dataclass(frozen=True)
@@ -93,6 +101,12 @@ def run_episode(
     return EpisodeOutcome(goal=commanded, success=success, reward=reward, steps=rollout.batch_size[-1], rollout=rollout)
 
 
+def sweep_seed(seed: int, epoch: int) -> int:
+    """The seed of the sweep at ``epoch`` of a run of ``seed`` (NumPy's ``SeedSequence`` of the pair: unrelated
+    to the training's streams and to every other epoch's)."""
+    return int(np.random.SeedSequence([seed, epoch]).generate_state(1, dtype=np.uint32)[0])
+
+
 class EvaluationInterrupted(RuntimeError):
     """An evaluation stopped part-way because the run was asked to stop (see :class:`Evaluator.sweep`)."""
 
@@ -107,6 +121,7 @@ class Evaluator:
         vocabulary: the run's vocabulary, for splits.
         is_exception: tells whether a commanded goal is an exception goal (Experiment 3).
         max_steps: episode length limit.
+        seed: the run's seed, from which each sweep seeds itself (:meth:`sweep`).
     """
 
     def __init__(
@@ -117,8 +132,10 @@ class Evaluator:
         vocabulary: Vocabulary,
         is_exception: Callable[[Goal], bool] = lambda g: False,
         max_steps: int = 30,
+        seed: int = 0,
     ) -> None:
         self.policy = policy
+        self.seed = seed
         self.vocabulary = vocabulary
         self.is_exception = is_exception
         self.max_steps = max_steps
@@ -139,18 +156,44 @@ class Evaluator:
         epoch: int,
         *,
         modes: Iterable[bool] = (True, False),
+        splits: Iterable[str] = ("train", "test"),
         max_goals: int | None = None,
         should_stop: Callable[[], bool] | None = None,
     ) -> list[EpisodeRecord]:
-        """Every learned and every unlearned goal once per action mode (deterministic, then stochastic).
+        """Every goal of each split once per action mode (deterministic, then stochastic), isolated from training.
+
+        A sweep is a function of the policy's parameters, the run's ``seed`` and ``epoch`` alone: it seeds torch
+        and each split's environment from ``(seed, epoch)`` (:func:`sweep_seed`), and restores every global random
+        state and the environments' generators after it, so it draws no random number that training or the
+        generalisation test uses (a run's other rows are the same with or without its sweeps), and two runs of
+        one seed (two presets) sweep the same arenas at the same epoch.
 
         ``max_goals`` keeps only the first goals of each split (for smoke runs). ``should_stop`` is asked before
         every episode; when it answers true the sweep stops with :class:`EvaluationInterrupted` (a full sweep
         takes about a minute, longer than a preemption notice may allow)."""
+        rng, generators = capture_rng_state(), copy.deepcopy(self.state_dict())
+        try:
+            return self._sweep(epoch, tuple(modes), tuple(splits), max_goals, should_stop)
+        finally:
+            restore_rng_state(rng)
+            self.load_state_dict(generators)
+
+    def _sweep(
+        self,
+        epoch: int,
+        modes: tuple[bool, ...],
+        splits: tuple[str, ...],
+        max_goals: int | None,
+        should_stop: Callable[[], bool] | None,
+    ) -> list[EpisodeRecord]:
+        base = sweep_seed(self.seed, epoch)
+        torch.manual_seed(base)
+        for k, split in enumerate(("train", "test")):
+            self.envs[split].set_seed(base + 1 + k)
         records = []
         for deterministic in modes:
             phase = "sweep_deterministic" if deterministic else "sweep_stochastic"
-            for split in ("train", "test"):
+            for split in splits:
                 for goal in self.vocabulary.goals(split)[:max_goals]:
                     if should_stop is not None and should_stop():
                         raise EvaluationInterrupted(f"the sweep of epoch {epoch} was interrupted")
@@ -179,9 +222,12 @@ class Evaluator:
 
 
 class PeriodicEvaluation:
-    """The evaluate step of :mod:`~torchrl_cdd.trainers.epoch`, on three clocks: the reference's generalisation
+    """The evaluate step of :mod:`~torchrl_cdd.trainers.epoch`, on four clocks: the reference's generalisation
     test (``test``: one stochastic episode on an unlearned goal, epoch 0 included), full sweeps of every goal in
-    both action modes (``sweep``), and the dashboard's behaviour film (``strip``).
+    both action modes (``sweep``), the unlearned curve (``unlearned``: a deterministic sweep of every unlearned
+    goal, also at the last epoch of a run at least one period long; where a full sweep is due it covers it), and
+    the dashboard's behaviour film (``strip``). The sweeps draw no random number that training uses
+    (:meth:`Evaluator.sweep`).
 
     A stop request (:attr:`~torchrl_cdd.trainers.clocks.RunState.stop_requested`) during a sweep ends it at once:
     the evaluation's effects (its episodes' rows, the rolling rates, every random state it drew from) are rolled
@@ -199,6 +245,7 @@ class PeriodicEvaluation:
         test: Clock,
         sweep: Clock,
         strip: Clock,
+        unlearned: Clock | None = None,
         sweep_max_goals: int | None = None,
         strip_writer: Callable[[int], None] | None = None,
     ) -> None:
@@ -206,6 +253,7 @@ class PeriodicEvaluation:
         self.evaluator = evaluator
         self.statistics = statistics
         self.test, self.sweep, self.strip = test, sweep, strip
+        self.unlearned = unlearned or Clock("unlearned", 0)
         self.sweep_max_goals = sweep_max_goals
         self.strip_writer = strip_writer
 
@@ -231,17 +279,24 @@ class PeriodicEvaluation:
         except EvaluationInterrupted:
             print(f"the evaluation of epoch {epoch} was interrupted: it runs first on resume", flush=True)
 
+    def due_sweep(self, epoch: int) -> dict[str, tuple] | None:
+        """The sweep that runs after ``epoch`` (its ``modes`` and ``splits``), or None."""
+        if self.sweep.due(epoch):
+            return {"modes": (True, False), "splits": ("train", "test")}
+        every, epochs = self.unlearned.every, self.state.epochs
+        if self.unlearned.due(epoch) or (every and epoch >= epochs >= every):
+            return {"modes": (True,), "splits": ("test",)}
+        return None
+
     def run(self, epoch: int) -> None:
-        # strictly periodic (no extra sweep at the last epoch): a run that stops and resumes stays on the straight
-        # run's random stream
-        sweep_due = self.sweep.due(epoch)
-        snapshot = self._snapshot() if sweep_due else None
+        sweep = self.due_sweep(epoch)
+        snapshot = self._snapshot() if sweep is not None else None
         try:
             if self.test.due(epoch):
                 self.statistics.add([self.evaluator.generalisation_test(epoch)])
-            if sweep_due:
+            if sweep is not None:
                 records = self.evaluator.sweep(
-                    epoch, max_goals=self.sweep_max_goals, should_stop=lambda: self.state.stop_requested
+                    epoch, **sweep, max_goals=self.sweep_max_goals, should_stop=lambda: self.state.stop_requested
                 )
                 self.statistics.add(records)
         except EvaluationInterrupted:

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 
 from torchrl_cdd.devices import parse_device
+from torchrl_cdd.provenance import current_code
 from torchrl_cdd.trainers.assembly import build_epoch, make_run_replay, make_training_collection
 from torchrl_cdd.trainers.checkpoint import (
     Checkpointer,
@@ -25,7 +26,8 @@ from torchrl_cdd.trainers.checkpoint import (
 )
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.recipes import RECIPES
-from torchrl_cdd.trainers.run_folder import RunFolderLock, open_checkpoints, record_launch
+from torchrl_cdd.trainers.run_folder import RunFolderLock, check_resume_code, open_checkpoints, record_launch
+from torchrl_cdd.trainers.weights import save_weights
 
 __all__ = ["CDDTrainingRun"]
 
@@ -61,6 +63,17 @@ class CDDTrainingRun:
             self.checkpointer, checkpoint = open_checkpoints(self.run_dir, config, hidden_size=hidden_size)
             self.fingerprint = self.checkpointer.fingerprint
             saved = None if checkpoint is None else checkpoint["state"]
+            #: the code of every launch so far (provenance.CodeVersion dicts with their start epoch), in the checkpoint
+            self.launches: list[dict[str, Any]] = [] if saved is None else list(saved.get("launches", []))
+            if saved is not None:
+                other = check_resume_code(
+                    self.checkpointer.last_path if config.checkpoint.resume == "auto" else config.checkpoint.resume,
+                    self.launches,
+                    current_code(),
+                    allow=config.checkpoint.allow_other_code,
+                )
+                if other is not None:
+                    print(other, flush=True)
             seed_everything(config.seed)
             self.agent, self.losses, self.optimizers, self.stepper = self.recipe.build(config, self.device)
             self.replay = make_run_replay(config, task, self.device)
@@ -101,6 +114,7 @@ class CDDTrainingRun:
             # the Trainer's frame count (its stop criterion); the stepper counts the updates
             "trainer": {"collected_frames": self.trainer.collected_frames},
             "epoch": self.state.epoch,
+            "launches": list(self.launches),
             # the float results depend on it (about 1e-5 relative from epoch 2 on CPU): recorded, checked on resume
             "threads": torch.get_num_threads(),
         }
@@ -129,14 +143,28 @@ class CDDTrainingRun:
     def train(self) -> dict[str, float]:
         """Run the remaining epochs (recorded in ``launches.csv``); returns the final rolling success rates."""
         if not self.complete:
-            record_launch(self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs)
+            code = current_code()
+            record_launch(self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs, code=code)
+            self.launches.append({"start_epoch": self.state.epoch, **code.as_dict()})
         self.epoch.before_first()
         try:
             if self.state.epoch < self.epochs:
                 self.trainer.train()
+            if self.complete:
+                self.save_weights()
         finally:
             self.close()
         return self.epoch.statistics.summary()
+
+    def save_weights(self) -> Path:
+        """``<run>/weights.pt``: the trained agent in compact form (:mod:`~torchrl_cdd.trainers.weights`)."""
+        return save_weights(
+            self.run_dir / "weights.pt",
+            modules={**self.recipe.model_state(self.agent), "sac": self.losses.sac.state_dict()},
+            config=self.config,
+            epoch=self.state.epoch,
+            launches=self.launches,
+        )
 
     def close(self) -> None:
         """Shut the collector and the evaluation envs down, flush the logger and release the run folder."""

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import torch
 
-from torchrl_cdd.trainers.checkpoint import Checkpointer, SettingsMismatchError
+from torchrl_cdd.provenance import CodeVersion
+from torchrl_cdd.trainers.checkpoint import Checkpointer, CheckpointError, SettingsMismatchError
 from torchrl_cdd.trainers.config import TrainConfig
 
 __all__ = [
@@ -33,12 +34,18 @@ __all__ = [
     "RunLogFileHandler",
     "prepare_fresh_start",
     "record_launch",
+    "check_resume_code",
+    "OtherCodeError",
     "RESULT_ENTRIES",
 ]
 
 #: What a run writes into its folder; a folder with any of them holds results.
 RESULT_ENTRIES: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "checkpoints", "config.yaml", "launches.csv")
-LAUNCH_COLUMNS: tuple[str, ...] = ("time", "host", "pid", "start_epoch", "epochs", "threads")
+#: One row per launch: when and where, from which epoch, and the code it ran (:mod:`torchrl_cdd.provenance`).
+LAUNCH_COLUMNS: tuple[str, ...] = (
+    *("time", "host", "pid", "start_epoch", "epochs", "threads"),
+    *("version", "commit", "dirty", "source", "torch", "torchrl", "tensordict"),
+)
 LOCK_NAME = ".lock"
 PREVIOUS_DIR = "previous"
 
@@ -133,16 +140,67 @@ class RunFolderLock:
             self.held = False
 
 
-def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int) -> None:
-    """Append this launch to ``<run>/launches.csv`` (:data:`LAUNCH_COLUMNS`)."""
+def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int, code: CodeVersion) -> None:
+    """Append this launch, with the code it runs, to ``<run>/launches.csv`` (:data:`LAUNCH_COLUMNS`; a file
+    written before a column existed is rewritten with the full header, its old rows empty there)."""
     path = Path(run_dir) / "launches.csv"
-    new = not path.exists()
+    rows: list[list[str]] = []
+    if path.exists():
+        with path.open(newline="") as f:
+            rows = list(csv.reader(f))
+    if rows and tuple(rows[0]) != LAUNCH_COLUMNS:
+        old = rows[0]
+        body = [[dict(zip(old, row, strict=False)).get(c, "") for c in LAUNCH_COLUMNS] for row in rows[1:]]
+        _write_atomically(path, [list(LAUNCH_COLUMNS), *body])
+    now = _dt.datetime.now().isoformat(" ", "seconds")
+    c = code.as_dict()
+    row = [now, socket.gethostname(), os.getpid(), start_epoch, epochs, torch.get_num_threads()]
+    row += ["" if c[k] is None else c[k] for k in LAUNCH_COLUMNS[6:]]
     with path.open("a", newline="") as f:
         writer = csv.writer(f)
-        if new:
+        if not rows:
             writer.writerow(LAUNCH_COLUMNS)
-        now = _dt.datetime.now().isoformat(" ", "seconds")
-        writer.writerow([now, socket.gethostname(), os.getpid(), start_epoch, epochs, torch.get_num_threads()])
+        writer.writerow(row)
+
+
+def _write_atomically(path: Path, rows: list[list[str]]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with tmp.open("w", newline="") as f:
+        csv.writer(f).writerows(rows)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class OtherCodeError(CheckpointError):
+    """A checkpoint was written by other code than this launch's, and ``checkpoint.allow_other_code`` is false."""
+
+
+def check_resume_code(
+    checkpoint: str | os.PathLike, launches: list[dict] | None, code: CodeVersion, *, allow: bool
+) -> str | None:
+    """Compare the code of the checkpoint's last launch (its ``launches`` record) with this launch's ``code``.
+
+    Returns ``None`` on the same code, or the one line to say where the user allowed other code (``allow``).
+
+    Raises:
+        OtherCodeError: the code differs (or the checkpoint recorded none) and ``allow`` is false.
+    """
+    saved = CodeVersion.from_dict(launches[-1]) if launches else None
+    diffs = ["the checkpoint recorded no code"] if saved is None else saved.differences(code)
+    if not diffs:
+        return None
+    was = "unrecorded code" if saved is None else saved.describe()
+    line = (
+        f"checkpoint {str(checkpoint)!r} was written by other code ({'; '.join(diffs)}): {was}, this launch "
+        f"{code.describe()}"
+    )
+    if allow:
+        return f"resuming on other code (checkpoint.allow_other_code=true): {line}"
+    raise OtherCodeError(
+        f"{line}; a resume on other code goes on from the same state under other rules, so the run is no longer one "
+        "code's: run the checkpoint's code, or pass checkpoint.allow_other_code=true to resume anyway"
+    )
 
 
 def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path | None:

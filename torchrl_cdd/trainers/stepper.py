@@ -46,6 +46,16 @@ PROFILE_LABELS: dict[str, str] = {
 }
 
 
+#: the episodes of a batch on which :meth:`CDDOptimizationStepper.diagnostics` measures the critics' spread
+SPREAD_EPISODES = 4
+
+
+def _spread_actions(like: torch.Tensor, size: int = 4) -> torch.Tensor:
+    """The 2^size actions whose every component is ±0.5, ``[16, 4]``, on ``like``'s device."""
+    corners = torch.cartesian_prod(*([torch.tensor([-0.5, 0.5])] * size))
+    return corners.to(device=like.device, dtype=like.dtype)
+
+
 def _sum_losses(td: TensorDictBase) -> torch.Tensor:
     return sum(v for k, v in td.items() if k.startswith("loss_"))
 
@@ -150,7 +160,29 @@ class CDDOptimizationStepper(DelayedActorStepper):
             "intrinsic_reward",
             masked_mean(batch.get(("next", keys.INTRINSIC_REWARD)).detach(), batch.get(keys.MASK, None)),
         )
+        metrics.update(self.diagnostics(batch))
         return metrics
+
+    def diagnostics(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """What the learning sees, logged with the losses (no gradient, no random draw, so no number changes):
+
+        * ``extrinsic_reward``: the batch's reward per valid step (hindsight's relabelled wins included), beside
+          ``intrinsic_reward``, the curiosity's;
+        * ``batch_wins``: the fraction of the batch's episodes that end in a win (the replay's contents as the
+          update sees them);
+        * ``q_action_spread``: the critics' spread over actions (:meth:`CuriositySACLoss.q_action_spread`) on the
+          batch's first :data:`SPREAD_EPISODES` episodes, over the 16 actions with every component ±0.5.
+        """
+        mask = batch.get(keys.MASK, None)
+        reward = batch.get(("next", keys.REWARD)).detach()
+        success = batch.get(("next", keys.SUCCESS))
+        won = success.reshape(*success.shape[:2], -1).any(-1).any(-1).float()
+        sac = self.losses.sac
+        return {
+            "extrinsic_reward": masked_mean(reward, mask),
+            "batch_wins": won.mean(),
+            "q_action_spread": sac.q_action_spread(batch[:SPREAD_EPISODES], _spread_actions(reward)),
+        }
 
     def _joint_sac_steps(self, batch: TensorDictBase, actor_step: bool) -> TensorDictBase:
         """``improved``: one SAC forward pass; one backward pass over the critic, α and (actor updates) actor terms."""
