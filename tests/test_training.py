@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -461,9 +462,9 @@ def test_a_fresh_start_never_overwrites_results(tmp_path: Path) -> None:
     from torchrl_cdd.trainers.run_folder import RunFolderError
 
     CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=0, **SMALL).train()
-    (tmp_path / "checkpoints" / "last.pt").unlink()  # killed before its first checkpoint, say
+    (tmp_path / "checkpoints" / "last.pt").unlink()  # a completed run whose checkpoint was deleted: weights.pt stays
     rows = (tmp_path / "episodes.csv").read_text()
-    with pytest.raises(RunFolderError, match="already holds results"):
+    with pytest.raises(RunFolderError, match=r"already holds results .*with a completed run's weights\.pt"):
         CDDTrainingRun(tmp_path, epochs=2, seed=0, **SMALL)
     assert (tmp_path / "episodes.csv").read_text() == rows  # nothing appended
     run = CDDTrainingRun(tmp_path, epochs=2, seed=0, overwrite=True, **SMALL)
@@ -472,8 +473,28 @@ def test_a_fresh_start_never_overwrites_results(tmp_path: Path) -> None:
     assert (aside / "episodes.csv").read_text() == rows  # moved aside, not deleted
     assert len(_read(tmp_path / "episodes.csv")) == len(_read(aside / "episodes.csv"))  # a new run, not appended
     # resume=never on a folder with a checkpoint is refused in the same way
-    with pytest.raises(RunFolderError, match="checkpoints"):
+    with pytest.raises(RunFolderError, match="with a checkpoint"):
         CDDTrainingRun(tmp_path, epochs=2, seed=0, resume="never", **SMALL)
+
+
+def test_a_launch_stopped_before_its_first_checkpoint_restarts_afresh_with_the_same_command(
+    tmp_path: Path, capsys
+) -> None:
+    """Its partial rows are replaced (not appended to), with one line; the run then equals an uninterrupted one."""
+    straight = tmp_path / "straight"
+    CDDTrainingRun(straight, epochs=3, seed=1, checkpoint_every=0, **SMALL).train()
+    killed = tmp_path / "killed"
+    CDDTrainingRun(killed, epochs=3, seed=1, checkpoint_every=0, **SMALL).train()
+    for name in ("checkpoints", "weights.pt"):  # what a launch killed before its first checkpoint never wrote
+        path = killed / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    (killed / "config.yaml").write_text("partial: true\n")
+    capsys.readouterr()
+    CDDTrainingRun(killed, epochs=3, seed=1, checkpoint_every=0, **SMALL).train()
+    assert "partial results of a launch stopped before its first checkpoint" in capsys.readouterr().out
+    assert (killed / "episodes.csv").read_text() == (straight / "episodes.csv").read_text()
+    assert not (killed / "config.yaml").exists() and not (killed / "previous").exists()
+    assert [r["start_epoch"] for r in _read(killed / "launches.csv")] == ["0", "0"]  # both launches recorded
 
 
 def test_settings_that_would_be_changed_quietly_are_refused(tmp_path: Path) -> None:
@@ -491,7 +512,7 @@ def test_a_failed_checkpoint_write_names_the_file_and_keeps_the_last_one(tmp_pat
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(torch, "save", full_disk)
-    with pytest.raises(CheckpointError, match=r"last\.pt.*disk full"):
+    with pytest.raises(CheckpointError, match=r"last\.pt.*No space left on device; the checkpoints already there"):
         save_checkpoint(path, epoch=2, state={"w": torch.ones(2)}, fingerprint={})
     monkeypatch.undo()
     assert load_checkpoint(path)["epoch"] == 1 and not list(tmp_path.glob("*.tmp"))

@@ -53,6 +53,7 @@ from torchrl_cdd.optimization import NonFiniteError  # noqa: E402
 from torchrl_cdd.trainers import CDDTrainingRun  # noqa: E402
 from torchrl_cdd.trainers.checkpoint import CheckpointError  # noqa: E402
 from torchrl_cdd.trainers.config import ConfigError, TrainConfig  # noqa: E402
+from torchrl_cdd.trainers.progress import STOP_SIGNALS  # noqa: E402
 from torchrl_cdd.trainers.run_folder import RunFolderError  # noqa: E402
 
 # The typed schema under every preset: a misspelt key or a wrong type fails when Hydra composes the config.
@@ -96,8 +97,12 @@ def main(cfg: DictConfig) -> None:
         _say(f"error: {err}", error=True)
         sys.exit(2)
     if run.complete:
+        try:
+            if not (run_dir / "weights.pt").exists():  # a launch killed between its last checkpoint and its weights
+                run.save_weights()
+        finally:
+            run.close()
         _say(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
-        run.close()
         return
     # the run's record of its settings, with every fidelity flag as resolved (null in the group: the mode's)
     record = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
@@ -111,6 +116,9 @@ def main(cfg: DictConfig) -> None:
     except NonFiniteError as err:
         _say(f"error: {err}; the last checkpoint is the last good state", error=True)
         sys.exit(3)
+    except (CheckpointError, RunFolderError) as err:  # a full disk or a folder that became read-only
+        _say(f"error: {err}", error=True)
+        sys.exit(2)
     _say("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
     if run.state.stop_signal is not None:
         name = signal.Signals(run.state.stop_signal).name
@@ -181,9 +189,21 @@ def check_overrides(overrides: list[str]) -> str | None:
     return None
 
 
+def _stop_outside_training(signum: int, frame: object) -> None:
+    """A stop signal while no epoch runs (start-up, restoring, the final weights): nothing is lost by stopping
+    at once, since the checkpoint on disk is the run's state; the training loop installs its own handlers."""
+    name = signal.Signals(signum).name
+    print(f"{name}: stopped outside training; the last checkpoint stands (exit code {128 + signum})", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
+
 def run() -> None:
     """The console script's and ``python -m``'s entry point. A command line Hydra cannot compose stops with one
-    line naming the key or value and exit code 2, as any other bad setting does."""
+    line naming the key or value and exit code 2, as any other bad setting does. A stop signal before the first
+    epoch or after the last stops at once with one line and exit code 128 + the signal (during training it asks
+    for a checkpoint first: :class:`~torchrl_cdd.trainers.progress.Progress`)."""
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, _stop_outside_training)
     problem = check_overrides(sys.argv[1:])
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)

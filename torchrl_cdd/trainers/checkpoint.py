@@ -41,11 +41,16 @@ __all__ = [
     "tensordict_to_plain",
     "tensordict_from_plain",
     "Checkpointer",
+    "leftover_files",
     "warn_if_other_threads",
 ]
 
 FORMAT = "torchrl-cdd-checkpoint"
 VERSION = 1
+#: the suffix of a checkpoint being written (``.last.pt.<random>.tmp``); a launch removes those a killed one left
+TEMPORARY_SUFFIX = ".tmp"
+#: the hard link through which :meth:`Checkpointer.save` turns ``last.pt`` into ``previous.pt``
+PREVIOUS_LINK = ".previous.pt.link"
 
 
 class CheckpointError(RuntimeError):
@@ -54,6 +59,49 @@ class CheckpointError(RuntimeError):
 
 class SettingsMismatchError(CheckpointError):
     """The checkpoint was written by a run whose fixed settings (the fingerprint) differ from this run's."""
+
+
+def _payload(epoch: int, state: Mapping[str, Any], fingerprint: Mapping[str, Any], format: str, extra: Any) -> dict:
+    return {
+        **dict(extra or {}),
+        "format": format,
+        "version": VERSION,
+        "epoch": int(epoch),
+        "fingerprint": dict(fingerprint),
+        "state": dict(state),
+    }
+
+
+def _write_error(path: Path, err: BaseException) -> CheckpointError:
+    """One line naming the checkpoint, its folder and the cause (a full disk, a folder that cannot be written)."""
+    cause = getattr(err, "strerror", None) or str(err).splitlines()[0]
+    if isinstance(err, RuntimeError) and not isinstance(err, OSError):  # torch's zip writer on a full disk
+        cause = f"{cause} (is the disk full?)"
+    return CheckpointError(
+        f"could not write the checkpoint {str(path)!r} in {str(path.parent)!r}: {cause}; the checkpoints already "
+        "there are untouched"
+    )
+
+
+def write_temporary(path: Path, payload: Mapping[str, Any]) -> Path:
+    """``torch.save`` ``payload`` into a new temporary file beside ``path``, flushed and ``fsync``-ed; the caller
+    renames it into place. A failure removes the temporary file and raises :class:`CheckpointError`."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX, dir=path.parent)
+    except OSError as err:
+        raise _write_error(path, err) from err
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(dict(payload), f)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException as err:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, (OSError, RuntimeError)):
+            raise _write_error(path, err) from err
+        raise
+    return Path(tmp)
 
 
 def save_checkpoint(
@@ -69,35 +117,12 @@ def save_checkpoint(
     file's kind (a training checkpoint, or :mod:`~torchrl_cdd.trainers.weights`' compact weights), ``extra``
     adds top-level entries."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {
-        **dict(extra or {}),
-        "format": format,
-        "version": VERSION,
-        "epoch": int(epoch),
-        "fingerprint": dict(fingerprint),
-        "state": dict(state),
-    }
+    tmp = write_temporary(path, _payload(epoch, state, fingerprint, format, extra))
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as err:
-        raise CheckpointError(f"cannot write the checkpoint {str(path)!r}: {err.strerror or err}") from err
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException as err:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        if isinstance(err, (OSError, RuntimeError)) and not isinstance(err, CheckpointError):
-            # a full disk surfaces as OSError (ENOSPC) or as torch's RuntimeError from its zip writer
-            raise CheckpointError(
-                f"could not write the checkpoint {str(path)!r} (is the disk full?): {err}; the previous checkpoint "
-                "there, if any, is untouched"
-            ) from err
-        raise
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise _write_error(path, err) from err
     return path
 
 
@@ -261,6 +286,8 @@ class Checkpointer:
         self.keep_every = keep_every
         self.defaults = dict(defaults or {})
         self.names = dict(names or {})
+        #: the file the run resumed from (:meth:`find`), or None
+        self.resumed_from: Path | None = None
 
     @property
     def last_path(self) -> Path:
@@ -272,13 +299,40 @@ class Checkpointer:
 
     def find(self, resume: str | os.PathLike | None) -> dict[str, Any] | None:
         """The verified checkpoint to resume from: ``"auto"`` takes ``last.pt`` when it exists, ``"never"`` (or
-        ``None``) none, anything else is a path that must hold a checkpoint of this run's settings."""
+        ``None``) none, anything else is a path that must hold a checkpoint of this run's settings.
+
+        With ``"auto"``, a ``last.pt`` that is missing, truncated or corrupt while ``previous.pt`` loads is passed
+        over for ``previous.pt``, in one line that says so (the run then redoes the epochs since, exactly). A
+        ``last.pt`` of other settings is refused, never passed over. :attr:`resumed_from` names the file."""
+        self.resumed_from = None
         if resume in ("never", None, False):
             return None
-        path = self.last_path if resume == "auto" else Path(resume)
-        if resume == "auto" and not path.exists():
+        if resume != "auto":
+            return self._load(Path(resume))
+        if not self.last_path.exists() and not self.previous_path.exists():
             return None
-        return load_checkpoint(path, fingerprint=self.fingerprint, defaults=self.defaults, names=self.names)
+        try:
+            return self._load(self.last_path)
+        except SettingsMismatchError:
+            raise
+        except CheckpointError as err:
+            if not self.previous_path.exists():
+                raise
+            try:
+                checkpoint = self._load(self.previous_path)
+            except CheckpointError as second:
+                raise CheckpointError(f"{err}; and {str(self.previous_path)!r}: {second}") from None
+            print(
+                f"{err}: resuming from the checkpoint before it, {str(self.previous_path)!r} (epoch "
+                f"{checkpoint['epoch']})",
+                flush=True,
+            )
+            return checkpoint
+
+    def _load(self, path: Path) -> dict[str, Any]:
+        checkpoint = load_checkpoint(path, fingerprint=self.fingerprint, defaults=self.defaults, names=self.names)
+        self.resumed_from = path
+        return checkpoint
 
     @staticmethod
     def gather(parts: Mapping[str, Any]) -> dict[str, Any]:
@@ -296,19 +350,55 @@ class Checkpointer:
                 raise CheckpointError(f"checkpoint does not match this run's {name}: {err}") from err
 
     def save(self, epoch: int, state: Mapping[str, Any]) -> Path:
-        """Write ``last.pt`` (keeping the one it replaces as ``previous.pt``) and, every ``keep_every`` epochs,
-        ``epoch_<N>.pt``."""
-        if self.last_path.exists():
-            link = self.directory / ".previous.pt.link"
-            link.unlink(missing_ok=True)
-            try:
-                os.link(self.last_path, link)
-            except OSError:  # a file system without hard links
-                shutil.copy2(self.last_path, link)
-            os.replace(link, self.previous_path)
-        path = save_checkpoint(self.last_path, epoch=epoch, state=state, fingerprint=self.fingerprint)
+        """Write ``last.pt``, keeping the one it replaces as ``previous.pt``, and, every ``keep_every`` epochs,
+        ``epoch_<N>.pt``.
+
+        The new checkpoint is written (and ``fsync``-ed) to a temporary file first; only then does the old
+        ``last.pt`` become ``previous.pt`` (a hard link and an atomic rename) and the new one ``last.pt`` (an atomic
+        rename). So a failed write (a full disk, a folder that cannot be written: :class:`CheckpointError`, one
+        line naming the folder and the cause) leaves both ``last.pt`` and ``previous.pt`` as they were, and a kill
+        at any moment leaves a ``last.pt`` that loads (at worst a temporary file, which :func:`leftover_files` finds
+        clears)."""
+        payload = _payload(epoch, state, self.fingerprint, FORMAT, None)
+        tmp = write_temporary(self.last_path, payload)
+        try:
+            if self.last_path.exists():
+                link = self.directory / PREVIOUS_LINK
+                link.unlink(missing_ok=True)
+                try:
+                    os.link(self.last_path, link)
+                except OSError:  # a file system without hard links
+                    shutil.copy2(self.last_path, link)
+                os.replace(link, self.previous_path)
+            os.replace(tmp, self.last_path)
+        except OSError as err:
+            tmp.unlink(missing_ok=True)
+            (self.directory / PREVIOUS_LINK).unlink(missing_ok=True)
+            raise _write_error(self.last_path, err) from err
         if self.keep_every and epoch % self.keep_every == 0:
-            save_checkpoint(
-                self.directory / f"epoch_{epoch}.pt", epoch=epoch, state=state, fingerprint=self.fingerprint
-            )
-        return path
+            kept = self.directory / f"epoch_{epoch}.pt"
+            link = self.directory / f".{kept.name}{TEMPORARY_SUFFIX}"
+            try:  # the same file under a second name
+                link.unlink(missing_ok=True)
+                os.link(self.last_path, link)
+                os.replace(link, kept)
+            except OSError:
+                save_checkpoint(kept, epoch=epoch, state=state, fingerprint=self.fingerprint)
+        return self.last_path
+
+    def leftovers(self) -> list[Path]:
+        """The temporary and link files that a launch killed while writing a checkpoint left behind."""
+        return leftover_files(self.directory)
+
+
+def leftover_files(folder: Path) -> list[Path]:
+    """The files a launch killed while writing left in ``folder``: temporary files (``.<name>.<random>.tmp``) and
+    the rotation's link (:data:`PREVIOUS_LINK`). Remove them only holding the run folder's lock (no launch is
+    writing)."""
+    if not folder.is_dir():
+        return []
+    return sorted(
+        p
+        for p in folder.iterdir()
+        if p.is_file() and p.name.startswith(".") and (p.name.endswith(TEMPORARY_SUFFIX) or p.name == PREVIOUS_LINK)
+    )

@@ -67,7 +67,7 @@ class CDDTrainingRun:
             self.launches: list[dict[str, Any]] = [] if saved is None else list(saved.get("launches", []))
             if saved is not None:
                 other = check_resume_code(
-                    self.checkpointer.last_path if config.checkpoint.resume == "auto" else config.checkpoint.resume,
+                    self.checkpointer.resumed_from,
                     self.launches,
                     current_code(),
                     allow=config.checkpoint.allow_other_code,
@@ -144,8 +144,12 @@ class CDDTrainingRun:
         """Run the remaining epochs (recorded in ``launches.csv``); returns the final rolling success rates."""
         if not self.complete:
             code = current_code()
-            record_launch(self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs, code=code)
-            self.launches.append({"start_epoch": self.state.epoch, **code.as_dict()})
+            source = self.checkpointer.resumed_from
+            checkpoint = "" if source is None else source.name
+            record_launch(
+                self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs, code=code, checkpoint=checkpoint
+            )
+            self.launches.append({"start_epoch": self.state.epoch, "checkpoint": checkpoint, **code.as_dict()})
         self.epoch.before_first()
         try:
             if self.state.epoch < self.epochs:
@@ -157,7 +161,8 @@ class CDDTrainingRun:
         return self.epoch.statistics.summary()
 
     def save_weights(self) -> Path:
-        """``<run>/weights.pt``: the trained agent in compact form (:mod:`~torchrl_cdd.trainers.weights`)."""
+        """``<run>/weights.pt``: the trained agent in compact form (:mod:`~torchrl_cdd.trainers.weights`), written
+        when the run completes (and by a relaunch of a complete run that a kill stopped before it was written)."""
         return save_weights(
             self.run_dir / "weights.pt",
             modules={**self.recipe.model_state(self.agent), "sac": self.losses.sac.state_dict()},

@@ -15,17 +15,26 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import fcntl
 import json
 import logging
 import os
+import shutil
 import socket
 import sys
+import tempfile
 from pathlib import Path
 
 import torch
 
 from torchrl_cdd.provenance import CodeVersion
-from torchrl_cdd.trainers.checkpoint import Checkpointer, CheckpointError, SettingsMismatchError
+from torchrl_cdd.trainers.checkpoint import (
+    TEMPORARY_SUFFIX,
+    Checkpointer,
+    CheckpointError,
+    SettingsMismatchError,
+    leftover_files,
+)
 from torchrl_cdd.trainers.config import TrainConfig
 
 __all__ = [
@@ -43,9 +52,11 @@ __all__ = [
 RESULT_ENTRIES: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "checkpoints", "config.yaml", "launches.csv")
 #: One row per launch: when and where, from which epoch, and the code it ran (:mod:`torchrl_cdd.provenance`).
 LAUNCH_COLUMNS: tuple[str, ...] = (
-    *("time", "host", "pid", "start_epoch", "epochs", "threads"),
+    *("time", "host", "pid", "start_epoch", "epochs", "threads", "checkpoint"),
     *("version", "commit", "dirty", "source", "torch", "torchrl", "tensordict"),
 )
+#: the code columns of :data:`LAUNCH_COLUMNS` (:class:`~torchrl_cdd.provenance.CodeVersion`'s fields)
+CODE_COLUMNS = LAUNCH_COLUMNS[7:]
 LOCK_NAME = ".lock"
 PREVIOUS_DIR = "previous"
 
@@ -88,61 +99,94 @@ class RunLogFileHandler(logging.FileHandler):
 
 
 class RunFolderLock:
-    """An exclusive lock on a run folder for the lifetime of one launch (:meth:`acquire` / :meth:`release`)."""
+    """An exclusive lock on a run folder for the lifetime of one launch (:meth:`acquire` / :meth:`release`).
+
+    The kernel's own file lock (``flock`` on ``<run>/.lock``): it is held while the launch's process lives and
+    released by the kernel when the process ends, however it ends, so a second launch can never hold it at the
+    same time and a lock left by a killed launch needs no takeover. The file holds the holder's pid, host and start
+    time (for the message that names it); :meth:`release` removes it while still holding the lock, and
+    :meth:`acquire` checks that the file it locked is still the one at ``.lock`` (it retries otherwise), so the
+    removal opens no window either. On a file system without locks (some network mounts) the launch stops,
+    naming the folder."""
 
     def __init__(self, run_dir: str | os.PathLike) -> None:
         self.run_dir = Path(run_dir)
         self.path = self.run_dir / LOCK_NAME
         self.held = False
+        self._fd: int | None = None
 
     def _holder(self) -> dict[str, object] | None:
         try:
-            return json.loads(self.path.read_text())
+            holder = json.loads(self.path.read_text())
         except (OSError, ValueError):
             return None
+        return holder if isinstance(holder, dict) else None
 
     def acquire(self) -> None:
-        """Take the lock, taking over a stale one; raise :class:`RunFolderError` if another launch holds it."""
+        """Take the lock; raise :class:`RunFolderError` if another launch holds it or the folder cannot be
+        written."""
         me = {"pid": os.getpid(), "host": socket.gethostname(), "started": _dt.datetime.now().isoformat(" ", "seconds")}
-        for _ in range(2):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                holder = self._holder()
-                if holder is None:  # unreadable: a launch that died while writing it
-                    self.path.unlink(missing_ok=True)
-                    continue
-                same_host = holder.get("host") == me["host"]
-                if same_host and not _process_alive(int(holder.get("pid", -1))):
-                    print(
-                        f"taking over the stale lock of {str(self.run_dir)!r} (pid {holder.get('pid')} on "
-                        f"{holder.get('host')}, started {holder.get('started')}, is gone)",
-                        flush=True,
-                    )
-                    self.path.unlink(missing_ok=True)
-                    continue
-                raise RunFolderError(
-                    f"run folder {str(self.run_dir)!r} is in use by pid {holder.get('pid')} on {holder.get('host')} "
-                    f"(started {holder.get('started')}); wait for it to finish, or remove {str(self.path)!r} if "
-                    "that process is gone"
-                ) from None
-            except OSError as err:
-                raise RunFolderError(f"cannot write to the run folder {str(self.run_dir)!r}: {err}") from err
-            with os.fdopen(fd, "w") as f:
-                json.dump(me, f)
-            self.held = True
+        for _ in range(10):
+            fd = self._open_locked()
+            if fd is None:
+                continue  # the file was released and removed between our open and our lock: lock the new one
+            left = self._holder()
+            if left and (left.get("pid"), left.get("host")) != (me["pid"], me["host"]):
+                print(
+                    f"the lock of {str(self.run_dir)!r} was left by pid {left.get('pid')} on {left.get('host')} "
+                    f"(started {left.get('started')}), which ended without releasing it: this launch holds it now",
+                    flush=True,
+                )
+            os.ftruncate(fd, 0)
+            os.write(fd, json.dumps(me).encode())
+            self._fd, self.held = fd, True
             return
         raise RunFolderError(f"could not take the lock {str(self.path)!r}")
 
+    def _open_locked(self) -> int | None:
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise RunFolderError(
+                f"cannot write to the run folder {str(self.run_dir)!r}: {err.strerror or err}"
+            ) from err
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            holder = self._holder() or {}
+            raise RunFolderError(
+                f"run folder {str(self.run_dir)!r} is in use by pid {holder.get('pid')} on {holder.get('host')} "
+                f"(started {holder.get('started')}); wait for it to finish, or stop that launch"
+            ) from None
+        except OSError as err:
+            os.close(fd)
+            raise RunFolderError(
+                f"cannot lock the run folder {str(self.run_dir)!r} ({err.strerror or err}): its file system takes no "
+                "file locks; choose a folder on a local disk"
+            ) from err
+        try:
+            same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:
+            os.close(fd)
+            return None
+        return fd
+
     def release(self) -> None:
-        if self.held:
-            self.path.unlink(missing_ok=True)
-            self.held = False
+        if self.held and self._fd is not None:
+            self.path.unlink(missing_ok=True)  # while still locked: a launch waiting on it then locks a new file
+            os.close(self._fd)  # the kernel releases the lock
+            self._fd, self.held = None, False
 
 
-def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int, code: CodeVersion) -> None:
-    """Append this launch, with the code it runs, to ``<run>/launches.csv`` (:data:`LAUNCH_COLUMNS`; a file
-    written before a column existed is rewritten with the full header, its old rows empty there)."""
+def record_launch(
+    run_dir: str | os.PathLike, *, start_epoch: int, epochs: int, code: CodeVersion, checkpoint: str = ""
+) -> None:
+    """Append this launch, with the checkpoint it resumed from (its file name; empty for a fresh start) and the
+    code it runs, to ``<run>/launches.csv`` (:data:`LAUNCH_COLUMNS`; a file written before a column existed is
+    rewritten with the full header, its old rows empty there)."""
     path = Path(run_dir) / "launches.csv"
     rows: list[list[str]] = []
     if path.exists():
@@ -154,8 +198,8 @@ def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int, 
         _write_atomically(path, [list(LAUNCH_COLUMNS), *body])
     now = _dt.datetime.now().isoformat(" ", "seconds")
     c = code.as_dict()
-    row = [now, socket.gethostname(), os.getpid(), start_epoch, epochs, torch.get_num_threads()]
-    row += ["" if c[k] is None else c[k] for k in LAUNCH_COLUMNS[6:]]
+    row = [now, socket.gethostname(), os.getpid(), start_epoch, epochs, torch.get_num_threads(), checkpoint]
+    row += ["" if c[k] is None else c[k] for k in CODE_COLUMNS]
     with path.open("a", newline="") as f:
         writer = csv.writer(f)
         if not rows:
@@ -164,7 +208,7 @@ def record_launch(run_dir: str | os.PathLike, *, start_epoch: int, epochs: int, 
 
 
 def _write_atomically(path: Path, rows: list[list[str]]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}{TEMPORARY_SUFFIX}")
     with tmp.open("w", newline="") as f:
         csv.writer(f).writerows(rows)
         f.flush()
@@ -203,23 +247,61 @@ def check_resume_code(
     )
 
 
-def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path | None:
-    """Make sure a run that starts from scratch in ``run_dir`` overwrites nothing.
+#: What a fresh start replaces in a folder whose only results are a launch's stopped before its first checkpoint:
+#: the rows it wrote, which the new run writes again (``launches.csv`` and the log keep their record of it).
+PARTIAL_RESULTS: tuple[str, ...] = ("episodes.csv", "scalars.csv", "tb", "config.yaml")
+#: Files whose presence shows a run that can be resumed or that completed (never replaced without ``overwrite``).
+KEPT_RESULTS: tuple[str, ...] = ("weights.pt",)
 
-    Returns the folder the old results were moved into (with ``overwrite``), or ``None`` when there were none.
+
+def _has_checkpoint(run_dir: Path) -> bool:
+    folder = run_dir / "checkpoints"
+    return folder.is_dir() and any(p.suffix == ".pt" and not p.name.startswith(".") for p in folder.iterdir())
+
+
+def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path | None:
+    """Make sure a run that starts from scratch in ``run_dir`` overwrites nothing it should not.
+
+    * A folder without results: nothing to do.
+    * A folder whose results hold no checkpoint and no ``weights.pt``: a launch stopped (killed) before its first
+      checkpoint. There is nothing to resume, so its partial rows (:data:`PARTIAL_RESULTS`) are removed, one line
+      says so, and the run starts afresh in its own folder: the same command relaunched does what an
+      uninterrupted launch does.
+    * Otherwise (a checkpoint, or a completed run's weights): refused, unless ``overwrite`` moves the old results
+      into ``<run>/previous/<time>/``.
+
+    Returns the folder the old results were moved into (with ``overwrite``), or ``None``.
 
     Raises:
-        RunFolderError: the folder holds results and ``overwrite`` is false.
+        RunFolderError: the folder holds a checkpoint or a completed run's weights and ``overwrite`` is false.
     """
     run_dir = Path(run_dir)
-    found = [name for name in RESULT_ENTRIES if (run_dir / name).exists()]
+    found = [
+        name
+        for name in (*RESULT_ENTRIES, *KEPT_RESULTS)
+        if (run_dir / name).exists() and (name != "checkpoints" or _has_checkpoint(run_dir))
+    ]
     if not found:
         return None
     if not overwrite:
+        if not _has_checkpoint(run_dir) and not any((run_dir / name).exists() for name in KEPT_RESULTS):
+            partial = [name for name in PARTIAL_RESULTS if (run_dir / name).exists()]
+            for name in partial:
+                path = run_dir / name
+                shutil.rmtree(path) if path.is_dir() else path.unlink()
+            if partial:
+                print(
+                    f"run folder {str(run_dir)!r} holds the partial results of a launch stopped before its first "
+                    f"checkpoint ({', '.join(partial)}): with nothing to resume they are replaced and the run starts "
+                    "afresh",
+                    flush=True,
+                )
+            return None
+        what = "a checkpoint" if _has_checkpoint(run_dir) else "a completed run's weights.pt"
         raise RunFolderError(
-            f"run folder {str(run_dir)!r} already holds results ({', '.join(found)}) and this run would start from "
-            "scratch: resume it (checkpoint.resume=auto, with its checkpoint in checkpoints/last.pt), use another "
-            "folder, or pass checkpoint.overwrite=true to move the old results aside"
+            f"run folder {str(run_dir)!r} already holds results ({', '.join(found)}, with {what}) and this run would "
+            "start from scratch: resume it (checkpoint.resume=auto, or checkpoint.resume=<one of its "
+            "checkpoints/*.pt>), use another folder, or pass checkpoint.overwrite=true to move the old results aside"
         )
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
     aside = run_dir / PREVIOUS_DIR / stamp
@@ -228,6 +310,23 @@ def prepare_fresh_start(run_dir: str | os.PathLike, *, overwrite: bool) -> Path 
         os.replace(run_dir / name, aside / name)
     print(f"moved the previous results of {str(run_dir)!r} to {str(aside)!r}", flush=True)
     return aside
+
+
+def check_writable(folder: Path) -> None:
+    """Create ``folder`` if needed and write, ``fsync`` and remove a probe file there; :class:`RunFolderError`
+    naming the folder and the cause where that fails (so a launch stops before it trains, not at its first
+    checkpoint)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-probe.", suffix=".tmp") as probe:
+            probe.write(b"0")
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as err:
+        raise RunFolderError(
+            f"cannot write to {str(folder)!r} ({err.strerror or err}): the run's checkpoints go there; make it "
+            "writable, or choose another run folder"
+        ) from err
 
 
 #: Fingerprint entries that older checkpoints lack: every checkpoint from before the baseline is the paper's model.
@@ -243,8 +342,11 @@ LEGACY = {
 
 def open_checkpoints(run_dir: Path, config: TrainConfig, *, hidden_size: int) -> tuple[Checkpointer, dict | None]:
     """The run's :class:`~torchrl_cdd.trainers.checkpoint.Checkpointer` and the checkpoint to resume from
-    (``checkpoint.resume``), refused naming each setting that differs from the run's; with none, a clean folder
-    (:func:`prepare_fresh_start`)."""
+    (``checkpoint.resume``; with ``auto``, ``previous.pt`` where ``last.pt`` is unreadable), refused naming each
+    setting that differs from the run's; with none, a clean folder (:func:`prepare_fresh_start`).
+
+    Call it holding the folder's lock: it first removes the temporary and link files a killed launch left in
+    ``checkpoints/`` (saying so) and checks that the folder can be written."""
     c = config.checkpoint
     checkpointer = Checkpointer(
         Path(run_dir) / "checkpoints",
@@ -253,6 +355,14 @@ def open_checkpoints(run_dir: Path, config: TrainConfig, *, hidden_size: int) ->
         defaults=LEGACY,
         names=TrainConfig.fingerprint_names(),
     )
+    for folder in (Path(run_dir), checkpointer.directory):
+        removed = leftover_files(folder)
+        for path in removed:
+            path.unlink(missing_ok=True)
+        if removed:
+            names = ", ".join(p.name for p in removed)
+            print(f"removed {len(removed)} file(s) a stopped launch left in {str(folder)!r}: {names}", flush=True)
+    check_writable(checkpointer.directory)
     try:
         checkpoint = checkpointer.find(c.resume)
     except SettingsMismatchError as err:
