@@ -20,7 +20,7 @@ exits 1 when one fails::
     python benchmarks/kill_test.py --out kill_fast --stops 20 -- fidelity=improved replay.hindsight=1.0 loss.sac_updates=8
 
 Everything after ``--`` is a Hydra override of the run (default: ``preset=smoke`` at 40 epochs, a checkpoint every
-epoch, no progress bar).
+epoch, no progress bar; another ``preset=`` replaces the smoke preset).
 """
 
 from __future__ import annotations
@@ -40,11 +40,12 @@ from _cli import nonnegative_int, positive_int
 SIGNALS = {"term": signal.SIGTERM, "kill": signal.SIGKILL, "int": signal.SIGINT, "hup": signal.SIGHUP}
 #: a launch's own records, which differ between the two folders by design
 OWN_RECORDS = {"launches.csv", "train_cdd.log", ".hydra", "stdout.txt"}
-BASE = ["preset=smoke", "epochs=40", "checkpoint.every=1", "logger.progress_bar=false"]
+BASE = ["epochs=40", "checkpoint.every=1", "logger.progress_bar=false"]
 
 
 def command(run_dir: Path, overrides: list[str]) -> list[str]:
-    return [sys.executable, "-m", "torchrl_cdd.train", *BASE, *overrides, f"hydra.run.dir={run_dir}"]
+    preset = [] if any(o.startswith("preset=") for o in overrides) else ["preset=smoke"]
+    return [sys.executable, "-m", "torchrl_cdd.train", *preset, *BASE, *overrides, f"hydra.run.dir={run_dir}"]
 
 
 def launch(run_dir: Path, overrides: list[str]) -> subprocess.Popen:

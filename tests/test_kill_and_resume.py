@@ -49,8 +49,10 @@ def test_three_stops_of_a_short_run_resume_exactly(tmp_path: Path) -> None:
     [
         (),  # the smoke preset: fidelity=reference
         ("fidelity=improved", "replay.hindsight=1.0", "loss.sac_updates=8"),  # the fast presets' levers
+        ("preset=exp3_exceptions", "replay.batch_size=8"),  # Experiment 3's exception map
+        ("preset=baseline_sac_gru", "env.vocabulary=1", "replay.batch_size=8"),  # the SAC-GRU baseline
     ],
-    ids=["reference", "fast-levers"],
+    ids=["reference", "fast-levers", "exceptions", "sac-gru"],
 )
 def test_twenty_stops_resume_exactly(tmp_path: Path, overrides: tuple[str, ...]) -> None:
     _kill_test(tmp_path, 20, 0, "epochs=60", *overrides)
