@@ -51,7 +51,16 @@ def command(run_dir: Path, overrides: list[str]) -> list[str]:
 def launch(run_dir: Path, overrides: list[str]) -> subprocess.Popen:
     run_dir.mkdir(parents=True, exist_ok=True)
     out = (run_dir / "stdout.txt").open("a")
-    return subprocess.Popen(command(run_dir, overrides), stdout=out, stderr=subprocess.STDOUT)
+    # each launch starts with every signal's default action, as from a terminal (not SIGHUP ignored, as under nohup)
+    return subprocess.Popen(
+        command(run_dir, overrides), stdout=out, stderr=subprocess.STDOUT, preexec_fn=_default_signals
+    )
+
+
+def _default_signals() -> None:
+    for signum in SIGNALS.values():
+        if signum != signal.SIGKILL:
+            signal.signal(signum, signal.SIG_DFL)
 
 
 def timed_launch(run_dir: Path, overrides: list[str]) -> tuple[float, float]:

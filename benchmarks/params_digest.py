@@ -58,7 +58,7 @@ def main() -> None:
         args.out, epochs=args.epochs, seed=args.seed, progress_bar=False, logger=None, resume="never", **extra
     )
     run.train()
-    saved = run.gather_state()  # what a checkpoint holds: the models' and the SAC losses' states by name
+    saved = run.parts.state_dict()  # what a checkpoint holds: the models' and the SAC losses' states by name
     states = {k: saved[k] for k in MODEL_STATES if k in saved}
     for owner in sorted(states):
         total = sum(float(t.double().abs().sum()) for t in states[owner].values() if t.is_floating_point())

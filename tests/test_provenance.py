@@ -86,7 +86,7 @@ def test_each_launch_records_its_code_and_a_resume_on_other_code_is_refused_unle
     (launch,) = _read(tmp_path / "launches.csv")
     assert launch["source"] == code.source and launch["torchrl"] == code.torchrl
     saved = load_checkpoint(tmp_path / "checkpoints" / "last.pt")["state"]["launches"]
-    assert saved == [{"start_epoch": 0, **code.as_dict()}]
+    assert saved == [{"start_epoch": 0, "checkpoint": "", **code.as_dict()}]
 
     other = dataclasses.replace(code, source="e" * 64)
     monkeypatch.setattr(run_module, "current_code", lambda: other)

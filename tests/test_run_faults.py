@@ -218,3 +218,21 @@ def test_a_checkpoint_fault_during_training_is_one_line_exit_2_and_in_the_log(tm
     assert errors[0] in (tmp_path / "train_cdd.log").read_text()
     assert load_checkpoint(tmp_path / "checkpoints" / "last.pt")["epoch"] == 4
     assert load_checkpoint(tmp_path / "checkpoints" / "previous.pt")["epoch"] == 2
+
+
+def test_a_signal_the_launch_was_started_ignoring_stays_ignored() -> None:
+    """SIGHUP under ``nohup``: the user asked the run to survive a closed terminal."""
+    import signal
+
+    from torchrl_cdd.trainers.clocks import RunState
+    from torchrl_cdd.trainers.progress import Progress
+
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        progress = Progress(RunState(epochs=1), statistics=None, progress_bar=False)
+        progress.setup()
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) == progress._on_signal
+        progress.shutdown()
+    finally:
+        signal.signal(signal.SIGHUP, previous)

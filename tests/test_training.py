@@ -189,7 +189,7 @@ def test_a_checkpoint_that_would_run_code_is_refused_without_running(tmp_path: P
     run = CDDTrainingRun(tmp_path / "run", epochs=2, seed=0, checkpoint_every=2, **SMALL)
     run.train()
     state = torch.load(tmp_path / "run" / "checkpoints" / "last.pt", weights_only=True)["state"]
-    assert state["replay_pending"] is not None and isinstance(state["rng"]["numpy"]["key"], torch.Tensor)
+    assert state["replay"]["pending"] is not None and isinstance(state["rng"]["numpy"]["key"], torch.Tensor)
 
 
 # ---------------------------------------------------------------------------------------------------- training

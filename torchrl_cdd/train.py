@@ -203,7 +203,8 @@ def run() -> None:
     epoch or after the last stops at once with one line and exit code 128 + the signal (during training it asks
     for a checkpoint first: :class:`~torchrl_cdd.trainers.progress.Progress`)."""
     for signum in STOP_SIGNALS:
-        signal.signal(signum, _stop_outside_training)
+        if signal.getsignal(signum) is not signal.SIG_IGN:  # SIGHUP under nohup stays ignored
+            signal.signal(signum, _stop_outside_training)
     problem = check_overrides(sys.argv[1:])
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)

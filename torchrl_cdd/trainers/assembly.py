@@ -5,10 +5,8 @@ evaluator, the Trainer and the :class:`~torchrl_cdd.trainers.epoch.TrainingEpoch
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
 from functools import partial
 from pathlib import Path
-from typing import Any
 
 import torch
 from torch import nn
@@ -68,11 +66,11 @@ def make_run_replay(
 
 
 def make_training_collection(
-    config: TrainConfig, recipe: Recipe, agent: Agent, *, saved: Mapping[str, Any] | None, device: torch.device
+    config: TrainConfig, recipe: Recipe, agent: Agent, *, device: torch.device
 ) -> tuple[TrainingEnvs, Collector]:
-    """The training environment(s), rewound to a checkpoint's ``saved`` state, and the collector acting with the
-    recipe's policy."""
-    envs = TrainingEnvs(config, saved=saved, device=device)
+    """The training environment(s) and the collector acting with the recipe's policy (the environments' part
+    resets it when a resume rewinds them: :class:`~torchrl_cdd.trainers.collection.TrainingEnvs`)."""
+    envs = TrainingEnvs(config, device=device)
     policy, compile_policy = recipe.collector_policy(agent, config)
     collector = make_collector(
         envs.env,
@@ -82,6 +80,7 @@ def make_training_collection(
         device=device,
         compile_policy=compile_policy,
     )
+    envs.collector = collector
     return envs, collector
 
 
@@ -130,7 +129,6 @@ def build_epoch(
     replay: EpisodeReplayBuffer,
     task: tuple[Vocabulary, ExceptionMap],
     checkpointer: Checkpointer,
-    gather: Callable[[], dict[str, Any]],
     resumed_epoch: int | None,
 ) -> tuple[TrainingEpoch, Logger | None, ResultsWriter]:
     """The run's epoch on TorchRL's Trainer (registered), its logger and its results files."""
@@ -171,7 +169,6 @@ def build_epoch(
         evaluation=evaluation,
         metrics=LossLogger(state, results, statistics, logger, every=lg.scalar_every or config.epochs),
         checkpointer=checkpointer,
-        gather=gather,
         progress_display=Progress(state, statistics, progress_bar=lg.progress_bar),
         reset_envs=collector.reset if config.env.num_envs > 1 else None,
     )

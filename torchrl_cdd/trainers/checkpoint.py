@@ -270,6 +270,9 @@ class Checkpointer:
             them.
         defaults: fingerprint values that older checkpoints lack (:func:`load_checkpoint`).
         names: how a refusal names each fingerprint entry (its config key, e.g. ``optim.lr``).
+
+    :attr:`parts` is the run's registry (:class:`~torchrl_cdd.trainers.parts.RunParts`), assigned once the run
+    is built: :meth:`save` writes its ``state_dict``.
     """
 
     def __init__(
@@ -288,6 +291,8 @@ class Checkpointer:
         self.names = dict(names or {})
         #: the file the run resumed from (:meth:`find`), or None
         self.resumed_from: Path | None = None
+        #: the run's parts, whose state :meth:`save` writes
+        self.parts: Any | None = None
 
     @property
     def last_path(self) -> Path:
@@ -334,24 +339,9 @@ class Checkpointer:
         self.resumed_from = path
         return checkpoint
 
-    @staticmethod
-    def gather(parts: Mapping[str, Any]) -> dict[str, Any]:
-        """``{name: part.state_dict()}``: the checkpoint entries of parts that save themselves."""
-        return {name: part.state_dict() for name, part in parts.items()}
-
-    @staticmethod
-    def restore(state: Mapping[str, Any], parts: Mapping[str, Any]) -> None:
-        """Load each part's entry of a checkpoint's ``state``; a missing entry or a mismatched shape raises
-        :class:`CheckpointError` naming it."""
-        for name, part in parts.items():
-            try:
-                part.load_state_dict(state[name])
-            except (KeyError, RuntimeError, ValueError) as err:
-                raise CheckpointError(f"checkpoint does not match this run's {name}: {err}") from err
-
-    def save(self, epoch: int, state: Mapping[str, Any]) -> Path:
-        """Write ``last.pt``, keeping the one it replaces as ``previous.pt``, and, every ``keep_every`` epochs,
-        ``epoch_<N>.pt``.
+    def save(self, epoch: int, state: Mapping[str, Any] | None = None) -> Path:
+        """Write ``last.pt`` with ``state`` (default: :attr:`parts`' ``state_dict``), keeping the one it replaces
+        as ``previous.pt``, and, every ``keep_every`` epochs, ``epoch_<N>.pt``.
 
         The new checkpoint is written (and ``fsync``-ed) to a temporary file first; only then does the old
         ``last.pt`` become ``previous.pt`` (a hard link and an atomic rename) and the new one ``last.pt`` (an atomic
@@ -359,6 +349,10 @@ class Checkpointer:
         line naming the folder and the cause) leaves both ``last.pt`` and ``previous.pt`` as they were, and a kill
         at any moment leaves a ``last.pt`` that loads (at worst a temporary file, which :func:`leftover_files` finds
         clears)."""
+        if state is None:
+            if self.parts is None:
+                raise RuntimeError("the checkpointer holds no parts to save: assign checkpointer.parts first")
+            state = self.parts.state_dict()
         payload = _payload(epoch, state, self.fingerprint, FORMAT, None)
         tmp = write_temporary(self.last_path, payload)
         try:

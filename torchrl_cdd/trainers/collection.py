@@ -9,7 +9,7 @@ new collector's first reset draws what the uninterrupted run drew.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -24,36 +24,43 @@ __all__ = ["TrainingEnvs"]
 
 class TrainingEnvs:
     """The training environment(s) of ``config`` (``env.num_envs`` of them, seeded by ``seed``): ``env`` (what the
-    collector steps) and its checkpoint entries.
+    collector steps), and a run part (:mod:`~torchrl_cdd.trainers.parts`) holding their generators' states.
 
     With one environment it is a :class:`~torchrl_cdd.envs.CDDEnv`; with more, a ``ParallelEnv`` whose workers each
-    have their own generator, seeded apart by ``ParallelEnv.set_seed`` on a fresh start. ``saved`` is the
-    checkpoint's state on a resume (its ``train_env`` or ``train_envs`` entry is restored), else None.
+    have their own generator, seeded apart by ``ParallelEnv.set_seed``. :attr:`name` is the checkpoint entry:
+    ``train_env`` (one environment) or ``train_envs`` (one state per worker, in order).
+
+    A collector resets its environment when it is built, and hands over each episode after it has already reset
+    into the next one. So :meth:`load_state_dict` rewinds every generator to just before that last reset and then
+    resets :attr:`collector` (set once the collector is built), whose reset draws what the uninterrupted run drew.
     """
 
-    def __init__(self, config: TrainConfig, *, saved: Mapping[str, Any] | None, device: torch.device) -> None:
+    def __init__(self, config: TrainConfig, *, device: torch.device) -> None:
         num_envs, seed, env_kwargs = config.env.num_envs, config.seed, config.env_kwargs()
+        self.collector: Any | None = None
+        self.name = "train_env" if num_envs == 1 else "train_envs"
         if num_envs == 1:
             self.env: EnvBase = make_env(split="train", seed=seed, device=device, **env_kwargs)
-            if saved is not None:
-                self.env.set_rng_state(saved["train_env"], rewind_to_last_reset=True)
             return
         factory: Callable[[], EnvBase] = make_env_factory(split="train", seed=seed, device=device, **env_kwargs)
         self.env = ParallelEnv(num_envs, factory)
-        if saved is None:
-            self.env.set_seed(seed)
-            return
-        workers = saved.get("train_envs")
-        if not isinstance(workers, list) or len(workers) != num_envs:
-            raise CheckpointError(
-                f"checkpoint holds no random state for each of the {num_envs} training environments (it was "
-                "written by an older version, which could not resume several envs exactly)"
-            )
-        for index, worker_state in enumerate(workers):
-            self.env[index].set_rng_state(worker_state, rewind_to_last_reset=True)
+        self.env.set_seed(seed)
 
-    def state_entries(self) -> dict[str, Any]:
-        """The checkpoint entries: ``train_env`` (one environment) or ``train_envs`` (one per worker, in order)."""
+    def state_dict(self) -> Any:
         if isinstance(self.env, ParallelEnv):
-            return {"train_envs": list(self.env.rng_state())}
-        return {"train_env": self.env.rng_state()}
+            return list(self.env.rng_state())
+        return self.env.rng_state()
+
+    def load_state_dict(self, state: Any) -> None:
+        if not isinstance(self.env, ParallelEnv):
+            self.env.set_rng_state(state, rewind_to_last_reset=True)
+        else:
+            if not isinstance(state, list) or len(state) != self.env.num_workers:
+                raise CheckpointError(
+                    f"checkpoint holds no random state for each of the {self.env.num_workers} training environments "
+                    "(it was written by an older version, which could not resume several envs exactly)"
+                )
+            for index, worker_state in enumerate(state):
+                self.env[index].set_rng_state(worker_state, rewind_to_last_reset=True)
+        if self.collector is not None:
+            self.collector.reset()

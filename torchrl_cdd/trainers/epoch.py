@@ -92,8 +92,8 @@ class TrainingEpoch:
         statistics: the record step's ``episodes.csv`` and rates.
         evaluation: the evaluate step.
         metrics: the log step.
-        checkpointer (~torchrl_cdd.trainers.checkpoint.Checkpointer): the checkpoint step's files.
-        gather: returns the state the checkpoint step saves.
+        checkpointer (~torchrl_cdd.trainers.checkpoint.Checkpointer): the checkpoint step's files, holding the
+            run's parts (:class:`~torchrl_cdd.trainers.parts.RunParts`), which it saves.
         progress_display: the progress step's bar and stop signals.
         reset_envs: between epochs, for several training environments: restart every one (their episodes end
             at different steps).
@@ -111,14 +111,13 @@ class TrainingEpoch:
         evaluation: PeriodicEvaluation,
         metrics: LossLogger,
         checkpointer: Checkpointer,
-        gather: Callable[[], dict[str, Any]],
         progress_display: Progress,
         reset_envs: Callable[[], Any] | None = None,
     ) -> None:
         self.state, self.trainer, self.clocks = state, trainer, clocks
         self.batch_process, self.replay, self.statistics = batch_process, replay, statistics
         self.evaluation, self.metrics, self.progress_display = evaluation, metrics, progress_display
-        self.checkpointer, self.gather, self.reset_envs = checkpointer, gather, reset_envs
+        self.checkpointer, self.reset_envs = checkpointer, reset_envs
         self._collecting: timeit | None = None
         self._epoch_start = time.monotonic()
 
@@ -176,7 +175,7 @@ class TrainingEpoch:
                 self.metrics.flush()
         if self.clocks.checkpoint.due(epoch, epochs=epochs) or self.state.stop_requested:
             with timeit("checkpoint"):
-                self.checkpointer.save(epoch, self.gather())
+                self.checkpointer.save(epoch)
 
     def progress(self) -> None:
         """progress: the bar or line; after the last epoch or a stop signal, the Trainer's stop."""

@@ -15,7 +15,8 @@ __all__ = ["Progress", "STOP_SIGNALS", "PROGRESS_LINE_SECONDS"]
 
 
 #: The signals that ask a run for a checkpoint and a clean stop after the current epoch: Ctrl-C, ``kill`` and
-#: SLURM's preemption notice (``--signal=TERM@<seconds>``), and a closed terminal.
+#: SLURM's preemption notice (``--signal=TERM@<seconds>``), and a closed terminal. A signal the launch was started
+#: ignoring (SIGHUP under ``nohup``) stays ignored.
 STOP_SIGNALS: tuple[int, ...] = tuple(
     getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
 )
@@ -54,6 +55,8 @@ class Progress:
     def setup(self) -> None:
         self._previous_handlers = {}
         for signum in STOP_SIGNALS:
+            if signal.getsignal(signum) is signal.SIG_IGN:  # e.g. SIGHUP under nohup: the user asked to ignore it
+                continue
             try:
                 self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
             except ValueError:  # not the main thread: leave the signals alone

@@ -2,7 +2,7 @@
 
 A recipe turns a :class:`~torchrl_cdd.trainers.config.TrainConfig` into the agent, its losses, optimisers and
 optimisation stepper (:meth:`Recipe.build`), names the weights a checkpoint holds beyond the losses' own
-(:meth:`Recipe.model_state`), and strips what the acting policy wrote that training recomputes
+(:meth:`Recipe.modules`), and strips what the acting policy wrote that training recomputes
 (:meth:`Recipe.batch_process`). :class:`~torchrl_cdd.trainers.CDDTrainingRun` picks one by
 ``agent.architecture`` (:data:`RECIPES`) and never branches on it.
 
@@ -12,7 +12,7 @@ optimisation stepper (:meth:`Recipe.build`), names the weights a checkpoint hold
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -80,15 +80,6 @@ class Recipe:
 
     def modules(self, agent: Agent) -> dict[str, nn.Module]:
         return {name: getattr(agent, name) for name in self.model_modules}
-
-    def model_state(self, agent: Agent) -> dict[str, Any]:
-        """The weights outside the SAC loss, by :attr:`model_modules` name."""
-        return {name: module.state_dict() for name, module in self.modules(agent).items()}
-
-    def load_model_state(self, agent: Agent, state: Mapping[str, Any]) -> None:
-        for name, module in self.modules(agent).items():
-            module.load_state_dict(state[name])
-            module.eval()
 
     def batch_process(self, batch: TensorDictBase) -> TensorDictBase:
         """The collected batch without what the acting policy wrote that every update recomputes."""

@@ -11,20 +11,20 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from torchrl_cdd.devices import parse_device
 from torchrl_cdd.provenance import current_code
 from torchrl_cdd.trainers.assembly import build_epoch, make_run_replay, make_training_collection
-from torchrl_cdd.trainers.checkpoint import (
-    Checkpointer,
-    CheckpointError,
-    capture_rng_state,
-    restore_rng_state,
-    seed_everything,
-    warn_if_other_threads,
-)
+from torchrl_cdd.trainers.checkpoint import seed_everything
 from torchrl_cdd.trainers.config import TrainConfig
+from torchrl_cdd.trainers.parts import (
+    EpochCount,
+    GlobalRandomStates,
+    LaunchHistory,
+    ModelWeights,
+    RunParts,
+    ThreadCount,
+    TrainerFrames,
+)
 from torchrl_cdd.trainers.recipes import RECIPES
 from torchrl_cdd.trainers.run_folder import RunFolderLock, check_resume_code, open_checkpoints, record_launch
 from torchrl_cdd.trainers.weights import save_weights
@@ -55,84 +55,88 @@ class CDDTrainingRun:
         self.max_steps, self.device = config.env.max_steps, parse_device(config.device)
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        #: the code of every launch so far, with its start epoch and the checkpoint it resumed from
+        self.launches = LaunchHistory()
         self._lock = RunFolderLock(self.run_dir)
         self._lock.acquire()  # released by close(), or here if building fails
         try:
-            self.vocabulary, self.exceptions = task = config.task()
-            hidden_size = self.recipe.hidden_size(config)
-            self.checkpointer, checkpoint = open_checkpoints(self.run_dir, config, hidden_size=hidden_size)
-            self.fingerprint = self.checkpointer.fingerprint
-            saved = None if checkpoint is None else checkpoint["state"]
-            #: the code of every launch so far (provenance.CodeVersion dicts with their start epoch), in the checkpoint
-            self.launches: list[dict[str, Any]] = [] if saved is None else list(saved.get("launches", []))
-            if saved is not None:
-                other = check_resume_code(
-                    self.checkpointer.resumed_from,
-                    self.launches,
-                    current_code(),
-                    allow=config.checkpoint.allow_other_code,
-                )
-                if other is not None:
-                    print(other, flush=True)
-            seed_everything(config.seed)
-            self.agent, self.losses, self.optimizers, self.stepper = self.recipe.build(config, self.device)
-            self.replay = make_run_replay(config, task, self.device)
-            self.training_envs, self.collector = make_training_collection(
-                config, self.recipe, self.agent, saved=saved, device=self.device
-            )
-            self.train_env = self.training_envs.env
-            self.epoch, self.logger, self.results = build_epoch(
-                config, self.run_dir, collector=self.collector, recipe=self.recipe, agent=self.agent,
-                losses=self.losses, stepper=self.stepper, replay=self.replay, task=task,
-                checkpointer=self.checkpointer, gather=self.gather_state,
-                resumed_epoch=None if saved is None else int(saved["epoch"]),
-            )  # fmt: skip
-            self.state, self.trainer, self.evaluator = self.epoch.state, self.epoch.trainer, self.epoch.evaluator
-            if saved is not None:
-                self._restore(saved)
-            elif self.logger is not None and hparams:
-                self.logger.log_hparams(dict(hparams))
+            self._build(config, hparams)
         except BaseException:
             self._lock.release()
             raise
 
-    # ------------------------------------------------------------------------------------------ checkpoints
-    def _stateful(self) -> dict[str, Any]:
-        """The parts saved by name with their own ``state_dict``."""
-        e, parts = self.epoch, {"sac": self.losses.sac, "stepper": self.stepper}
-        return {**parts, "statistics": e.statistics, "loss_logger": e.metrics, "evaluation": e.evaluation}
+    # ------------------------------------------------------------------------------------------ build, restore
+    def _build(self, config: TrainConfig, hparams: Mapping[str, Any] | None) -> None:
+        self.vocabulary, self.exceptions = task = config.task()
+        self.checkpointer, checkpoint = open_checkpoints(
+            self.run_dir, config, hidden_size=self.recipe.hidden_size(config)
+        )
+        self.fingerprint = self.checkpointer.fingerprint
+        saved = None if checkpoint is None else checkpoint["state"]
+        seed_everything(config.seed)
+        self.agent, self.losses, self.optimizers, self.stepper = self.recipe.build(config, self.device)
+        self.replay = make_run_replay(config, task, self.device)
+        self.training_envs, self.collector = make_training_collection(
+            config, self.recipe, self.agent, device=self.device
+        )
+        self.train_env = self.training_envs.env
+        resumed_epoch = None if saved is None else int(saved["epoch"])
+        self.epoch, self.logger, self.results = build_epoch(
+            config,
+            self.run_dir,
+            collector=self.collector,
+            recipe=self.recipe,
+            agent=self.agent,
+            losses=self.losses,
+            stepper=self.stepper,
+            replay=self.replay,
+            task=task,
+            checkpointer=self.checkpointer,
+            resumed_epoch=resumed_epoch,
+        )
+        self.state, self.trainer, self.evaluator = self.epoch.state, self.epoch.trainer, self.epoch.evaluator
+        self.parts = self.checkpointer.parts = self._parts()
+        if saved is not None:
+            self._restore(saved)
+        elif self.logger is not None and hparams:
+            self.logger.log_hparams(dict(hparams))
 
-    def gather_state(self) -> dict[str, Any]:
-        """Everything needed to continue the run exactly: models, optimisers, replay, every RNG, counters."""
-        replay = self.epoch.replay.state_dict()
-        state = {
-            **self.recipe.model_state(self.agent),
-            **Checkpointer.gather(self._stateful()),
-            "replay": replay["replay_buffer"],
-            "replay_pending": replay["pending"],
-            "rng": capture_rng_state(),
-            # the Trainer's frame count (its stop criterion); the stepper counts the updates
-            "trainer": {"collected_frames": self.trainer.collected_frames},
-            "epoch": self.state.epoch,
-            "launches": list(self.launches),
-            # the float results depend on it (about 1e-5 relative from epoch 2 on CPU): recorded, checked on resume
-            "threads": torch.get_num_threads(),
-        }
-        state.update(self.training_envs.state_entries())
-        return state
+    def _parts(self) -> RunParts:
+        """Everything a checkpoint holds, by name, in the order a resume restores it (the global random states
+        last): the models, the SAC loss, the optimisers' stepper, the replay, the training environments'
+        generators, the statistics, the metrics log, the evaluation, the counters and the records."""
+        model = {name: ModelWeights(module) for name, module in self.recipe.modules(self.agent).items()}
+        e = self.epoch
+        return RunParts(
+            {
+                **model,
+                "replay": e.replay,
+                "sac": self.losses.sac,
+                "stepper": self.stepper,
+                "statistics": e.statistics,
+                "loss_logger": e.metrics,
+                "evaluation": e.evaluation,
+                self.training_envs.name: self.training_envs,
+                "threads": ThreadCount(),
+                "trainer": TrainerFrames(self.trainer),
+                "epoch": EpochCount(self.state, self.results),
+                "launches": self.launches,
+                "rng": GlobalRandomStates(),
+            }
+        )
 
-    def _restore(self, s: Mapping[str, Any]) -> None:
-        try:
-            self.recipe.load_model_state(self.agent, s)
-            self.epoch.replay.load_state_dict({"replay_buffer": s["replay"], "pending": s.get("replay_pending")})
-        except (KeyError, RuntimeError, ValueError) as err:
-            raise CheckpointError(f"checkpoint does not match this run's models or replay: {err}") from err
-        Checkpointer.restore(s, self._stateful())
-        warn_if_other_threads(s.get("threads"))
-        self.trainer.collected_frames = s["trainer"]["collected_frames"]
-        self.state.epoch = int(s["epoch"])
-        self.results.truncate(self.state.epoch)
-        restore_rng_state(s["rng"])
+    def _restore(self, saved: Mapping[str, Any]) -> None:
+        """Check the code that wrote ``saved`` (:func:`~torchrl_cdd.trainers.run_folder.check_resume_code`), then
+        load every part."""
+        other = check_resume_code(
+            self.checkpointer.resumed_from,
+            saved.get("launches", []),
+            current_code(),
+            allow=self.config.checkpoint.allow_other_code,
+        )
+        if other is not None:
+            print(other, flush=True)
+        self.parts.load_state_dict(saved)
 
     # ------------------------------------------------------------------------------------------ running
     @property
@@ -149,7 +153,7 @@ class CDDTrainingRun:
             record_launch(
                 self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs, code=code, checkpoint=checkpoint
             )
-            self.launches.append({"start_epoch": self.state.epoch, "checkpoint": checkpoint, **code.as_dict()})
+            self.launches.launches.append({"start_epoch": self.state.epoch, "checkpoint": checkpoint, **code.as_dict()})
         self.epoch.before_first()
         try:
             if self.state.epoch < self.epochs:
@@ -165,10 +169,10 @@ class CDDTrainingRun:
         when the run completes (and by a relaunch of a complete run that a kill stopped before it was written)."""
         return save_weights(
             self.run_dir / "weights.pt",
-            modules={**self.recipe.model_state(self.agent), "sac": self.losses.sac.state_dict()},
+            modules={name: self.parts[name].state_dict() for name in (*self.recipe.model_modules, "sac")},
             config=self.config,
             epoch=self.state.epoch,
-            launches=self.launches,
+            launches=self.launches.state_dict(),
         )
 
     def close(self) -> None:
