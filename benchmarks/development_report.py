@@ -18,7 +18,7 @@ Rows after ``--epochs`` (default 10,000, the measurement's span) are left out: a
 has 60,000) stopped by SIGTERM after its sweep at 10,000 still finishes the epoch it is in.
 
 ``--pack RUN --preset NAME --seed N`` first copies a run folder's CSVs (gzip-compressed), its ``config.yaml`` and
-its ``time.txt`` into ``<root>/NAME/seedN/``.
+its ``time.txt`` (each absolute path in it reduced to its last part) into ``<root>/NAME/seedN/``.
 
     python benchmarks/development_report.py docs/_static/development --pack <run folder> --preset fast --seed 0
     python benchmarks/development_report.py docs/_static/development
@@ -142,9 +142,17 @@ def pack(run_dir: Path, target: Path) -> None:
             raise FileNotFoundError(f"{str(src)!r} is missing")
         with src.open("rb") as f_in, gzip.open(target / f"{name}.gz", "wb", compresslevel=9) as f_out:
             shutil.copyfileobj(f_in, f_out)
-    for name in ("config.yaml", "time.txt"):
-        if (run_dir / name).exists():
-            shutil.copyfile(run_dir / name, target / name)
+    if (run_dir / "config.yaml").exists():
+        shutil.copyfile(run_dir / "config.yaml", target / "config.yaml")
+    if (run_dir / "time.txt").exists():  # its command line names the machine's folders: keep the last parts only
+        text = (run_dir / "time.txt").read_text()
+        (target / "time.txt").write_text(strip_local_paths(text))
+
+
+def strip_local_paths(text: str) -> str:
+    """``/a/b/python -m x hydra.run.dir=/c/d/run`` -> ``python -m x hydra.run.dir=run``: every absolute path in
+    ``text`` reduced to its last part."""
+    return re.sub(r"(?<![\w.])/(?:[^\s/\"']+/)+([^\s/\"']+)", r"\1", text)
 
 
 def report(runs: list[Run], random: dict[str, dict[str, float]], block: int) -> str:

@@ -127,3 +127,45 @@ def test_development_report_reads_a_run_up_to_the_measurements_last_epoch(tmp_pa
         (5, 5, (1, 1)),
     ]
     assert run.sweeps == {2: {"unlearned_deterministic": (1, 1)}}
+
+
+def test_pack_strips_the_machines_folders_from_the_time_record() -> None:
+    import development_report
+
+    line = 'Command being timed: "/opt/x/.venv/bin/python -m torchrl_cdd.train seed=1 hydra.run.dir=/srv/runs/p/q"'
+    assert development_report.strip_local_paths(line) == (
+        'Command being timed: "python -m torchrl_cdd.train seed=1 hydra.run.dir=q"'
+    )
+    assert development_report.strip_local_paths("1/2 of it, and a ratio 3/4") == "1/2 of it, and a ratio 3/4"
+
+
+def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
+    """A short real run packed as a probe: its blocks, its unlearned curve, the diagnostics and the cost."""
+    import probe_report
+
+    from torchrl_cdd.trainers import CDDTrainingRun
+
+    run_dir = tmp_path / "run"
+    settings = dict(vocabulary=1, batch_size=2, replay_capacity=8, test_every=0, sweep_every=0, unlearned_every=2)
+    settings.update(sweep_max_goals=3, scalar_every=1, strip_every=0, progress_bar=False, logger=None, keep_every=0)
+    CDDTrainingRun(run_dir, epochs=4, seed=0, checkpoint_every=0, **settings).train()
+    (run_dir / "time.txt").write_text(_time_record("0:40.00", 36.0, 4.0))
+    root = tmp_path / "probes"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "probe_report.py"), str(root), "--block", "2"]
+        + ["--pack", str(run_dir), "--name", "tiny", "--keys", "replay.hindsight=1.0"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    text = (root / "probes.md").read_text()
+    assert "Keys: `replay.hindsight=1.0`; 4 epochs; 0.01 CPU h for 4 epochs." in text
+    rows = [line for line in text.splitlines() if line.startswith("| 1-2 |") or line.startswith("| 3-4 |")]
+    assert len(rows) == 2 and all("n=3)" in row for row in rows)  # the curve: three unlearned goals at 2 and 4
+    assert (root / "tiny" / "launches.csv").exists()
+    blocks = [{"start": 1, "end": 1000, "learned": (1, 4), "curve": [1, 1, 0]}]
+    blocks.append({"start": 1001, "end": 2000, "learned": (2, 4), "curve": None})
+    assert probe_report._core_hours_to(blocks, 0.5, "learned", 1.8) == "1,001-2,000, 1.00 core-h"
+    assert probe_report._core_hours_to(blocks, 0.5, "unlearned", 1.8) == "1-1,000, 0.50 core-h"
+    assert probe_report._core_hours_to(blocks, 0.7, "unlearned", None) == "not reached"
