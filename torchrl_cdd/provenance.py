@@ -119,7 +119,7 @@ class CodeVersion:
         return f"torchrl-cdd {self.version} {where}, source {_short(self.source, True)}"
 
 
-def _short(value: Any, digest: bool) -> str:
+def _short(value: object, digest: bool) -> str:
     if value is None:
         return "unrecorded"
     return str(value)[:12] if digest else str(value)

@@ -13,13 +13,17 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
+from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ParallelEnv
 
 from torchrl_cdd.trainers.builders import make_env, make_env_factory
 from torchrl_cdd.trainers.checkpoint import CheckpointError
 from torchrl_cdd.trainers.config import TrainConfig
 
-__all__ = ["TrainingEnvs"]
+__all__ = ["TrainingEnvs", "GeneratorStates"]
+
+#: The training environments' generator states: one environment's, or one per worker of a ``ParallelEnv``.
+GeneratorStates = dict[str, Any] | list[dict[str, Any]]
 
 
 class TrainingEnvs:
@@ -37,7 +41,7 @@ class TrainingEnvs:
 
     def __init__(self, config: TrainConfig, *, device: torch.device) -> None:
         num_envs, seed, env_kwargs = config.env.num_envs, config.seed, config.env_kwargs()
-        self.collector: Any | None = None
+        self.collector: Collector | None = None
         self.name = "train_env" if num_envs == 1 else "train_envs"
         if num_envs == 1:
             self.env: EnvBase = make_env(split="train", seed=seed, device=device, **env_kwargs)
@@ -46,12 +50,12 @@ class TrainingEnvs:
         self.env = ParallelEnv(num_envs, factory)
         self.env.set_seed(seed)
 
-    def state_dict(self) -> Any:
+    def state_dict(self) -> GeneratorStates:
         if isinstance(self.env, ParallelEnv):
             return list(self.env.rng_state())
         return self.env.rng_state()
 
-    def load_state_dict(self, state: Any) -> None:
+    def load_state_dict(self, state: GeneratorStates) -> None:
         if not isinstance(self.env, ParallelEnv):
             self.env.set_rng_state(state, rewind_to_last_reset=True)
         else:

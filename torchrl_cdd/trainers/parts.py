@@ -16,6 +16,7 @@ from typing import Any, Protocol
 
 import torch
 from torch import nn
+from torchrl.trainers import Trainer
 
 from torchrl_cdd.trainers.checkpoint import (
     CheckpointError,
@@ -23,6 +24,8 @@ from torchrl_cdd.trainers.checkpoint import (
     restore_rng_state,
     warn_if_other_threads,
 )
+from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.results import ResultsWriter
 
 __all__ = [
     "Stateful",
@@ -106,7 +109,7 @@ class GlobalRandomStates:
 class TrainerFrames:
     """TorchRL's Trainer's frame count (its stop criterion; the stepper counts the updates)."""
 
-    def __init__(self, trainer: Any) -> None:
+    def __init__(self, trainer: Trainer) -> None:
         self.trainer = trainer
 
     def state_dict(self) -> dict[str, int]:
@@ -120,7 +123,7 @@ class EpochCount:
     """The completed epochs; loaded, the results files are cut back to them (rows of later epochs came from a
     launch that stopped after the checkpoint)."""
 
-    def __init__(self, state: Any, results: Any) -> None:
+    def __init__(self, state: RunState, results: ResultsWriter) -> None:
         self.state = state
         self.results = results
 

@@ -32,7 +32,7 @@ __all__ = ["WEIGHTS_FORMAT", "save_weights", "load_weights", "provenance_of"]
 WEIGHTS_FORMAT = "torchrl-cdd-weights"
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: object) -> object:
     """A config value as plain data (a Vocabulary or an exception map by its name)."""
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
