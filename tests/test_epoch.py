@@ -8,8 +8,7 @@ from pathlib import Path
 import pytest
 
 from torchrl_cdd.trainers import CDDTrainingRun
-from torchrl_cdd.trainers.clocks import Clock
-from torchrl_cdd.trainers.epoch import EpochClocks
+from torchrl_cdd.trainers.clocks import Clock, EpochClocks
 
 
 def test_clocks_say_which_epochs_run_a_step() -> None:

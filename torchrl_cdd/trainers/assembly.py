@@ -19,10 +19,10 @@ from torchrl_cdd.language import ExceptionMap, Vocabulary
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.trainers.builders import make_collector, make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
-from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.clocks import EpochClocks, RunState
 from torchrl_cdd.trainers.collection import TrainingEnvs
 from torchrl_cdd.trainers.config import TrainConfig
-from torchrl_cdd.trainers.epoch import EpochClocks, TrainingEpoch
+from torchrl_cdd.trainers.epoch import TrainingEpoch
 from torchrl_cdd.trainers.evaluation import Evaluator, PeriodicEvaluation
 from torchrl_cdd.trainers.hindsight import FeedbackHindsight
 from torchrl_cdd.trainers.metrics import LossLogger
@@ -193,10 +193,7 @@ def _periodic_evaluation(
         state,
         evaluator,
         statistics,
-        test=clocks.test,
-        sweep=clocks.sweep,
-        strip=clocks.strip,
-        unlearned=clocks.unlearned,
+        clocks=clocks,
         sweep_max_goals=config.eval.sweep_max_goals,
         strip_writer=partial(_write_behaviour, evaluator, policy, logger, config.env.max_steps),
     )

@@ -178,18 +178,29 @@ def load_checkpoint(
         if field not in payload:
             raise CheckpointError(f"checkpoint {str(path)!r} lacks its {field!r} entry")
     if fingerprint is not None:
-        saved = {**dict(defaults or {}), **payload["fingerprint"]}
-        names = dict(names or {})
-        diffs = [
-            f"{names.get(k, k)}: checkpoint has {saved.get(k, '<missing>')!r}, this run has {v!r}"
-            for k, v in fingerprint.items()
-            if saved.get(k, "<missing>") != v
-        ]
-        if diffs:
-            raise SettingsMismatchError(
-                f"checkpoint {str(path)!r} was written by a run with other settings: " + "; ".join(diffs)
-            )
+        _check_fingerprint(path, payload["fingerprint"], fingerprint, defaults or {}, names or {})
     return payload
+
+
+def _check_fingerprint(
+    path: Path,
+    recorded: Mapping[str, Any],
+    fingerprint: Mapping[str, Any],
+    defaults: Mapping[str, Any],
+    names: Mapping[str, str],
+) -> None:
+    """:class:`SettingsMismatchError` naming every entry of ``fingerprint`` that the checkpoint's ``recorded`` one
+    (completed by ``defaults``) does not equal."""
+    saved = {**dict(defaults), **recorded}
+    diffs = [
+        f"{names.get(k, k)}: checkpoint has {saved.get(k, '<missing>')!r}, this run has {v!r}"
+        for k, v in fingerprint.items()
+        if saved.get(k, "<missing>") != v
+    ]
+    if diffs:
+        raise SettingsMismatchError(
+            f"checkpoint {str(path)!r} was written by a run with other settings: " + "; ".join(diffs)
+        )
 
 
 def tensordict_to_plain(td: TensorDictBase | None) -> dict[str, Any] | None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-__all__ = ["Clock", "RunState", "TIMING_HISTORY"]
+__all__ = ["EpochClocks", "Clock", "RunState", "TIMING_HISTORY"]
 
 #: how many recent epochs' timings and step counts :class:`RunState` keeps
 TIMING_HISTORY = 1000
@@ -65,3 +65,37 @@ class RunState:
         """The environment steps of the coming epoch's training episodes."""
         self.epoch_steps.append(steps)
         del self.epoch_steps[:-TIMING_HISTORY]
+
+
+@dataclass(frozen=True)
+class EpochClocks:
+    """The epoch's periodic steps (config keys in brackets): the generalisation test (``eval.test_every``, epoch 0
+    included), the sweeps (``eval.sweep_every``), the unlearned curve (``eval.unlearned_every``), the behaviour film (``logger.strip_every``), the metrics log
+    (``logger.scalar_every``, and the last epoch) and the checkpoint (``checkpoint.every``, and the last epoch)."""
+
+    test: Clock
+    sweep: Clock
+    strip: Clock
+    log: Clock
+    checkpoint: Clock
+    unlearned: Clock = Clock("unlearned", 0)
+
+    @classmethod
+    def of(
+        cls,
+        *,
+        test_every: int,
+        sweep_every: int,
+        strip_every: int,
+        log_every: int,
+        checkpoint_every: int,
+        unlearned_every: int = 0,
+    ) -> EpochClocks:
+        return cls(
+            test=Clock("test", test_every, skip_zero=False),
+            sweep=Clock("sweep", sweep_every),
+            unlearned=Clock("unlearned", unlearned_every),
+            strip=Clock("strip", strip_every),
+            log=Clock("log", log_every, at_end=True),
+            checkpoint=Clock("checkpoint", checkpoint_every, at_end=True),
+        )

@@ -28,7 +28,6 @@ from __future__ import annotations
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from tensordict import TensorDictBase
@@ -36,48 +35,14 @@ from torchrl import timeit
 from torchrl.trainers import Trainer
 
 from torchrl_cdd.trainers.checkpoint import Checkpointer
-from torchrl_cdd.trainers.clocks import Clock, RunState
+from torchrl_cdd.trainers.clocks import EpochClocks, RunState
 from torchrl_cdd.trainers.evaluation import EvaluationInterrupted, Evaluator, PeriodicEvaluation
 from torchrl_cdd.trainers.metrics import LossLogger
 from torchrl_cdd.trainers.progress import Progress
 from torchrl_cdd.trainers.replay import EpisodeReplayTrainer
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
-__all__ = ["EpochClocks", "TrainingEpoch"]
-
-
-@dataclass(frozen=True)
-class EpochClocks:
-    """The epoch's periodic steps (config keys in brackets): the generalisation test (``eval.test_every``, epoch 0
-    included), the sweeps (``eval.sweep_every``), the unlearned curve (``eval.unlearned_every``), the behaviour film (``logger.strip_every``), the metrics log
-    (``logger.scalar_every``, and the last epoch) and the checkpoint (``checkpoint.every``, and the last epoch)."""
-
-    test: Clock
-    sweep: Clock
-    strip: Clock
-    log: Clock
-    checkpoint: Clock
-    unlearned: Clock = Clock("unlearned", 0)
-
-    @classmethod
-    def of(
-        cls,
-        *,
-        test_every: int,
-        sweep_every: int,
-        strip_every: int,
-        log_every: int,
-        checkpoint_every: int,
-        unlearned_every: int = 0,
-    ) -> EpochClocks:
-        return cls(
-            test=Clock("test", test_every, skip_zero=False),
-            sweep=Clock("sweep", sweep_every),
-            unlearned=Clock("unlearned", unlearned_every),
-            strip=Clock("strip", strip_every),
-            log=Clock("log", log_every, at_end=True),
-            checkpoint=Clock("checkpoint", checkpoint_every, at_end=True),
-        )
+__all__ = ["TrainingEpoch"]
 
 
 class TrainingEpoch:

@@ -27,7 +27,7 @@ from torchrl.modules.utils import get_env_transforms_from_module
 from torchrl_cdd import keys
 from torchrl_cdd.language import Goal, Vocabulary
 from torchrl_cdd.trainers.checkpoint import capture_rng_state, restore_rng_state
-from torchrl_cdd.trainers.clocks import Clock, RunState
+from torchrl_cdd.trainers.clocks import EpochClocks, RunState
 from torchrl_cdd.trainers.results import EpisodeRecord
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
@@ -242,18 +242,17 @@ class PeriodicEvaluation:
         evaluator: Evaluator,
         statistics: EpisodeStatistics,
         *,
-        test: Clock,
-        sweep: Clock,
-        strip: Clock,
-        unlearned: Clock | None = None,
+        clocks: EpochClocks,
         sweep_max_goals: int | None = None,
         strip_writer: Callable[[int], None] | None = None,
     ) -> None:
         self.state = state
         self.evaluator = evaluator
         self.statistics = statistics
-        self.test, self.sweep, self.strip = test, sweep, strip
-        self.unlearned = unlearned or Clock("unlearned", 0)
+        self.test = clocks.test
+        self.sweep = clocks.sweep
+        self.strip = clocks.strip
+        self.unlearned = clocks.unlearned
         self.sweep_max_goals = sweep_max_goals
         self.strip_writer = strip_writer
 
