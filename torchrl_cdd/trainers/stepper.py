@@ -175,14 +175,14 @@ class CDDOptimizationStepper(DelayedActorStepper):
         """
         mask = batch.get(keys.MASK, None)
         reward = batch.get(("next", keys.REWARD)).detach()
-        success = batch.get(("next", keys.SUCCESS))
-        won = success.reshape(*success.shape[:2], -1).any(-1).any(-1).float()
-        sac = self.losses.sac
-        return {
+        out = {
             "extrinsic_reward": masked_mean(reward, mask),
-            "batch_wins": won.mean(),
-            "q_action_spread": sac.q_action_spread(batch[:SPREAD_EPISODES], _spread_actions(reward)),
+            "q_action_spread": self.losses.sac.q_action_spread(batch[:SPREAD_EPISODES], _spread_actions(reward)),
         }
+        success = batch.get(("next", keys.SUCCESS), None)
+        if success is not None:  # the environment's (a batch made by hand may have none)
+            out["batch_wins"] = success.reshape(*success.shape[:2], -1).any(-1).any(-1).float().mean()
+        return out
 
     def _joint_sac_steps(self, batch: TensorDictBase, actor_step: bool) -> TensorDictBase:
         """``improved``: one SAC forward pass; one backward pass over the critic, α and (actor updates) actor terms."""
