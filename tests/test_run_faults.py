@@ -236,3 +236,73 @@ def test_a_signal_the_launch_was_started_ignoring_stays_ignored() -> None:
         progress.shutdown()
     finally:
         signal.signal(signal.SIGHUP, previous)
+
+
+def test_a_launch_killed_during_the_pending_evaluation_leaves_no_duplicate_rows(tmp_path: Path, monkeypatch) -> None:
+    """A stop during a sweep leaves its epoch's evaluation pending; the next launch evaluates it first and writes its
+    rows. Killed before that launch's checkpoint, the one after must cut those rows (they follow the checkpoint),
+    so the run ends as an uninterrupted one, TensorBoard included."""
+    import signal
+
+    import torchrl_cdd.trainers.evaluation as evaluation
+    from torchrl_cdd.trainers.checkpoint import Checkpointer
+
+    settings = dict(SMALL, test_every=2, sweep_every=2, sweep_max_goals=1, epochs=4, seed=4, logger="tensorboard")
+    straight = CDDTrainingRun(tmp_path / "straight", checkpoint_every=0, **settings)
+    straight.train()
+
+    run_dir = tmp_path / "stopped"
+    first = CDDTrainingRun(run_dir, checkpoint_every=0, **settings)
+    real_run_episode = evaluation.run_episode
+
+    def stop_in_the_sweep(env, policy, **kwargs):
+        if "goal" in kwargs:
+            first.state.stop_requested, first.state.stop_signal = True, signal.SIGTERM
+        return real_run_episode(env, policy, **kwargs)
+
+    monkeypatch.setattr(evaluation, "run_episode", stop_in_the_sweep)
+    first.train()
+    monkeypatch.undo()
+    assert load_checkpoint(run_dir / "checkpoints" / "last.pt")["state"]["evaluation"]["pending"] == 2
+
+    class Killed(BaseException):
+        pass
+
+    def killed(self, epoch, state=None):
+        raise Killed  # as SIGKILL after the pending evaluation wrote its rows, before its checkpoint
+
+    second = CDDTrainingRun(run_dir, checkpoint_every=0, **settings)
+    monkeypatch.setattr(Checkpointer, "save", killed)
+    with pytest.raises(Killed):
+        second.train()
+    monkeypatch.undo()
+    assert [r for r in (run_dir / "episodes.csv").read_text().splitlines() if r.startswith("2,sweep")]  # written
+    CDDTrainingRun(run_dir, checkpoint_every=0, **settings).train()
+    assert (run_dir / "episodes.csv").read_text() == (tmp_path / "straight" / "episodes.csv").read_text()
+
+    def scalars(folder: Path) -> list[str]:
+        return [r for r in (folder / "scalars.csv").read_text().splitlines() if ",time/" not in r]
+
+    assert scalars(run_dir) == scalars(tmp_path / "straight")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    def events(folder: Path) -> dict[str, list[tuple[int, float]]]:
+        acc = EventAccumulator(str(folder / "tb"), size_guidance={"scalars": 0})
+        acc.Reload()
+        tags = [t for t in acc.Tags()["scalars"] if not t.startswith("time/")]
+        return {t: [(e.step, e.value) for e in acc.Scalars(t)] for t in tags}
+
+    assert events(run_dir) == events(tmp_path / "straight")
+
+
+def test_the_behaviour_film_draws_no_number_that_training_uses(tmp_path: Path) -> None:
+    """The dashboard's film (every logger.strip_every epochs) is isolated as a sweep is: a run with it trains and
+    tests exactly as one without it."""
+    settings = dict(SMALL, test_every=2, epochs=4, seed=3, logger="tensorboard")
+    plain = CDDTrainingRun(tmp_path / "plain", checkpoint_every=0, **settings)
+    plain.train()
+    filmed = CDDTrainingRun(tmp_path / "filmed", checkpoint_every=0, **{**settings, "strip_every": 2})
+    filmed.train()
+    assert (tmp_path / "filmed" / "episodes.csv").read_text() == (tmp_path / "plain" / "episodes.csv").read_text()
+    for k, v in plain.losses.sac.state_dict().items():
+        assert torch.equal(v, filmed.losses.sac.state_dict()[k]), k

@@ -104,11 +104,11 @@ def make_evaluator(
     )
 
 
-def make_logger(config: TrainConfig, run_dir: Path, *, resumed_epoch: int | None) -> Logger | None:
-    """TensorBoard (its events after the checkpoint's epoch purged on a resume), TorchRL's CSV logger, or none."""
+def make_logger(config: TrainConfig, run_dir: Path, *, purge_step: int | None) -> Logger | None:
+    """TensorBoard (on a resume, its events from ``purge_step`` on dropped: those a stopped launch logged after the
+    checkpoint), TorchRL's CSV logger, or none."""
     if config.logger.backend == "tensorboard":
-        purge = None if resumed_epoch is None else resumed_epoch + 1
-        return ResumableTensorboardLogger(exp_name="tb", log_dir=str(run_dir), purge_step=purge)
+        return ResumableTensorboardLogger(exp_name="tb", log_dir=str(run_dir), purge_step=purge_step)
     if config.logger.backend == "csv":
         # TorchRL's CSVLogger: one CSV file per tag under <run>/csv/scalars/, videos as .pt tensors under
         # <run>/csv/videos/; it appends, so after a resume the epochs since the checkpoint appear twice there
@@ -129,10 +129,10 @@ def build_epoch(
     replay: EpisodeReplayBuffer,
     task: tuple[Vocabulary, ExceptionMap],
     checkpointer: Checkpointer,
-    resumed_epoch: int | None,
+    purge_step: int | None,
 ) -> tuple[TrainingEpoch, Logger | None, ResultsWriter]:
     """The run's epoch on TorchRL's Trainer (registered), its logger and its results files."""
-    logger = make_logger(config, run_dir, resumed_epoch=resumed_epoch)
+    logger = make_logger(config, run_dir, purge_step=purge_step)
     results = ResultsWriter(run_dir)
     trainer = make_trainer(
         collector,

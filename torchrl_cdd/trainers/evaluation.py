@@ -304,7 +304,18 @@ class PeriodicEvaluation:
             raise
         self.state.evaluation_pending = None
         if self.strip_writer is not None and self.strip.due(epoch):
+            self._film(epoch)
+
+    def _film(self, epoch: int) -> None:
+        """The dashboard's behaviour film, isolated as a sweep is: every global random state and the evaluation
+        environments' generators are restored after it, so the film draws no number that training or the
+        generalisation test uses."""
+        rng, generators = capture_rng_state(), copy.deepcopy(self.evaluator.state_dict())
+        try:
             self.strip_writer(epoch)
+        finally:
+            restore_rng_state(rng)
+            self.evaluator.load_state_dict(generators)
 
     def state_dict(self) -> dict[str, Any]:
         return {"evaluator": self.evaluator.state_dict(), "pending": self.state.evaluation_pending}

@@ -34,6 +34,7 @@ __all__ = [
     "GlobalRandomStates",
     "TrainerFrames",
     "EpochCount",
+    "ResultsFiles",
     "LaunchHistory",
     "ThreadCount",
 ]
@@ -117,6 +118,30 @@ class TrainerFrames:
 
     def load_state_dict(self, state: Mapping[str, int]) -> None:
         self.trainer.collected_frames = state["collected_frames"]
+
+
+class ResultsFiles:
+    """The byte sizes of ``episodes.csv`` and ``scalars.csv`` at the checkpoint; loaded, the files are cut back to
+    them, so every row a launch wrote after its checkpoint goes (an evaluation the checkpoint records as pending
+    included, whose rows carry the checkpoint's own epoch). Optional: an older checkpoint has none, and the epoch
+    count then cuts the files by epoch."""
+
+    optional = True
+
+    def __init__(self, results: ResultsWriter) -> None:
+        self.results = results
+
+    def state_dict(self) -> dict[str, list[int]]:
+        return {"sizes": list(self.results.sizes())}
+
+    def load_state_dict(self, state: Mapping[str, list[int]]) -> None:
+        sizes = tuple(int(n) for n in state["sizes"])
+        if any(now < saved for now, saved in zip(self.results.sizes(), sizes, strict=True)):
+            raise ValueError(
+                f"the results files are shorter than the checkpoint recorded ({sizes} bytes): they were cut or "
+                "replaced after it was written"
+            )
+        self.results.truncate_to(sizes)
 
 
 class EpochCount:

@@ -21,6 +21,7 @@ from torchrl_cdd.trainers.parts import (
     GlobalRandomStates,
     LaunchHistory,
     ModelWeights,
+    ResultsFiles,
     RunParts,
     ThreadCount,
     TrainerFrames,
@@ -80,7 +81,12 @@ class CDDTrainingRun:
             config, self.recipe, self.agent, device=self.device
         )
         self.train_env = self.training_envs.env
-        resumed_epoch = None if saved is None else int(saved["epoch"])
+        # TensorBoard drops the events a stopped launch logged after the checkpoint: those of the epochs after it,
+        # and of the checkpoint's own epoch where its evaluation (and so its log) was still pending
+        purge_step = None
+        if saved is not None:
+            epoch = int(saved["epoch"])
+            purge_step = epoch if saved.get("evaluation", {}).get("pending") == epoch else epoch + 1
         self.epoch, self.logger, self.results = build_epoch(
             config,
             self.run_dir,
@@ -92,7 +98,7 @@ class CDDTrainingRun:
             replay=self.replay,
             task=task,
             checkpointer=self.checkpointer,
-            resumed_epoch=resumed_epoch,
+            purge_step=purge_step,
         )
         self.state, self.trainer, self.evaluator = self.epoch.state, self.epoch.trainer, self.epoch.evaluator
         self.parts = self.checkpointer.parts = self._parts()
@@ -119,6 +125,7 @@ class CDDTrainingRun:
                 self.training_envs.name: self.training_envs,
                 "threads": ThreadCount(),
                 "trainer": TrainerFrames(self.trainer),
+                "results": ResultsFiles(self.results),
                 "epoch": EpochCount(self.state, self.results),
                 "launches": self.launches,
                 "rng": GlobalRandomStates(),
