@@ -58,6 +58,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -120,6 +121,20 @@ def _touch_squash(x: np.ndarray) -> np.ndarray:
     return (np.tanh(10.0 * (x - 0.5)) + 1.0) / 2.0
 
 
+def _resolve_camera(camera: CameraSettings, flags: FidelityFlags) -> CameraSettings:
+    """``camera`` with the fidelity's near plane and depth where they are ``None`` (reference_code.rst §1.7: the
+    reference's near plane 0.91 and per-image min-max z-buffer depth, flags ``reference_near_plane`` and
+    ``zbuffer_depth``)."""
+    if camera.near is None:
+        near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
+        if not near < camera.far:
+            raise ValueError(f"need 0 < camera near < far, got {near!r}, {camera.far!r}")
+        camera = dataclasses.replace(camera, near=near)
+    if camera.depth is None:
+        camera = dataclasses.replace(camera, depth="reference" if flags.zbuffer_depth else "linear")
+    return camera
+
+
 def joint_speed_targets(
     angles: Sequence[float],
     planned: Sequence[float],
@@ -176,60 +191,94 @@ class Arena:
         stop_at_limits: bool | None = None,
     ) -> None:
         self.fidelity = flags = fidelity_flags(fidelity)
-        self.physics, self.camera = physics, camera
-        if camera.near is None:
-            near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
-            if not near < camera.far:
-                raise ValueError(f"need 0 < camera near < far, got {near!r}, {camera.far!r}")
-            camera = dataclasses.replace(camera, near=near)
-        if camera.depth is None:
-            camera = dataclasses.replace(camera, depth="reference" if flags.zbuffer_depth else "linear")
+        #: PyBullet's settings and the robot's drive, as given.
+        self.physics = physics
+        #: The camera's settings as given (``near`` and ``depth`` may be ``None``: the fidelity's).
+        self.camera = camera
+        # the camera in effect: ``camera`` with the fidelity's near plane and depth where they are None
+        self._camera = _resolve_camera(camera, flags)
         if stop_at_limits is None:
             stop_at_limits = not flags.joint_overshoot
-        self.n_substeps = physics.n_substeps
-        self.time_step = float(physics.time_step)
-        self.image_size = camera.image_size
-        self.floor_height = float(physics.floor_height)
-        self.max_wheel_speed = float(physics.max_wheel_speed)
-        self.angular_scaler = float(physics.angular_scaler)
-        self.max_joint_speed = float(physics.max_joint_speed)
-        self.joint_force = float(physics.joint_force)
-        self.camera_fov = float(camera.fov)
-        self.camera_near = float(camera.near)
-        self.camera_far = float(camera.far)
-        self.camera_supersample = camera.supersample
-        self.depth = camera.depth
         self.touch_squash = bool(touch_squash)
         self.stop_at_limits = bool(stop_at_limits)
-        self.object_linear_damping = float(physics.object_linear_damping)
-        self.object_angular_damping = float(physics.object_angular_damping)
         #: Accumulated seconds per phase ("physics", "contacts", "camera") when ``profile`` is True, measured with
         #: ``profile_clock`` (wall clock by default; ``time.process_time`` gives CPU time, robust to a busy machine).
         self.profile = False
         self.profile_clock = time.perf_counter
         self.timings: dict[str, float] = {"physics": 0.0, "contacts": 0.0, "camera": 0.0}
 
-        self._client = p.connect(p.GUI if gui else p.DIRECT)
-        if self._client < 0:
+        self._client = self._connect(gui)
+        assets = urdf.asset_directory()
+        self._load_floor_and_robot(assets)
+        self._preload_objects(assets)
+        self._projection = self._camera_projection()
+
+        self._objects: list[tuple[int, int]] = []
+        self._bodies: list[int] = []
+        self._counts = np.zeros((0, NUM_TOUCH_SENSORS), dtype=np.int64)
+        self._vision: np.ndarray | None = None
+        self._closed = False
+        self.reset([], [])
+
+    # ------------------------------------------------------------------------------------------------ settings
+    @property
+    def n_substeps(self) -> int:
+        """Physics substeps per agent step (:attr:`ArenaPhysics.n_substeps`, 20; reference_code.rst §1.4)."""
+        return self.physics.n_substeps
+
+    @property
+    def time_step(self) -> float:
+        """Physics time step in seconds (:attr:`ArenaPhysics.time_step`, 0.005; reference_code.rst §1.4)."""
+        return float(self.physics.time_step)
+
+    @property
+    def max_wheel_speed(self) -> float:
+        """Wheel speed at action ±1 (:attr:`ArenaPhysics.max_wheel_speed`, 10; reference_code.rst §1.4)."""
+        return float(self.physics.max_wheel_speed)
+
+    @property
+    def angular_scaler(self) -> float:
+        """Yaw rate per unit of (right − left) wheel speed (:attr:`ArenaPhysics.angular_scaler`, 0.4; §1.4)."""
+        return float(self.physics.angular_scaler)
+
+    @property
+    def max_joint_speed(self) -> float:
+        """Arm joint speed at action ±1 and the speed clamp (:attr:`ArenaPhysics.max_joint_speed`, 8 rad/s; §1.4)."""
+        return float(self.physics.max_joint_speed)
+
+    @property
+    def image_size(self) -> int:
+        """Side of the agent's square image (:attr:`CameraSettings.image_size`, 16; reference_code.rst §1.7)."""
+        return self._camera.image_size
+
+    # ------------------------------------------------------------------------------------------------ set-up
+    def _connect(self, gui: bool) -> int:
+        """A fresh PyBullet client with the physics of reference_code.rst §1.1: gravity, one solver iteration."""
+        client = p.connect(p.GUI if gui else p.DIRECT)
+        if client < 0:
             raise RuntimeError("could not connect to PyBullet")
-        cid = self._client
-        p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, float(physics.gravity), physicsClientId=cid)
+        p.resetSimulation(physicsClientId=client)
+        p.setGravity(0.0, 0.0, float(self.physics.gravity), physicsClientId=client)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.time_step,
-            numSolverIterations=int(physics.solver_iterations),
+            numSolverIterations=int(self.physics.solver_iterations),
             numSubSteps=1,
             deterministicOverlappingPairs=1,
-            physicsClientId=cid,
+            physicsClientId=client,
         )
-        assets = urdf.asset_directory()
+        return client
+
+    def _load_floor_and_robot(self, assets: Path) -> None:
+        """Load the floor (reference_code.rst §1.2) and the robot (§1.3), and find the robot's joints and slabs."""
+        cid, flags = self._client, self.fidelity
+        floor_height = float(self.physics.floor_height)
         self._floor = p.loadURDF(
             str(assets / urdf.FLOOR_FILES[flags.white_floor]),
-            [0.0, 0.0, self.floor_height],
+            [0.0, 0.0, floor_height],
             useFixedBase=True,
             physicsClientId=cid,
         )
-        self._robot_rest_z = self.floor_height + 1.0 + urdf.SLAB_THICKNESS / 2
+        self._robot_rest_z = floor_height + 1.0 + urdf.SLAB_THICKNESS / 2
         robot_file = assets / urdf.ROBOT_FILES[flags.reference_robot]
         self._robot = p.loadURDF(str(robot_file), [0.0, 0.0, self._robot_rest_z], physicsClientId=cid)
         links = {
@@ -240,13 +289,7 @@ class Arena:
         self._pitch_joint = links["joint_2"]
         self._arm_joints = [self._yaw_joint, self._pitch_joint]
         self._wheel_joints = [links["left_wheel"], links["right_wheel"]]
-        # touch slabs: boxes (centre, half size + tolerance) in the frame of the link carrying them (-1 = body)
-        slabs = urdf.sensor_slabs()
-        self._slab_link = np.array([-1 if s.link == "body" else links[s.link] for s in slabs], dtype=np.int64)
-        self._slab_centre = np.array([s.centre for s in slabs], dtype=np.float64)
-        self._slab_half = np.array([s.size for s in slabs], dtype=np.float64) / 2 + _SLAB_TOLERANCE
-        self._hand_rear_offset = np.array(self._slab_centre[urdf.SENSOR_NAMES.index(urdf.HAND_REAR_SENSOR)])
-        self._n_body_sensors = len(urdf.BODY_SENSORS)
+        self._locate_slabs(links)
         for j in self._arm_joints:
             p.changeDynamics(self._robot, j, maxJointVelocity=10000.0, physicsClientId=cid)
         # wheels spin freely for show; the base itself is kinematic
@@ -259,7 +302,20 @@ class Arena:
             physicsClientId=cid,
         )
 
-        # preload two copies of every shape, parked: static, invisible and far from everything
+    def _locate_slabs(self, links: dict[str, int]) -> None:
+        """The touch slabs (reference_code.rst §1.8) as boxes (centre, half size + tolerance) in the frame of the
+        link carrying them (-1 = body), for :meth:`_bucket_contacts`."""
+        slabs = urdf.sensor_slabs()
+        self._slab_link = np.array([-1 if s.link == "body" else links[s.link] for s in slabs], dtype=np.int64)
+        self._slab_centre = np.array([s.centre for s in slabs], dtype=np.float64)
+        self._slab_half = np.array([s.size for s in slabs], dtype=np.float64) / 2 + _SLAB_TOLERANCE
+        self._hand_rear_offset = np.array(self._slab_centre[urdf.SENSOR_NAMES.index(urdf.HAND_REAR_SENSOR)])
+        self._n_body_sensors = len(urdf.BODY_SENSORS)
+
+    def _preload_objects(self, assets: Path) -> None:
+        """Preload two copies of every shape (reference_code.rst §1.2, §1.5), parked: static, invisible and far
+        from everything."""
+        cid = self._client
         self._pool: list[list[int]] = []
         self._inertia: dict[int, tuple[float, tuple[float, float, float], tuple[float, float, float]]] = {}
         for shape, name in enumerate(urdf.SHAPE_FILES):
@@ -271,8 +327,8 @@ class Arena:
                 p.changeDynamics(
                     body,
                     -1,
-                    linearDamping=self.object_linear_damping,
-                    angularDamping=self.object_angular_damping,
+                    linearDamping=float(self.physics.object_linear_damping),
+                    angularDamping=float(self.physics.object_angular_damping),
                     maxJointVelocity=10000.0,
                     physicsClientId=cid,
                 )
@@ -280,20 +336,14 @@ class Arena:
                 copies.append(body)
             self._pool.append(copies)
 
-        half = math.tan(math.radians(self.camera_fov) / 2) * self.camera_near
-        self._projection = p.computeProjectionMatrix(
-            -half, half, -half, half, self.camera_near, self.camera_far, physicsClientId=cid
-        )
-        self._eye_offset = float(camera.eye_offset)
+    def _camera_projection(self) -> tuple[float, ...]:
+        """The agent's projection matrix: a square frustum of the camera's field of view from its near to its far
+        plane (reference_code.rst §1.7)."""
+        camera = self._camera
+        near, far = float(camera.near), float(camera.far)
+        half = math.tan(math.radians(float(camera.fov)) / 2) * near
+        return p.computeProjectionMatrix(-half, half, -half, half, near, far, physicsClientId=self._client)
 
-        self._objects: list[tuple[int, int]] = []
-        self._bodies: list[int] = []
-        self._counts = np.zeros((0, NUM_TOUCH_SENSORS), dtype=np.int64)
-        self._vision: np.ndarray | None = None
-        self._closed = False
-        self.reset([], [])
-
-    # ------------------------------------------------------------------------------------------------ set-up
     @staticmethod
     def _park_position(shape: int, copy: int) -> list[float]:
         return [1000.0 + 10.0 * shape, 1000.0 + 10.0 * copy, _PARK_Z]
@@ -312,7 +362,7 @@ class Arena:
         yaw = math.atan2(ry - y, rx - x)
         orn = p.getQuaternionFromEuler([0.0, 0.0, yaw])
         com = self._inertia[body][2]  # inertial-frame offset from the base-disc centre (upright: along z)
-        z = self.floor_height + urdf.OBJECT_BASE_HALF_HEIGHT + 1e-3
+        z = float(self.physics.floor_height) + urdf.OBJECT_BASE_HALF_HEIGHT + 1e-3
         p.resetBasePositionAndOrientation(body, [x, y, z + com[2]], orn, physicsClientId=cid)
         p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
 
@@ -407,73 +457,93 @@ class Arena:
         return self._measure(start_pose, start_objects)
 
     def _run_substeps(self, a: np.ndarray) -> np.ndarray:
-        """The ``n_substeps`` physics substeps of one agent step; returns the step's contact counts."""
+        """The ``n_substeps`` physics substeps of one agent step (reference_code.rst §1.4); returns the step's contact
+        counts. The wheel speeds and the arm joints' planned speeds go linearly, substep by substep, from the
+        measured ones to the commanded ones."""
         cid, robot = self._client, self._robot
         left0, right0 = self._wheel_speeds()
         left1, right1 = float(a[0]) * self.max_wheel_speed, float(a[1]) * self.max_wheel_speed
         joint_states = p.getJointStates(robot, self._arm_joints, physicsClientId=cid)
         qd0 = [joint_states[0][1], joint_states[1][1]]
         qd1 = [float(a[2]) * self.max_joint_speed, float(a[3]) * self.max_joint_speed]
-        p.setJointMotorControlArray(
-            robot,
-            self._wheel_joints,
-            p.VELOCITY_CONTROL,
-            targetVelocities=[left1 / WHEEL_RADIUS, right1 / WHEEL_RADIUS],  # cosmetic rolling spin
-            forces=[WHEEL_SPIN_FORCE, WHEEL_SPIN_FORCE],
-            physicsClientId=cid,
-        )
-        limits = (urdf.YAW_LIMITS, urdf.PITCH_LIMITS)
-        vmax, force = self.max_joint_speed, [self.joint_force, self.joint_force]
-        dt = self.time_step
+        self._spin_wheels(left1, right1)
         n = self.n_substeps
         contacts: list[tuple] = []  # (object, substep, link, frame index, x, y, z) per contact point
         frames: list[tuple] = []  # (position, orientation) of the body then the pitch link, per substep with contacts
         for k in range(1, n + 1):
             f = k / n
-            left = left0 + (left1 - left0) * f
-            right = right0 + (right1 - right0) * f
-            _, orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
-            yaw = math.atan2(2.0 * (orn[3] * orn[2] + orn[0] * orn[1]), 1.0 - 2.0 * (orn[1] ** 2 + orn[2] ** 2))
-            v = (left + right) / 2.0
-            p.resetBaseVelocity(
-                robot,
-                [v * math.cos(yaw), v * math.sin(yaw), 0.0],
-                [0.0, 0.0, (right - left) * self.angular_scaler],
-                physicsClientId=cid,
-            )
+            self._drive_base(left0 + (left1 - left0) * f, right0 + (right1 - right0) * f)
             if k > 1:
                 joint_states = p.getJointStates(robot, self._arm_joints, physicsClientId=cid)
-            targets = joint_speed_targets(
-                [joint_states[j][0] for j in range(2)],
-                [qd0[j] + (qd1[j] - qd0[j]) * f for j in range(2)],
-                limits,
-                vmax=vmax,
-                dt=dt,
-                stop_at_limits=self.stop_at_limits,
-            )
-            p.setJointMotorControlArray(
-                robot,
-                self._arm_joints,
-                p.VELOCITY_CONTROL,
-                targetVelocities=targets,
-                forces=force,
-                physicsClientId=cid,
-            )
+            self._drive_arm(joint_states, [qd0[j] + (qd1[j] - qd0[j]) * f for j in range(2)])
             p.stepSimulation(physicsClientId=cid)
             with self._phase("contacts"):
-                frames_read = False
-                for i, body in enumerate(self._bodies):
-                    points = p.getContactPoints(robot, body, physicsClientId=cid)
-                    if points:
-                        if not frames_read:  # the frames of the two links that carry slabs, after this substep
-                            frames.append(p.getBasePositionAndOrientation(robot, physicsClientId=cid))
-                            frames.append(p.getLinkState(robot, self._pitch_joint, physicsClientId=cid)[4:6])
-                            frames_read = True
-                        frame = len(frames) - 2
-                        for pt in points:
-                            contacts.append((i, k, pt[3], frame, *pt[5]))
+                self._record_contacts(k, contacts, frames)
         with self._phase("contacts"):
             return self._bucket_contacts(contacts, frames, len(self._bodies))
+
+    def _spin_wheels(self, left: float, right: float) -> None:
+        """Spin the wheels at the commanded speeds (cosmetic rolling: the base is kinematic)."""
+        p.setJointMotorControlArray(
+            self._robot,
+            self._wheel_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=[left / WHEEL_RADIUS, right / WHEEL_RADIUS],  # cosmetic rolling spin
+            forces=[WHEEL_SPIN_FORCE, WHEEL_SPIN_FORCE],
+            physicsClientId=self._client,
+        )
+
+    def _drive_base(self, left: float, right: float) -> None:
+        """Reset the kinematic base's velocity from the substep's wheel speeds (reference_code.rst §1.4): forward
+        speed (left + right)/2 along the heading, yaw rate (right − left)·``angular_scaler``."""
+        cid, robot = self._client, self._robot
+        _, orn = p.getBasePositionAndOrientation(robot, physicsClientId=cid)
+        yaw = math.atan2(2.0 * (orn[3] * orn[2] + orn[0] * orn[1]), 1.0 - 2.0 * (orn[1] ** 2 + orn[2] ** 2))
+        v = (left + right) / 2.0
+        p.resetBaseVelocity(
+            robot,
+            [v * math.cos(yaw), v * math.sin(yaw), 0.0],
+            [0.0, 0.0, (right - left) * self.angular_scaler],
+            physicsClientId=cid,
+        )
+
+    def _drive_arm(self, joint_states: Sequence[Sequence[float]], planned: list[float]) -> None:
+        """Set the arm joints' velocity-motor targets for one substep from their ``planned`` speeds
+        (:func:`joint_speed_targets`, reference_code.rst §1.4), at the joints' motor force."""
+        targets = joint_speed_targets(
+            [joint_states[j][0] for j in range(2)],
+            planned,
+            (urdf.YAW_LIMITS, urdf.PITCH_LIMITS),
+            vmax=self.max_joint_speed,
+            dt=self.time_step,
+            stop_at_limits=self.stop_at_limits,
+        )
+        force = float(self.physics.joint_force)
+        p.setJointMotorControlArray(
+            self._robot,
+            self._arm_joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=targets,
+            forces=[force, force],
+            physicsClientId=self._client,
+        )
+
+    def _record_contacts(self, substep: int, contacts: list[tuple], frames: list[tuple]) -> None:
+        """Append substep ``substep``'s contact points between the robot and each task object to ``contacts``
+        and, when there are any, the frames of the two links that carry slabs to ``frames`` (one
+        ``getContactPoints`` per object, reference_code.rst §1.8)."""
+        cid, robot = self._client, self._robot
+        frames_read = False
+        for i, body in enumerate(self._bodies):
+            points = p.getContactPoints(robot, body, physicsClientId=cid)
+            if points:
+                if not frames_read:  # the frames of the two links that carry slabs, after this substep
+                    frames.append(p.getBasePositionAndOrientation(robot, physicsClientId=cid))
+                    frames.append(p.getLinkState(robot, self._pitch_joint, physicsClientId=cid)[4:6])
+                    frames_read = True
+                frame = len(frames) - 2
+                for pt in points:
+                    contacts.append((i, substep, pt[3], frame, *pt[5]))
 
     @contextlib.contextmanager
     def _phase(self, name: str) -> Iterator[None]:
@@ -559,7 +629,7 @@ class Arena:
         pos, orn = p.getBasePositionAndOrientation(self._robot, physicsClientId=self._client)
         rot = np.asarray(p.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
         forward, up = rot[:, 0], rot[:, 2]
-        eye = np.asarray(pos) + self._eye_offset * forward
+        eye = np.asarray(pos) + float(self._camera.eye_offset) * forward
         view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=self._client)
         return view, eye.tolist(), forward
 
@@ -602,12 +672,12 @@ class Arena:
 
     def _render_vision(self) -> np.ndarray:
         view, _, _ = self._camera_matrices()
-        k, n = self.camera_supersample, self.image_size
+        k, n = self._camera.supersample, self.image_size
         rgba, zbuf = self._render(n * k, n * k, view, self._projection)
         rgb = rgba[..., :3].astype(np.float32) / 255.0
         zbuf = np.nan_to_num(zbuf, nan=1.0)
-        if self.depth == "linear":
-            near, far = self.camera_near, self.camera_far
+        if self._camera.depth == "linear":
+            near, far = float(self._camera.near), float(self._camera.far)
             depth = (far * near / (far - (far - near) * zbuf)) / far
         else:  # reference: raw z-buffer, per-image min-max (reference_code.rst §1.7)
             lo, hi = float(zbuf.min()), float(zbuf.max())
