@@ -223,6 +223,27 @@ class KLCuriosity(TensorDictModuleBase):
             raise ValueError(f"source must be 'kl' or 'gaussian', got {source!r}.")
         self.source = source
         self.check_finite = check_finite
+        self._set_modality_keys(kl_keys, posterior_keys, prior_keys)
+        self.intrinsic_reward_key = unravel_key(intrinsic_reward_key)
+        self.curiosity_key = None if curiosity_key is None else unravel_key(curiosity_key)
+        self.reward_key = unravel_key(reward_key)
+        self.total_reward_key = None if total_reward_key is None else unravel_key(total_reward_key)
+        self.mask_key = None if mask_key is None else unravel_key(mask_key)
+        self._refresh_keys()
+
+    def _set_modality_keys(
+        self,
+        kl_keys: Mapping[str, NestedKey] | None,
+        posterior_keys: Mapping[str, tuple[NestedKey, NestedKey]] | None,
+        prior_keys: Mapping[str, tuple[NestedKey, NestedKey]] | None,
+    ) -> None:
+        """Each modality of η's keys: its KL D_KL,m of the bonus Σ_m η_m·clamp(D_KL,m, 0, d_max) (paper Eq. 3/G;
+        reference_code.rst §4.3), or its posterior and prior ``(loc, scale)`` with ``source="gaussian"``; the
+        defaults of :mod:`torchrl_cdd.keys` where a mapping leaves a modality out.
+
+        Raises:
+            ValueError: a mapping names a modality that is not in η.
+        """
         modalities = list(self.eta)
         for name, mapping in (("kl_keys", kl_keys), ("posterior_keys", posterior_keys), ("prior_keys", prior_keys)):
             unknown = set(mapping or {}) - set(modalities)
@@ -239,12 +260,6 @@ class KLCuriosity(TensorDictModuleBase):
             m: tuple(unravel_key(k) for k in (prior_keys or {}).get(m, _default_gaussian("prior", m)))
             for m in modalities
         }
-        self.intrinsic_reward_key = unravel_key(intrinsic_reward_key)
-        self.curiosity_key = None if curiosity_key is None else unravel_key(curiosity_key)
-        self.reward_key = unravel_key(reward_key)
-        self.total_reward_key = None if total_reward_key is None else unravel_key(total_reward_key)
-        self.mask_key = None if mask_key is None else unravel_key(mask_key)
-        self._refresh_keys()
 
     def _refresh_keys(self) -> None:
         if self.source == "kl":

@@ -321,17 +321,9 @@ class VRNN(nn.Module):
             )
         n, t_len = prev_action.shape[:2]
         self._check_embeddings(embeddings, (n, t_len))
-        if is_init is not None:
-            keep = (~is_init.reshape(n, t_len, 1).bool()).to(prev_action.dtype)
+        keep, resets = self._restarts(is_init, n, t_len, prev_action.dtype)
+        if keep is not None:
             prev_action = prev_action * keep
-            # frames where some row restarts (one host sync here instead of a multiply at every frame); where values
-            # cannot be read (torch.vmap), every frame multiplies: by 1 where no row restarts, the same numbers
-            if can_read_values(keep):
-                resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
-            else:
-                resets = set(range(t_len))
-        else:
-            keep, resets = None, set()
         belief = prev_action.new_zeros(n, self.hidden_size) if initial_belief is None else initial_belief
         check_features("initial_belief", belief, (self.hidden_size,), batch_shape=(n,))
 
@@ -344,13 +336,52 @@ class VRNN(nn.Module):
         cmd_loc, cmd_scale = self.command_posterior_params(embeddings[keys.COMMAND])
         eps, eps_c = self._noise(noise, prev_action.new_empty(n, t_len, 1))
         cmd_z = cmd_loc + cmd_scale * eps_c
-        d = self.state_latent
+        frames = self._unroll(belief, w_belief_t, drive, eps, cmd_z, keep, resets)
+        out = self._outputs(*frames, (cmd_loc, cmd_scale, cmd_z), extra)
+        out["action_embedding"] = extra[..., : self.action_encoder.out_features]
+        return out
 
+    @staticmethod
+    def _restarts(
+        is_init: torch.Tensor | None, n: int, t_len: int, dtype: torch.dtype
+    ) -> tuple[torch.Tensor | None, set[int]]:
+        """Where the belief and the previous action restart from zero: ``keep``, 0 at those frames and 1 elsewhere
+        (``[B, T, 1]``, ``None`` without ``is_init``), and the frames where some row restarts."""
+        if is_init is None:
+            return None, set()
+        keep = (~is_init.reshape(n, t_len, 1).bool()).to(dtype)
+        # frames where some row restarts (one host sync here instead of a multiply at every frame); where values
+        # cannot be read (torch.vmap), every frame multiplies: by 1 where no row restarts, the same numbers
+        if can_read_values(keep):
+            resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
+        else:
+            resets = set(range(t_len))
+        return keep, resets
+
+    def _unroll(
+        self,
+        belief: torch.Tensor,
+        w_belief_t: torch.Tensor,
+        drive: torch.Tensor,
+        eps: torch.Tensor,
+        cmd_z: torch.Tensor,
+        keep: torch.Tensor | None,
+        resets: set[int],
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The recurrence along time (paper Algorithm 1; reference_code.rst §3.2): per frame the state posteriors
+        μ = tanh(drive_t + h_{t-1} W_h) and σ = clamp(softplus(·), σ_min, σ_max), z_t = μ + σ·ε_t and
+        h_t = GRU(h_{t-1}, [z_t, z_{t,c}]), h_{t-1} zeroed first where ``keep`` is 0.
+
+        Returns:
+            ``[B, T, ...]`` stacks of the beliefs h_{t-1} as used, the hidden states h_t, the posteriors' μ and σ,
+            and the samples z_t.
+        """
+        d = self.state_latent
         # the frames are taken apart once: unbind's backward is one stack, where indexing [:, t] at every frame
         # would give back a zero-filled [B, T, ...] gradient per frame and per input (quadratic in T)
         drives, noises, cmd_zs = drive.unbind(1), eps.unbind(1), cmd_z.unbind(1)
         beliefs, hiddens, locs, scales, latents = [], [], [], [], []
-        for t in range(t_len):
+        for t in range(len(drives)):
             if t in resets:
                 belief = belief * keep[:, t]
             pre = torch.addmm(drives[t], belief, w_belief_t)
@@ -363,14 +394,10 @@ class VRNN(nn.Module):
             locs.append(loc)
             scales.append(scale)
             latents.append(z)
-        out = self._outputs(
+        return (
             torch.stack(beliefs, 1),
             torch.stack(hiddens, 1),
             torch.stack(locs, 1),
             torch.stack(scales, 1),
             torch.stack(latents, 1),
-            (cmd_loc, cmd_scale, cmd_z),
-            extra,
         )
-        out["action_embedding"] = extra[..., : self.action_encoder.out_features]
-        return out

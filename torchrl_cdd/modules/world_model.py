@@ -172,6 +172,23 @@ class CDDWorldModel(TensorDictModuleBase):
         """
         b, t = self._check_inputs(tensordict)
         td = tensordict
+        mask, frame_valid, frame_init = self._frame_layout(td, b, t)
+        embeddings, all_valid = self._encode(td, frame_valid, b, t)
+        prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
+        out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
+        predictions = self._decode(out, mask, b, t)
+        self._write(td, out, predictions, frame_valid, all_valid, t)
+        return td
+
+    def _frame_layout(
+        self, td: TensorDictBase, b: int, t: int
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """The steps' mask ``[B, T]``, the T + 1 frames' validity ``[B, T + 1]`` (frame 0 valid where step 0 is,
+        frame t + 1 where step t is) and the frames' ``is_init`` (set at frame 0 only; ``None`` without it).
+
+        Raises:
+            ValueError: ``is_init`` is set at a valid step t > 0 (a row that does not hold one episode).
+        """
         mask = td.get(keys.MASK, None)
         if mask is None:
             mask = torch.ones(b, t, dtype=torch.bool, device=td.get(keys.ACTION).device)
@@ -179,19 +196,25 @@ class CDDWorldModel(TensorDictModuleBase):
             mask = mask.reshape(b, t).bool()
         frame_valid = torch.cat([mask[:, :1], mask], dim=1)  # [B, T + 1]
         is_init = td.get(keys.IS_INIT, None)
-        if is_init is not None:
-            is_init = is_init.reshape(b, t).bool()
-            if can_read_values(is_init) and bool((is_init[:, 1:] & mask[:, 1:]).any()):
-                raise ValueError(
-                    "CDDWorldModel expects one episode per row (the collector's padded layout, rows starting at an "
-                    "episode start), but 'is_init' is set at a valid step t > 0"
-                )
-            frame_init = torch.cat([is_init[:, :1], torch.zeros_like(is_init)], dim=1)
-        else:
-            frame_init = None
+        if is_init is None:
+            return mask, frame_valid, None
+        is_init = is_init.reshape(b, t).bool()
+        if can_read_values(is_init) and bool((is_init[:, 1:] & mask[:, 1:]).any()):
+            raise ValueError(
+                "CDDWorldModel expects one episode per row (the collector's padded layout, rows starting at an "
+                "episode start), but 'is_init' is set at a valid step t > 0"
+            )
+        return mask, frame_valid, torch.cat([is_init[:, :1], torch.zeros_like(is_init)], dim=1)
 
-        # encoders: one batched call per modality, over the valid frames only ("improved") or over every frame,
-        # padding included, as the reference (its BatchNorm statistics then include the padded zeros)
+    def _encode(
+        self, td: TensorDictBase, frame_valid: torch.Tensor, b: int, t: int
+    ) -> tuple[dict[str, torch.Tensor], bool]:
+        """e_{t,m} of the T + 1 frames of every modality (reference_code.rst §3.1), ``[B, T + 1, e_m]``, and
+        whether every frame is valid (``False`` where values cannot be read).
+
+        One batched call per modality, over the valid frames only ("improved") or over every frame, padding
+        included, as the reference (its BatchNorm statistics then include the padded zeros).
+        """
         readable = can_read_values(frame_valid)
         if not readable and not torch.compiler.is_compiling() and not self.fidelity.batchnorm_over_padding:
             raise ValueError(
@@ -208,18 +231,30 @@ class CDDWorldModel(TensorDictModuleBase):
             frames = torch.cat([td.get(m)[:, :1], td.get(("next", m))], dim=1)
             encoded = self.encoders[m](gather_valid(frames, frame_index))
             embeddings[m] = scatter_valid(encoded, frame_index, (b, t + 1))
+        return embeddings, all_valid
 
-        prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
-        out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
-
-        # decoders: from (h_t, enc(a_t)), over the valid steps only or (reference) every step
+    def _decode(
+        self, out: Mapping[NestedKey, torch.Tensor], mask: torch.Tensor, b: int, t: int
+    ) -> dict[str, torch.Tensor]:
+        """The decoders' prediction of ``("next", m)`` from (h_t, enc(a_t)) (reference_code.rst §3.3), ``[B, T, ...]``,
+        over the valid steps only or (reference) every step."""
         every_step = self.fidelity.batchnorm_over_padding or bool(mask.all())
         step_index = None if every_step else mask.reshape(-1).nonzero().squeeze(1)
         dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
         dec_in = gather_valid(dec_in, step_index)
-        predictions = {m: scatter_valid(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}
+        return {m: scatter_valid(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}
 
-        # write: frames 0..T-1 at the root, frames 1..T under "next"; neutral values at padded frames
+    @staticmethod
+    def _write(
+        td: TensorDictBase,
+        out: Mapping[NestedKey, torch.Tensor],
+        predictions: Mapping[str, torch.Tensor],
+        frame_valid: torch.Tensor,
+        all_valid: bool,
+        t: int,
+    ) -> None:
+        """Write frames 0..T-1 at the root and frames 1..T under ``"next"``, and the predictions; neutral values
+        (zeros, ones for the scales) at padded frames."""
         valid = frame_valid.unsqueeze(-1)
         for key in [keys.HIDDEN, *_per_frame_keys()]:
             value = out[key]
@@ -232,4 +267,3 @@ class CDDWorldModel(TensorDictModuleBase):
             td.set(("next", key) if isinstance(key, str) else ("next", *key), value[:, 1:])
         for m in keys.MODALITIES:
             td.set(keys.prediction(m), predictions[m])
-        return td
