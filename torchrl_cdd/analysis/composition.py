@@ -31,11 +31,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensordict import TensorDictBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.analysis.acting import play_episode
 from torchrl_cdd.analysis.pca import CommandLatents
 from torchrl_cdd.language import Goal
+from torchrl_cdd.modules import CDDWorldModel
 from torchrl_cdd.playback.trained_agent import LoadedAgent
 
 __all__ = ["CompositionData", "collect_command_latents"]
@@ -99,6 +101,37 @@ def _check_positive(name: str, value: object) -> int:
     return value
 
 
+def _goals_to_collect(loaded: LoadedAgent, goals: Sequence[Goal] | None) -> list[Goal]:
+    """``goals``, or every goal of the run's vocabulary (train and test), checked against the vocabulary.
+
+    Raises:
+        ValueError: no goals.
+        TypeError: a goal is not a :class:`~torchrl_cdd.language.Goal`.
+        LanguageError: a goal lies outside the run's vocabulary.
+    """
+    goal_list = list(loaded.vocabulary.goals("all") if goals is None else goals)
+    if not goal_list:
+        raise ValueError("no goals to collect")
+    for g in goal_list:
+        if not isinstance(g, Goal):
+            raise TypeError(f"goals must be Goal objects, got {type(g).__name__}")
+        loaded.vocabulary.split_of(g)  # raises LanguageError for a goal outside the run's vocabulary
+    return goal_list
+
+
+def _episode_command_latents(world_model: CDDWorldModel, rollout: TensorDictBase) -> tuple[np.ndarray, np.ndarray]:
+    """The command latent z_{t,c} and its posterior mean at every frame 0..T of one episode (reference_code.rst
+    §5.2), float64 ``[T + 1, 16]`` each, from one forward pass of the world model over the episode."""
+    batch = world_model(rollout.unsqueeze(0).clone())
+    root = batch.get(keys.latent(keys.COMMAND))[0]  # [T, 16], frames 0..T-1
+    last = batch.get(("next", *keys.latent(keys.COMMAND)))[0, -1:]  # frame T
+    root_loc = batch.get(keys.posterior(keys.COMMAND, "loc"))[0]
+    last_loc = batch.get(("next", *keys.posterior(keys.COMMAND, "loc")))[0, -1:]
+    z = torch.cat([root, last]).cpu().double().numpy()
+    mu = torch.cat([root_loc, last_loc]).cpu().double().numpy()
+    return z, mu
+
+
 @torch.no_grad()
 def collect_command_latents(
     loaded: LoadedAgent,
@@ -124,14 +157,7 @@ def collect_command_latents(
     _check_positive("episodes_per_goal", episodes_per_goal)
     if max_steps is not None:
         _check_positive("max_steps", max_steps)
-    goal_list = list(loaded.vocabulary.goals("all") if goals is None else goals)
-    if not goal_list:
-        raise ValueError("no goals to collect")
-    for g in goal_list:
-        if not isinstance(g, Goal):
-            raise TypeError(f"goals must be Goal objects, got {type(g).__name__}")
-        loaded.vocabulary.split_of(g)  # raises LanguageError for a goal outside the run's vocabulary
-
+    goal_list = _goals_to_collect(loaded, goals)
     policy, world_model = loaded.policy, loaded.world_model
     world_model.eval()
     env = loaded.make_env(split="all", seed=seed, max_steps=max_steps)
@@ -151,14 +177,7 @@ def collect_command_latents(
                         deterministic=deterministic,
                     )
                     objects = env.task.objects
-                    # one forward pass of the world model over the episode: frames 0..T
-                    batch = world_model(rollout.unsqueeze(0).clone())
-                    root = batch.get(keys.latent(keys.COMMAND))[0]  # [T, 16], frames 0..T-1
-                    last = batch.get(("next", *keys.latent(keys.COMMAND)))[0, -1:]  # frame T
-                    root_loc = batch.get(keys.posterior(keys.COMMAND, "loc"))[0]
-                    last_loc = batch.get(("next", *keys.posterior(keys.COMMAND, "loc")))[0, -1:]
-                    z = torch.cat([root, last]).cpu().double().numpy()
-                    mu = torch.cat([root_loc, last_loc]).cpu().double().numpy()
+                    z, mu = _episode_command_latents(world_model, rollout)
                     e = len(ep_goals)
                     points.append(z)
                     locs.append(mu)

@@ -334,6 +334,47 @@ def epoch_axis(last_epoch: int) -> np.ndarray:
     return np.arange(last_epoch + 1, dtype=np.int64)
 
 
+def _phase_episodes(episodes: Episodes, phase: str, subset: Subset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The episodes of ``phase`` in epoch order (stable): their epochs, their success as float64 and whether each
+    belongs to ``subset`` (see :func:`rolling_success`)."""
+    in_phase = episodes.phase == phase
+    order = np.argsort(episodes.epoch[in_phase], kind="stable")
+    ep_epoch = episodes.epoch[in_phase][order]
+    success = episodes.success[in_phase][order].astype(np.float64)
+    exc = episodes.is_exception[in_phase][order]
+    if subset == "all":
+        member = np.ones(ep_epoch.shape, dtype=bool)
+    elif subset == "exception":
+        member = exc.copy()
+    else:
+        member = (episodes.verb[in_phase][order] == verb_index(subset)) & ~exc
+    return ep_epoch, success, member
+
+
+def _rolling_mean(
+    success: np.ndarray, member: np.ndarray, window: int, window_over: Literal["phase", "subset"]
+) -> np.ndarray:
+    """The rolling success rate at each member episode (reference_code.rst §4.8), NaN at the others: the mean over
+    the members among the last ``window`` episodes of the phase (``window_over="phase"``) or over the last
+    ``window`` members (``"subset"``)."""
+    if window_over == "phase":
+        c_member = np.concatenate([[0.0], np.cumsum(member.astype(np.float64))])
+        c_success = np.concatenate([[0.0], np.cumsum(success * member)])
+        pos = np.arange(member.size)
+        start = np.maximum(0, pos + 1 - window)
+        count = c_member[pos + 1] - c_member[start]
+        total = c_success[pos + 1] - c_success[start]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(member, total / np.where(count > 0, count, 1.0), np.nan)
+    s = success[member]
+    c = np.concatenate([[0.0], np.cumsum(s)])
+    j = np.arange(s.size)
+    start = np.maximum(0, j + 1 - window)
+    at_pos = np.full(member.shape, np.nan)
+    at_pos[member] = (c[j + 1] - c[start]) / (j + 1 - start)
+    return at_pos
+
+
 def rolling_success(
     episodes: Episodes,
     *,
@@ -374,35 +415,8 @@ def rolling_success(
     if axis.size > 1 and np.any(np.diff(axis) < 0):
         raise ValueError("epochs must be sorted")
 
-    in_phase = episodes.phase == phase
-    order = np.argsort(episodes.epoch[in_phase], kind="stable")
-    ep_epoch = episodes.epoch[in_phase][order]
-    success = episodes.success[in_phase][order].astype(np.float64)
-    exc = episodes.is_exception[in_phase][order]
-    if subset == "all":
-        member = np.ones(ep_epoch.shape, dtype=bool)
-    elif subset == "exception":
-        member = exc.copy()
-    else:
-        member = (episodes.verb[in_phase][order] == verb_index(subset)) & ~exc
-
-    # Rolling mean at each member episode.
-    if window_over == "phase":
-        c_member = np.concatenate([[0.0], np.cumsum(member.astype(np.float64))])
-        c_success = np.concatenate([[0.0], np.cumsum(success * member)])
-        pos = np.arange(ep_epoch.size)
-        start = np.maximum(0, pos + 1 - window)
-        count = c_member[pos + 1] - c_member[start]
-        total = c_success[pos + 1] - c_success[start]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            at_pos = np.where(member, total / np.where(count > 0, count, 1.0), np.nan)
-    else:
-        s = success[member]
-        c = np.concatenate([[0.0], np.cumsum(s)])
-        j = np.arange(s.size)
-        start = np.maximum(0, j + 1 - window)
-        at_pos = np.full(ep_epoch.shape, np.nan)
-        at_pos[member] = (c[j + 1] - c[start]) / (j + 1 - start)
+    ep_epoch, success, member = _phase_episodes(episodes, phase, subset)
+    at_pos = _rolling_mean(success, member, window, window_over)
 
     # Hold the last value between member episodes.
     member_pos = np.flatnonzero(member)

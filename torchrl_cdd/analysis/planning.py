@@ -26,7 +26,8 @@ inside a forked RNG state) with ``seed`` too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -34,11 +35,13 @@ import numpy as np
 import torch
 from matplotlib.figure import Figure
 from tensordict import TensorDict, TensorDictBase
+from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_cdd import keys
 from torchrl_cdd.analysis.acting import goal_reset, initial_state, next_state
 from torchrl_cdd.analysis.figures import imagined_vision_error, plot_mental_planning, save_planning_arrays
+from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.language import Goal
 from torchrl_cdd.modules import CDDWorldModel
 from torchrl_cdd.playback.trained_agent import LoadedAgent
@@ -175,66 +178,103 @@ def mental_plan(
     env = loaded.make_env(split="all", seed=seed, max_steps=max_steps)
     limit = env.max_steps
     mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-    real: list[TensorDictBase] = []
-    seen: list[dict[str, torch.Tensor]] = []
-    views, actions = [], []
-    success = False
     try:
         with torch.random.fork_rng(devices=[]), set_exploration_type(mode):
             torch.manual_seed(seed)
-            obs = goal_reset(env, goal)
-            command = obs.get(keys.COMMAND)
-            td = initial_state(obs, hidden_size=world_model.hidden_size, action_size=world_model.action_size)
-            real.append(obs)
-            seen.append({m: td.get(m) for m in keys.MODALITIES})
-            views.append(env.render("shoulder", view_size))
-            for _ in range(limit):
-                td = policy(td)
-                hidden, action = td.get(keys.HIDDEN), td.get(keys.ACTION)
-                prediction = predict_next_observation(world_model, hidden, action, command)
-                td = env.step(td)
-                actions.append(_numpy(action))
-                real.append(td.get("next"))
-                views.append(env.render("shoulder", view_size))
-                seen.append(prediction)
-                if bool(td.get(("next", keys.SUCCESS)).any()):
-                    success = True
-                if bool(td.get(("next", keys.DONE)).any()):
-                    break
-                if feed == "real":
-                    td = next_state(td)
-                else:
-                    td = TensorDict(
-                        {
-                            **prediction,
-                            keys.BELIEF: td.get(("next", keys.BELIEF)).clone(),
-                            keys.PREV_ACTION: td.get(("next", keys.PREV_ACTION)).clone(),
-                            keys.IS_INIT: torch.zeros(1, dtype=torch.bool, device=hidden.device),
-                        },
-                        [],
-                    )
+            record = _plan_episode(env, policy, world_model, goal, feed=feed, steps=limit, view_size=view_size)
     finally:
         env.close()
+    return _as_mental_plan(record, goal=goal, epoch=loaded.epoch, feed=feed)
 
-    def stack(frames, key: str) -> np.ndarray:
-        return np.stack([_numpy(f[key] if isinstance(f, dict) else f.get(key)) for f in frames])
 
-    real_vision = stack(real, keys.VISION).astype(np.float32)
-    imagined_vision = stack(seen, keys.VISION).astype(np.float32)
+@dataclass
+class _PlanRecord:
+    """What :func:`_plan_episode` records: per frame the real observation, the agent's input and the shoulder
+    view; per step the action executed; and whether the real episode was won."""
+
+    real: list[TensorDictBase] = field(default_factory=list)
+    seen: list[dict[str, torch.Tensor]] = field(default_factory=list)
+    views: list[np.ndarray] = field(default_factory=list)
+    actions: list[np.ndarray] = field(default_factory=list)
+    success: bool = False
+
+
+def _plan_episode(
+    env: CDDEnv,
+    policy: nn.Module,
+    world_model: CDDWorldModel,
+    goal: Goal,
+    *,
+    feed: Feed,
+    steps: int,
+    view_size: int,
+) -> _PlanRecord:
+    """Steps 1-4 of the module docstring (paper Fig. 6) for at most ``steps`` steps: act on x_t, predict ô_{t+1}
+    from (h_t, enc(a_t)) (reference_code.rst §3.3), execute a_t in the real environment, and take ô_{t+1}
+    (``feed="imagined"``) or the real o_{t+1} (``"real"``) as the next input."""
+    record = _PlanRecord()
+    obs = goal_reset(env, goal)
+    command = obs.get(keys.COMMAND)
+    td = initial_state(obs, hidden_size=world_model.hidden_size, action_size=world_model.action_size)
+    record.real.append(obs)
+    record.seen.append({m: td.get(m) for m in keys.MODALITIES})
+    record.views.append(env.render("shoulder", view_size))
+    for _ in range(steps):
+        td = policy(td)
+        hidden, action = td.get(keys.HIDDEN), td.get(keys.ACTION)
+        prediction = predict_next_observation(world_model, hidden, action, command)
+        td = env.step(td)
+        record.actions.append(_numpy(action))
+        record.real.append(td.get("next"))
+        record.views.append(env.render("shoulder", view_size))
+        record.seen.append(prediction)
+        if bool(td.get(("next", keys.SUCCESS)).any()):
+            record.success = True
+        if bool(td.get(("next", keys.DONE)).any()):
+            break
+        td = next_state(td) if feed == "real" else _imagined_input(td, prediction, hidden.device)
+    return record
+
+
+def _imagined_input(step: TensorDictBase, prediction: dict[str, torch.Tensor], device: torch.device) -> TensorDict:
+    """The policy's next input when the agent takes its prediction ô_{t+1} as the observation: ô_{t+1} with the
+    belief and previous action that step t carries under ``"next"`` (the paper's mental planning)."""
+    return TensorDict(
+        {
+            **prediction,
+            keys.BELIEF: step.get(("next", keys.BELIEF)).clone(),
+            keys.PREV_ACTION: step.get(("next", keys.PREV_ACTION)).clone(),
+            keys.IS_INIT: torch.zeros(1, dtype=torch.bool, device=device),
+        },
+        [],
+    )
+
+
+def _stack(frames: Sequence[TensorDictBase | dict[str, torch.Tensor]], key: str) -> np.ndarray:
+    """One entry of every frame, stacked along a new leading axis."""
+    return np.stack([_numpy(f[key] if isinstance(f, dict) else f.get(key)) for f in frames])
+
+
+def _as_mental_plan(record: _PlanRecord, *, goal: Goal, epoch: int, feed: str) -> MentalPlan:
+    """The :class:`MentalPlan` of a recorded rollout, with the per-frame error of the imagined vision
+    (:func:`~torchrl_cdd.analysis.figures.imagined_vision_error`)."""
+    real, seen = record.real, record.seen
+    real_vision = _stack(real, keys.VISION).astype(np.float32)
+    imagined_vision = _stack(seen, keys.VISION).astype(np.float32)
     return MentalPlan(
         goal=goal,
-        epoch=loaded.epoch,
+        epoch=epoch,
         feed=feed,
-        shoulder_views=np.stack(views).astype(np.uint8),
+        shoulder_views=np.stack(record.views).astype(np.uint8),
         real_vision=real_vision,
         imagined_vision=imagined_vision,
         error=imagined_vision_error(imagined_vision, real_vision),
-        actions=np.stack(actions).astype(np.float32),
-        real_touch=stack(real, keys.TOUCH),
-        imagined_touch=stack(seen, keys.TOUCH),
-        real_proprioception=stack(real, keys.PROPRIOCEPTION),
-        imagined_proprioception=stack(seen, keys.PROPRIOCEPTION),
-        real_feedback=stack(real, keys.FEEDBACK).astype(np.int64),
-        imagined_feedback=stack(seen, keys.FEEDBACK).astype(np.int64),
-        success=success,
+        actions=np.stack(record.actions).astype(np.float32),
+        real_touch=_stack(real, keys.TOUCH),
+        imagined_touch=_stack(seen, keys.TOUCH),
+        real_proprioception=_stack(real, keys.PROPRIOCEPTION),
+        imagined_proprioception=_stack(seen, keys.PROPRIOCEPTION),
+        real_feedback=_stack(real, keys.FEEDBACK).astype(np.int64),
+        imagined_feedback=_stack(seen, keys.FEEDBACK).astype(np.int64),
+        success=record.success,
     )

@@ -200,10 +200,110 @@ def u_shape_score(
         return _rejected("too short", b, n)
     i_min = lo + int(np.argmin(z[lo : hi + 1]))
 
-    x = np.arange(n, dtype=np.float64)
+    mse_base, best_k, best_mse = _two_piece_fit(
+        z, i_min, (lo, hi), search_radius_frac=search_radius_frac, step_frac=step_frac, anchor_weight=anchor_weight
+    )
+    return _scored(
+        z, i_min, b, mse_base, best_k, best_mse, band_frac=band_frac, min_depth=min_depth, min_width=min_width
+    )
+
+
+def _two_piece_fit(
+    z: np.ndarray,
+    i_min: int,
+    interior: tuple[int, int],
+    *,
+    search_radius_frac: float,
+    step_frac: float,
+    anchor_weight: float,
+) -> tuple[float, int | None, float]:
+    """Steps 5-6 (reference_code.rst §5.1): MSE_base, the smaller MSE of an increasing or a decreasing isotonic
+    fit of ``z``, and the best breakpoint k with its MSE(k) (:func:`_best_split`; ``(None, nan)`` when none)."""
+    x = np.arange(z.size, dtype=np.float64)
     increasing = IsotonicRegression(increasing=True)
     decreasing = IsotonicRegression(increasing=False)
     mse_base = min(_mse(z, increasing.fit_transform(x, z)), _mse(z, decreasing.fit_transform(x, z)))
+    best_k, best_mse = _best_split(
+        z,
+        i_min,
+        interior,
+        mse_base,
+        (increasing, decreasing),
+        search_radius_frac=search_radius_frac,
+        step_frac=step_frac,
+        anchor_weight=anchor_weight,
+    )
+    return mse_base, best_k, best_mse
+
+
+def _scored(
+    z: np.ndarray,
+    i_min: int,
+    b: int,
+    mse_base: float,
+    best_k: int | None,
+    best_mse: float,
+    *,
+    band_frac: float,
+    min_depth: float,
+    min_width: float,
+) -> UShapeResult:
+    """Steps 7-10 (reference_code.rst §5.1) on the normalised series ``z`` (burn-in ``b`` dropped): improvement
+    = max(0, (MSE_base − MSE_best) / MSE_base), the depth and width gates, and score = clip(0.6 improvement +
+    0.25 depth + 0.15 width, 0, 1); indices are reported on the input series."""
+    n = z.size
+    valley_at = {"i_valley": i_min + b, "mse_base": mse_base}
+    if best_k is None:
+        return _rejected("no split", b, n, **valley_at)
+    if mse_base < 1e-12:
+        return _rejected("monotone", b, n, **valley_at, split=best_k + b, mse_best=best_mse)
+
+    improvement = max(0.0, (mse_base - best_mse) / (mse_base + 1e-12))
+
+    band = max(3, int(band_frac * n))
+    fit = {**valley_at, "split": best_k + b, "mse_best": best_mse, "improvement": improvement}
+    shape = _valley_shape(z, i_min, band)
+    if shape is None:
+        return _rejected("no peaks", b, n, **fit)
+    depth, width, i_left, i_right = shape
+    fit.update(depth=depth, width=width, i_left=i_left + b, i_right=i_right + b)
+
+    if depth < min_depth:
+        return _rejected("too shallow", b, n, **fit)
+    if width < min_width:
+        return _rejected("too narrow", b, n, **fit)
+
+    score = float(np.clip(0.6 * improvement + 0.25 * depth + 0.15 * width, 0.0, 1.0))
+    return UShapeResult(score=score, accepted=True, reason="", burn_in=b, n=n, **fit)
+
+
+def _best_split(
+    z: np.ndarray,
+    i_min: int,
+    interior: tuple[int, int],
+    mse_base: float,
+    fits: tuple[IsotonicRegression, IsotonicRegression],
+    *,
+    search_radius_frac: float,
+    step_frac: float,
+    anchor_weight: float,
+) -> tuple[int | None, float]:
+    """The breakpoint search of step 6 (reference_code.rst §5.1): the k in the ``interior`` index range within
+    floor(search_radius_frac·n) of the valley ``i_min`` that minimises MSE(k) + λ (|k − i_min| / n)^2 MSE_base,
+    MSE(k) that of a decreasing isotonic fit on [0, k) and an increasing one on [k, n), searched in steps of
+    max(1, floor(step_frac·n)), then one index at a time within ±max(2, step) of the best. Splits leaving fewer
+    than 3 points on a side are skipped.
+
+    Args:
+        fits: the increasing and the decreasing isotonic regressions.
+
+    Returns:
+        The best k and its MSE(k); ``(None, nan)`` when no split was possible.
+    """
+    n = z.size
+    x = np.arange(n, dtype=np.float64)
+    increasing, decreasing = fits
+    lo, hi = interior
 
     def split_mse(k: int) -> float:
         left = decreasing.fit_transform(x[:k], z[:k])
@@ -233,21 +333,22 @@ def u_shape_score(
     if best_k is not None:
         reach = max(2, step)
         consider(range(max(k_lo, best_k - reach), min(k_hi, best_k + reach) + 1))
+    return best_k, best_mse
 
-    valley_at = {"i_valley": i_min + b, "mse_base": mse_base}
-    if best_k is None:
-        return _rejected("no split", b, n, **valley_at)
-    if mse_base < 1e-12:
-        return _rejected("monotone", b, n, **valley_at, split=best_k + b, mse_best=best_mse)
 
-    improvement = max(0.0, (mse_base - best_mse) / (mse_base + 1e-12))
+def _valley_shape(z: np.ndarray, i_min: int, band: int) -> tuple[float, float, int, int] | None:
+    """Steps 8-9 (reference_code.rst §5.1) and the Fig. 7 peaks: depth = max(0, min(P90(z[:i_min - band]),
+    P90(z[i_min + band:])) − z[i_min]), width = min(1, (min(i_min, n − i_min) / n) / 0.25), and the left and right
+    peaks i_L, i_R (argmax of z on either side of the valley band), as indices into ``z``.
 
-    band = max(3, int(band_frac * n))
+    Returns:
+        (depth, width, i_L, i_R), or ``None`` when a side of the band holds fewer than 3 points (no peaks).
+    """
+    n = z.size
     left_side = z[: max(0, i_min - band)]
     right_side = z[min(n, i_min + band) :]
-    fit = {**valley_at, "split": best_k + b, "mse_best": best_mse, "improvement": improvement}
     if left_side.size < 3 or right_side.size < 3:
-        return _rejected("no peaks", b, n, **fit)
+        return None
 
     valley = z[i_min]
     depth = max(0.0, min(float(np.percentile(left_side, 90)), float(np.percentile(right_side, 90))) - float(valley))
@@ -255,15 +356,7 @@ def u_shape_score(
 
     i_left = int(np.argmax(z[: max(1, i_min - band)]))
     i_right = int(min(n - 1, i_min + band + int(np.argmax(right_side))))
-    fit.update(depth=depth, width=width, i_left=i_left + b, i_right=i_right + b)
-
-    if depth < min_depth:
-        return _rejected("too shallow", b, n, **fit)
-    if width < min_width:
-        return _rejected("too narrow", b, n, **fit)
-
-    score = float(np.clip(0.6 * improvement + 0.25 * depth + 0.15 * width, 0.0, 1.0))
-    return UShapeResult(score=score, accepted=True, reason="", burn_in=b, n=n, **fit)
+    return depth, width, i_left, i_right
 
 
 @dataclass(frozen=True)
