@@ -11,7 +11,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.trainers import OptimizationStepper
+from torchrl.trainers import OptimizationStepper, Trainer
 
 __all__ = ["DelayedActorStepper", "NonFiniteError", "make_adam"]
 
@@ -90,7 +90,7 @@ class DelayedActorStepper(OptimizationStepper):
                     metrics.set(k, v.detach().reshape(()))
         return metrics
 
-    def step(self, trainer: Any, sub_batch: TensorDictBase) -> TensorDictBase:
+    def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
         metrics = self.update(sub_batch)
         self.check_finite(metrics)
         return metrics

@@ -164,6 +164,10 @@ def describe_override_error(err: BaseException) -> str:
         convert = re.search(r"Value '([^']*)' of type '\w+' could not be converted to (\w+)", text)
         if convert and key:
             return f"config value {key.group(1)}={convert.group(1)!r} is invalid: expected {convert.group(2).lower()}"
+        not_list = re.search(r"Invalid value assigned: \w+ is not a ListConfig", text)
+        given = re.search(r"override [^=\s]+=(.*)$", first)
+        if not_list and key and given:
+            return f"config value {key.group(1)}={given.group(1)!r} is invalid: expected a list"
     return first
 
 

@@ -21,16 +21,20 @@ embedding projector with verb, colour and shape labels.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sklearn.decomposition import PCA
 from sklearn.preprocessing import StandardScaler
 
 from torchrl_cdd.language import COLOURS, SHAPES, VERBS, Goal
+
+if TYPE_CHECKING:
+    from torch.utils.tensorboard import SummaryWriter
 
 __all__ = [
     "ATTRIBUTES",
@@ -190,7 +194,7 @@ def _metadata(latents: CommandLatents) -> list[list[str]]:
 
 
 def write_embedding(
-    writer: Any,
+    writer: SummaryWriter | str | os.PathLike[str],
     latents: CommandLatents,
     *,
     tag: str = "command_latents",

@@ -5,9 +5,8 @@ An action is four speeds in [-1, 1]: [left wheel, right wheel, arm yaw, arm pitc
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["ACTION_SIZE", "validate_action"]
 
@@ -15,7 +14,7 @@ ACTION_SIZE = 4  # [left wheel, right wheel, arm yaw speed, arm pitch speed]
 
 
 def validate_action(
-    action: Any, *, clip: bool = False, tolerance: float = 0.0, dtype: type[np.floating] = np.float32
+    action: ArrayLike, *, clip: bool = False, tolerance: float = 0.0, dtype: type[np.floating] = np.float32
 ) -> np.ndarray:
     """Check an action and return it as ``dtype`` ``(4,)``.
 

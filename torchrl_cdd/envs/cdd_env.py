@@ -191,7 +191,7 @@ class CDDEnv(EnvBase):
             data.update(extra)
         return TensorDict(data, batch_size=torch.Size([]), device=self.device)
 
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: object) -> TensorDictBase:
         goal = kwargs.pop("goal", None)
         if goal is None and tensordict is not None and keys.GOAL in tensordict:
             goal = tensordict.get(keys.GOAL)

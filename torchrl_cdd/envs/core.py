@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any, TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.actions import ACTION_SIZE, validate_action
@@ -206,7 +207,7 @@ class CDDCore:
         self.done = False
         return self.observation()
 
-    def step(self, action: Any) -> StepResult:
+    def step(self, action: ArrayLike) -> StepResult:
         """Run one agent step (20 physics substeps) and apply the rules."""
         if self.done:
             raise RuntimeError("the episode is over (win or truncation): call reset() before stepping again")

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from numpy.typing import ArrayLike
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.core import ACTION_SIZE, MAX_STEPS, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
@@ -141,7 +142,7 @@ class CDDGymEnv(gymnasium.Env):
         goal = None if options is None else options.get("goal")
         return self._split(self._core.reset(self.np_random, goal=goal))
 
-    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+    def step(self, action: ArrayLike) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """One agent step: ``(observation, reward, terminated, truncated, info)``; ``info`` also holds
         ``wrong_object`` (the step acted on an object other than the commanded one)."""
         result = self._core.step(action)

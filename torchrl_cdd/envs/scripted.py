@@ -36,13 +36,16 @@ import argparse
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.arena import Arena
 from torchrl_cdd.language import VERBS, Goal
+
+if TYPE_CHECKING:
+    from torchrl_cdd.envs.cdd_env import CDDEnv
 
 __all__ = [
     "OracleController",
@@ -87,7 +90,7 @@ class OracleController:
     :meth:`act` once per step; it returns a float32 action (4,) in [-1, 1].
     """
 
-    def __init__(self, source: Any) -> None:
+    def __init__(self, source: object) -> None:
         if isinstance(source, Arena):
             self.arena, self._env = source, None
         elif isinstance(getattr(source, "arena", None), Arena):
@@ -287,7 +290,7 @@ class OracleEpisode:
     reward: float
 
 
-def run_oracle_episode(env: Any, goal: Goal | Sequence[int] | None = None, seed: int | None = None) -> OracleEpisode:
+def run_oracle_episode(env: CDDEnv, goal: Goal | Sequence[int] | None = None, seed: int | None = None) -> OracleEpisode:
     """Run one episode of ``env`` (a :class:`~torchrl_cdd.envs.cdd_env.CDDEnv`) with the oracle.
 
     Args:

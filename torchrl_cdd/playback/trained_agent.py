@@ -62,7 +62,7 @@ def actor_state_dict(sac_state: Mapping[str, torch.Tensor]) -> dict[str, torch.T
     return out
 
 
-def _load_weights(module: nn.Module, state: Any, what: str, path: Path) -> None:
+def _load_weights(module: nn.Module, state: object, what: str, path: Path) -> None:
     if not isinstance(state, Mapping):
         raise CheckpointError(f"checkpoint {str(path)!r}: the {what} state is a {type(state).__name__}, not a dict")
     try:

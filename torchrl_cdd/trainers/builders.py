@@ -10,7 +10,6 @@ import math
 import warnings
 from collections.abc import Callable
 from functools import partial
-from typing import Any
 
 import torch
 from torch import nn
@@ -18,7 +17,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ParallelEnv
 from torchrl.objectives import SoftUpdate
 from torchrl.objectives.utils import ValueEstimators
-from torchrl.trainers import Trainer
+from torchrl.trainers import OptimizationStepper, Trainer
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.cdd_env import CDDEnv
@@ -237,7 +236,7 @@ def make_collector(
 def make_trainer(
     collector: Collector,
     loss_module: nn.Module,
-    stepper: Any,
+    stepper: OptimizationStepper,
     *,
     epochs: int,
     frames_per_epoch: int,

@@ -20,7 +20,7 @@ import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from torchrl_cdd.devices import device_name_is_valid
 from torchrl_cdd.fidelity import FIDELITY_FLAG_NAMES, FIDELITY_MODES, FidelityFlags, fidelity_flags
@@ -68,20 +68,23 @@ RESUME_FIXED: tuple[str, ...] = (
 )
 
 
+_T = TypeVar("_T")
+
+
 class ConfigError(ValueError):
     """A configuration value is invalid; the message names the key."""
 
 
 # ------------------------------------------------------------------------------------------------ value checks
-def _is_int(v: Any) -> bool:
+def _is_int(v: object) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def _finite(v: Any) -> bool:
+def _finite(v: object) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _verbs(v: Any) -> bool:
+def _verbs(v: object) -> bool:
     if v is None:
         return True
     if not isinstance(v, (list, tuple)) or len(v) == 0:
@@ -100,7 +103,7 @@ NON_NEGATIVE_FLOAT = (lambda v: _finite(v) and v >= 0, "a non-negative finite nu
 BOOLEAN = (lambda v: isinstance(v, bool), "true or false")
 
 
-def _one_of(*choices: Any) -> tuple[Callable[[Any], bool], str]:
+def _one_of(*choices: object) -> tuple[Callable[[Any], bool], str]:
     return (lambda v: v in choices, " or ".join(str(c) for c in choices))
 
 
@@ -109,7 +112,7 @@ def _optional(check: tuple[Callable[[Any], bool], str], null_means: str) -> tupl
     return (lambda v: v is None or ok(v), f"null ({null_means}) or {expected}")
 
 
-def _value(default: Any, check: tuple[Callable[[Any], bool], str], short: str | None = None) -> Any:
+def _value(default: _T, check: tuple[Callable[[Any], bool], str], short: str | None = None) -> _T:
     """A config field: its default, its check (predicate, what a valid value is) and its short name in Python."""
     kwargs: dict[str, Any] = {"default_factory": lambda: list(default)} if isinstance(default, list) else {}
     if not kwargs:
@@ -122,11 +125,15 @@ def _value(default: Any, check: tuple[Callable[[Any], bool], str], short: str | 
 class EnvConfig:
     """The arena and its task (:func:`~torchrl_cdd.trainers.make_env`; paper "Methods", Table S1)."""
 
+    # Any: a Vocabulary | int | str; OmegaConf's structured configs take no class in a union of primitives
     vocabulary: Any = _value(
         3,
         (lambda v: isinstance(v, Vocabulary) or v in (1, 2, 3, "set1", "set2", "set3"), "1, 2 or 3 (or a Vocabulary)"),
     )
-    verbs: Any = _value(None, (_verbs, "null or a non-empty list of distinct verbs (" + ", ".join(VERBS) + ")"))
+    verbs: list[str | int] | None = _value(
+        None, (_verbs, "null or a non-empty list of distinct verbs (" + ", ".join(VERBS) + ")")
+    )
+    # Any: an ExceptionMap | str | None (OmegaConf takes no class in a union of primitives)
     exceptions: Any = _value(
         "none",
         (
@@ -144,7 +151,7 @@ class AgentConfig:
     """Which agent, and its recurrent state size (paper Fig. 2; Supplementary "Experiment 1" for the baseline)."""
 
     architecture: str = _value("cdd", _one_of(*ARCHITECTURES))
-    hidden_size: Any = _value(None, _optional(POSITIVE_INT, "the architecture's"))
+    hidden_size: int | None = _value(None, _optional(POSITIVE_INT, "the architecture's"))
     agent_voice: bool = _value(False, BOOLEAN)
 
 
@@ -158,12 +165,12 @@ class LossConfig:
     tau: float = _value(0.1, (lambda v: _finite(v) and 0 < v <= 1, "a number in (0, 1]"))
     actor_delay: int = _value(2, POSITIVE_INT)
     target_entropy_per_dim: float = _value(-1.5, (_finite, "a finite number"))
-    alpha_init: Any = _value(None, _optional(POSITIVE_FLOAT, "1 / action size"))
+    alpha_init: float | None = _value(None, _optional(POSITIVE_FLOAT, "1 / action size"))
     action_prior_coef: float = _value(0.05, NON_NEGATIVE_FLOAT)
     #: SAC steps per update on the one batch's world-model latents (1: the paper's)
     sac_updates: int = _value(1, POSITIVE_INT)
     #: the critics' target: null, the paper's TD(0), or TorchRL's TD(λ) with this λ
-    td_lambda: Any = _value(
+    td_lambda: float | None = _value(
         None, (lambda v: v is None or (_finite(v) and 0 < v <= 1), "null (TD(0)) or a number in (0, 1]")
     )
 
@@ -195,7 +202,7 @@ class ReplayConfig:
 class OptimConfig:
     lr: float = _value(3e-4, POSITIVE_FLOAT)
     #: the entropy temperature's own learning rate (null: ``lr``, the paper's)
-    alpha_lr: Any = _value(None, _optional(POSITIVE_FLOAT, "optim.lr"))
+    alpha_lr: float | None = _value(None, _optional(POSITIVE_FLOAT, "optim.lr"))
     weight_decay: float = _value(1e-5, NON_NEGATIVE_FLOAT)
     #: the world model's forward pass in ``"fp32"`` (default) or under bf16 autocast (``"bf16"``; its backward
     #: follows; weights, optimisers and the SAC stay fp32)
@@ -204,7 +211,7 @@ class OptimConfig:
 
 @dataclass
 class LoggerConfig:
-    backend: Any = _value(
+    backend: str | None = _value(
         "tensorboard", (lambda v: v in ("tensorboard", "csv", "none", None), "tensorboard, csv or none"), short="logger"
     )
     scalar_every: int = _value(10, NON_NEGATIVE_INT)
@@ -220,13 +227,14 @@ class EvalConfig:
     #: the unlearned curve: a deterministic sweep of every unlearned goal every this many epochs and at the last
     #: (0: never); where a full sweep is due it covers it
     unlearned_every: int = _value(1000, NON_NEGATIVE_INT)
-    sweep_max_goals: Any = _value(None, _optional(POSITIVE_INT, "all"))
+    sweep_max_goals: int | None = _value(None, _optional(POSITIVE_INT, "all"))
 
 
 @dataclass
 class CheckpointConfig:
     every: int = _value(1000, NON_NEGATIVE_INT, short="checkpoint_every")
     keep_every: int = _value(10_000, NON_NEGATIVE_INT)
+    # Any: a str | os.PathLike (OmegaConf takes no os.PathLike in a union of primitives)
     resume: Any = _value(
         "auto",
         (
@@ -273,7 +281,7 @@ class TrainConfig:
     seed: int = _value(0, NON_NEGATIVE_INT)
     fidelity: str = _value("reference", _one_of(*FIDELITY_MODES))
     device: str = _value("cpu", (device_name_is_valid, "'cpu' or 'cuda[:N]'"))
-    threads: Any = _value(1, _optional(POSITIVE_INT, "torch's default"))
+    threads: int | None = _value(1, _optional(POSITIVE_INT, "torch's default"))
     experiment: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
     preset_name: str = _value("paper", (lambda v: isinstance(v, str) and bool(v), "a non-empty name"))
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -317,7 +325,7 @@ class TrainConfig:
                 out[f.name] = (f.name,)
         return out
 
-    def replace(self, **values: Any) -> TrainConfig:
+    def replace(self, **values: object) -> TrainConfig:
         """A validated copy with ``values`` given by their short names (:meth:`short_names`)."""
         names = self.short_names()
         unknown = sorted(set(values) - set(names))
@@ -344,7 +352,7 @@ class TrainConfig:
         resolved = {f"fidelity_flags.{name}": value for name, value in self.flags().as_dict().items()}
         return {**self.flat(), **resolved}
 
-    def get(self, path: tuple[str, ...]) -> Any:
+    def get(self, path: tuple[str, ...]) -> object:
         return getattr(self if len(path) == 1 else getattr(self, path[0]), path[-1])
 
     def task(self) -> tuple[Vocabulary, ExceptionMap]:

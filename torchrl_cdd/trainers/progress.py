@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+from types import FrameType
 from typing import Any
 
 from torchrl_cdd.trainers.clocks import RunState
@@ -41,7 +42,7 @@ class Progress:
         self._line_epoch = state.epoch
         self._previous_handlers: dict[int, Any] = {}
 
-    def _on_signal(self, signum: int, frame: Any) -> None:
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         if self.state.stop_requested:
             if signum == signal.SIGINT:
                 raise KeyboardInterrupt

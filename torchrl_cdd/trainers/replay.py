@@ -9,6 +9,7 @@ holds the last 256 episodes, each padded to 30 steps with a mask, and each updat
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import torch
@@ -55,10 +56,10 @@ class EpisodeSampler(Sampler):
     def _empty(self) -> None:
         return None
 
-    def dumps(self, path: Any) -> None:
+    def dumps(self, path: str | os.PathLike[str]) -> None:
         return None
 
-    def loads(self, path: Any) -> None:
+    def loads(self, path: str | os.PathLike[str]) -> None:
         return None
 
     def state_dict(self) -> dict[str, Any]:
@@ -133,10 +134,10 @@ class EpisodeReplayBuffer(TensorDictReplayBuffer):
         self.max_steps = max_steps
         self.episode_batch_size = batch_size
 
-    def extend(self, episodes: TensorDictBase, *args: Any, **kwargs: Any) -> torch.Tensor:  # type: ignore[override]
+    def extend(self, episodes: TensorDictBase, *args: object, **kwargs: object) -> torch.Tensor:  # type: ignore[override]
         return super().extend(pad_episodes(episodes, self.max_steps), *args, **kwargs)
 
-    def sample(self, batch_size: int | None = None, *args: Any, **kwargs: Any) -> TensorDictBase:  # type: ignore[override]
+    def sample(self, batch_size: int | None = None, *args: object, **kwargs: object) -> TensorDictBase:  # type: ignore[override]
         size = self.episode_batch_size if batch_size is None else batch_size
         return super().sample(min(size, len(self)), *args, **kwargs)
 

@@ -17,7 +17,7 @@ __all__ = ["ResumableTensorboardLogger", "HPARAM_METRICS", "hparam_value"]
 HPARAM_METRICS: tuple[str, ...] = ("train/success", "train/learned", "eval/unlearned")
 
 
-def hparam_value(value: Any) -> bool | int | float | str:
+def hparam_value(value: object) -> bool | int | float | str:
     """A hyperparameter as TensorBoard's HParams plugin stores it: numbers and booleans as they are (so they sort
     and filter as numbers), anything else as its text (``None`` as ``"none"``)."""
     if isinstance(value, (bool, int, float, str)):
