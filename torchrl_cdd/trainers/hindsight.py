@@ -13,9 +13,9 @@ won at that step had the command been g.
 test stays a test of what was never rewarded), with probability ``probability``:
 
 * the command voice (``command`` and ``("next", "command")``) becomes g at every step;
-* the episode ends at the completing step k: the reward there is the win reward 10·0.99^(k-1) (fact sheet §1.12,
-  :func:`~torchrl_cdd.envs.rules.win_reward`), ``done``, ``terminated`` and ``success`` are set, and the steps
-  after it become padding (zeros, mask False), as for an episode that ended there.
+* the episode ends at the completing step k: the reward there is the win reward 10·0.99^(k-1)
+  (reference_code.rst §1.12, :func:`~torchrl_cdd.envs.rules.win_reward`), ``done``, ``terminated`` and ``success``
+  are set, and the steps after it become padding (zeros, mask False), as for an episode that ended there.
 
 Everything else (vision, touch, proprioception, feedback, actions) is what the robot saw and did: without
 exceptions none of it depends on the command, so the relabelled episode is one the arena could have produced. With
