@@ -178,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{checkpoint_epoch(stopped)}",
             flush=True,
         )
-        # 128 + n: the launch stopped itself cleanly; -n: the signal ended it outright (a SIGKILL, or any signal
-        # during its imports, before it can install a handler), which a shell also shows as 128 + n
+        # 128 + n: the launch stopped itself cleanly, after a checkpoint; -n: the signal ended it outright (a
+        # SIGKILL, or any signal while the run is built or after its last epoch), which a shell shows as 128 + n
         if code not in (0, 128 + SIGNALS[name], -SIGNALS[name]):
             print(f"a launch failed with exit {code}: see {stopped / 'stdout.txt'}", file=sys.stderr)
             return 1

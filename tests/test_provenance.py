@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from _runs import QUIET_RUN
 
 from torchrl_cdd.provenance import CodeVersion, current_code, source_digest
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint
@@ -16,21 +17,7 @@ from torchrl_cdd.trainers.evaluation import sweep_seed
 from torchrl_cdd.trainers.run_folder import LAUNCH_COLUMNS, OtherCodeError, record_launch
 from torchrl_cdd.trainers.weights import WEIGHTS_FORMAT, load_weights
 
-SMALL = dict(
-    vocabulary=1,
-    batch_size=2,
-    replay_capacity=8,
-    test_every=2,
-    rolling_window=10,
-    sweep_every=0,
-    unlearned_every=0,
-    sweep_max_goals=2,
-    scalar_every=2,
-    strip_every=0,
-    progress_bar=False,
-    keep_every=0,
-    logger=None,
-)
+SMALL = {**QUIET_RUN, "test_every": 2, "sweep_max_goals": 2}
 
 
 def _read(path: Path) -> list[dict[str, str]]:

@@ -11,26 +11,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from _runs import QUIET_RUN
 
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint
 from torchrl_cdd.trainers.checkpoint import Checkpointer
 from torchrl_cdd.trainers.run_folder import RunFolderError, RunFolderLock
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = dict(
-    vocabulary=1,
-    batch_size=2,
-    replay_capacity=8,
-    test_every=0,
-    rolling_window=10,
-    sweep_every=0,
-    unlearned_every=0,
-    scalar_every=2,
-    strip_every=0,
-    progress_bar=False,
-    keep_every=0,
-    logger=None,
-)
+SMALL = {**QUIET_RUN, "test_every": 0}
 
 
 def _checkpointer(folder: Path) -> Checkpointer:

@@ -193,22 +193,16 @@ def check_overrides(overrides: list[str]) -> str | None:
     return None
 
 
-def _stop_outside_training(signum: int, frame: object) -> None:
-    """A stop signal while no epoch runs (start-up, restoring, the final weights): nothing is lost by stopping
-    at once, since the checkpoint on disk is the run's state; the training loop installs its own handlers."""
-    name = signal.Signals(signum).name
-    print(f"{name}: stopped outside training; the last checkpoint stands (exit code {128 + signum})", file=sys.stderr)
-    raise SystemExit(128 + signum)
-
-
 def run() -> None:
     """The console script's and ``python -m``'s entry point. A command line Hydra cannot compose stops with one
-    line naming the key or value and exit code 2, as any other bad setting does. A stop signal before the first
-    epoch or after the last stops at once with one line and exit code 128 + the signal (during training it asks
-    for a checkpoint first: :class:`~torchrl_cdd.trainers.progress.Progress`)."""
+    line naming the key or value and exit code 2, as any other bad setting does. A stop signal while the run is
+    built or after its last epoch ends the process at once, as the signal's default action does (nothing is lost:
+    the checkpoint on disk is the run's state, and the next launch removes any file half-written); from the first
+    epoch's evaluation on, the run's own handlers ask for a checkpoint first
+    (:class:`~torchrl_cdd.trainers.progress.Progress`)."""
     for signum in STOP_SIGNALS:
         if signal.getsignal(signum) is not signal.SIG_IGN:  # SIGHUP under nohup stays ignored
-            signal.signal(signum, _stop_outside_training)
+            signal.signal(signum, signal.SIG_DFL)
     problem = check_overrides(sys.argv[1:])
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)

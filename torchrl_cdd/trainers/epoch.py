@@ -150,8 +150,10 @@ class TrainingEpoch:
             self.trainer.request_stop("epochs reached" if signum is None else signal.Signals(signum).name)
 
     def before_first(self) -> None:
-        """Before a launch's first epoch: the epoch whose evaluation a stop interrupted (rolled back), finished
-        first; at epoch 0, the generalisation test (the reference also tests before training)."""
+        """Before a launch's first epoch: the stop signals' handlers (a stop from here on is one during training:
+        a checkpoint, then the stop); the epoch whose evaluation a stop interrupted (rolled back), finished first;
+        at epoch 0, the generalisation test (the reference also tests before training)."""
+        self.progress_display.setup()
         if self.state.evaluation_pending is not None:
             self.finish()
         if self.state.epoch == 0 and self.clocks.test.due(0):

@@ -54,7 +54,17 @@ class Progress:
         print(f"\n{name}: saving a checkpoint after this epoch and stopping{again}", flush=True)
 
     def setup(self) -> None:
-        self._previous_handlers = {}
+        """Install the stop signals' handlers and start the bar or lines (once: a second call keeps both)."""
+        if not self._previous_handlers:
+            self._install_handlers()
+        if self._bar is None and self.progress_bar and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=self.state.epochs, initial=self.state.epoch, unit="epoch", dynamic_ncols=True)
+        self._last_line = time.monotonic()
+        self._line_epoch = self.state.epoch
+
+    def _install_handlers(self) -> None:
         for signum in STOP_SIGNALS:
             if signal.getsignal(signum) is signal.SIG_IGN:  # e.g. SIGHUP under nohup: the user asked to ignore it
                 continue
@@ -62,20 +72,15 @@ class Progress:
                 self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
             except ValueError:  # not the main thread: leave the signals alone
                 break
-        self._bar = None
-        if self.progress_bar and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=self.state.epochs, initial=self.state.epoch, unit="epoch", dynamic_ncols=True)
-        self._last_line = time.monotonic()
-        self._line_epoch = self.state.epoch
 
     def shutdown(self) -> None:
+        """Restore the handlers :meth:`setup` replaced and close the bar (a second call does nothing)."""
         for signum, handler in self._previous_handlers.items():
             signal.signal(signum, handler)
         self._previous_handlers = {}
         if self._bar is not None:
             self._bar.close()
+            self._bar = None
 
     def _rates(self) -> dict[str, str]:
         s = self.statistics.summary()

@@ -161,13 +161,14 @@ class CDDTrainingRun:
                 self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs, code=code, checkpoint=checkpoint
             )
             self.launches.launches.append({"start_epoch": self.state.epoch, "checkpoint": checkpoint, **code.as_dict()})
-        self.epoch.before_first()
         try:
-            if self.state.epoch < self.epochs:
+            self.epoch.before_first()
+            if self.state.epoch < self.epochs and not self.state.stop_requested:
                 self.trainer.train()
             if self.complete:
                 self.save_weights()
         finally:
+            self.epoch.progress_display.shutdown()
             self.close()
         return self.epoch.statistics.summary()
 
