@@ -79,6 +79,7 @@ def make_training_collection(
         max_steps=config.env.max_steps,
         device=device,
         compile_policy=compile_policy,
+        postproc=recipe.batch_process,
     )
     envs.collector = collector
     return envs, collector
@@ -122,7 +123,6 @@ def build_epoch(
     run_dir: Path,
     *,
     collector: Collector,
-    recipe: Recipe,
     agent: Agent,
     losses: Losses,
     stepper: DelayedActorStepper,
@@ -159,19 +159,20 @@ def build_epoch(
     evaluation = _periodic_evaluation(config, agent.policy, state, statistics, clocks, task=task, logger=logger)
     epoch = TrainingEpoch(
         state=state,
-        trainer=trainer,
         clocks=clocks,
-        batch_process=recipe.batch_process,
         replay=EpisodeReplayTrainer(
-            replay, batch_size=config.replay.batch_size, store_after_update=config.flags().store_after_update
+            replay,
+            batch_size=config.replay.batch_size,
+            store_after_update=config.flags().store_after_update,
         ),
         statistics=statistics,
         evaluation=evaluation,
         metrics=LossLogger(state, results, statistics, logger, every=lg.scalar_every or config.epochs),
         checkpointer=checkpointer,
         progress_display=Progress(state, statistics, progress_bar=lg.progress_bar),
-        reset_envs=collector.reset if config.env.num_envs > 1 else None,
     )
+    if config.env.num_envs > 1:  # between epochs, restart every training environment (their episodes end apart)
+        trainer.register_op("post_steps", collector.reset)
     epoch.register(trainer)
     return epoch, logger, results
 

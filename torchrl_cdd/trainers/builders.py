@@ -12,6 +12,7 @@ from collections.abc import Callable
 from functools import partial
 
 import torch
+from tensordict import TensorDictBase
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase, ParallelEnv
@@ -194,6 +195,7 @@ def make_collector(
     max_steps: int = 30,
     device: torch.device | str = "cpu",
     compile_policy: bool = False,
+    postproc: Callable[[TensorDictBase], TensorDictBase] | None = None,
 ) -> Collector:
     """A :class:`~torchrl.collectors.Collector` that yields ``num_envs`` whole episodes per batch, padded, with
     ``("collector", "mask")`` (``trajs_per_batch``, ``traj_format="padded"``), and the policy's primers registered
@@ -201,7 +203,9 @@ def make_collector(
 
     ``compile_policy=True`` has the collector ``torch.compile`` the acting step (after one eager call). Inductor
     then draws its random numbers with torch's own generator (``fallback_random``), so a seed gives the same
-    actions as the eager policy, to float rounding.
+    actions as the eager policy, to float rounding. ``postproc`` is the collector's own: applied to each batch
+    before it is yielded (a training run's drops what every update recomputes:
+    :meth:`~torchrl_cdd.trainers.recipes.Recipe.batch_process`).
     """
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
@@ -230,6 +234,7 @@ def make_collector(
             auto_register_policy_transforms=True,
             device=device,
             compile_policy={"options": {"fallback_random": True}} if compile_policy else None,
+            postproc=postproc,
         )
 
 

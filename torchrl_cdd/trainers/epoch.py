@@ -7,7 +7,8 @@ the only code that knows the Trainer's stages, and plugs each step into the one 
 ==========  ===============================================================  ==============================
 step        what it does                                                     Trainer stage
 ==========  ===============================================================  ==============================
-collect     the Collector yields one whole episode (the acting policy)       the Trainer's loop
+collect     the Collector yields one whole episode (the acting policy),      the Trainer's loop
+            trimmed by the recipe (the collector's ``postproc``)
 store       the replay stores it now, or after the update (fidelity flag     ``batch_process``
             ``store_after_update``)
 record      ``episodes.csv`` and the rolling success rates                   ``pre_steps_log``
@@ -27,8 +28,6 @@ from __future__ import annotations
 
 import signal
 import time
-from collections.abc import Callable
-from typing import Any
 
 from tensordict import TensorDictBase
 from torchrl import timeit
@@ -48,11 +47,13 @@ __all__ = ["TrainingEpoch"]
 class TrainingEpoch:
     """The steps of one epoch (see the module docstring), sharing the run's :class:`RunState`.
 
+    The Trainer that drives the loop (and which :meth:`progress` stops) is the one :meth:`register` plugs the steps
+    into; with several training environments, a ``post_steps`` op registered before :meth:`end` restarts them
+    between epochs (their episodes end at different steps).
+
     Args:
         state: the epoch count and the stop request.
-        trainer: TorchRL's Trainer, which drives the loop (and which :meth:`progress` stops).
         clocks: when the periodic steps run.
-        batch_process: the recipe's trim of a collected batch (what every update recomputes).
         replay: the replay hook: store (now or after the update) and sample.
         statistics: the record step's ``episodes.csv`` and rates.
         evaluation: the evaluate step.
@@ -60,29 +61,29 @@ class TrainingEpoch:
         checkpointer (~torchrl_cdd.trainers.checkpoint.Checkpointer): the checkpoint step's files, holding the
             run's parts (:class:`~torchrl_cdd.trainers.parts.RunParts`), which it saves.
         progress_display: the progress step's bar and stop signals.
-        reset_envs: between epochs, for several training environments: restart every one (their episodes end
-            at different steps).
     """
 
     def __init__(
         self,
         *,
         state: RunState,
-        trainer: Trainer,
         clocks: EpochClocks,
-        batch_process: Callable[[TensorDictBase], TensorDictBase],
         replay: EpisodeReplayTrainer,
         statistics: EpisodeStatistics,
         evaluation: PeriodicEvaluation,
         metrics: LossLogger,
         checkpointer: Checkpointer,
         progress_display: Progress,
-        reset_envs: Callable[[], Any] | None = None,
     ) -> None:
-        self.state, self.trainer, self.clocks = state, trainer, clocks
-        self.batch_process, self.replay, self.statistics = batch_process, replay, statistics
-        self.evaluation, self.metrics, self.progress_display = evaluation, metrics, progress_display
-        self.checkpointer, self.reset_envs = checkpointer, reset_envs
+        self.state = state
+        self.clocks = clocks
+        self.replay = replay
+        self.statistics = statistics
+        self.evaluation = evaluation
+        self.metrics = metrics
+        self.checkpointer = checkpointer
+        self.progress_display = progress_display
+        self.trainer: Trainer | None = None
         self._collecting: timeit | None = None
         self._epoch_start = time.monotonic()
 
@@ -98,7 +99,7 @@ class TrainingEpoch:
             self._collecting.__exit__(None, None, None)  # records the collection's time under "collect"
             self._collecting = None
         with timeit("replay"):
-            return self.replay.extend(self.batch_process(batch))
+            return self.replay.extend(batch)
 
     def record(self, batch: TensorDictBase) -> None:
         """record: the episode's row in ``episodes.csv`` and the rolling rates (it belongs to the coming epoch)."""
@@ -117,8 +118,6 @@ class TrainingEpoch:
 
     def end(self) -> None:
         """The epoch is trained: count it, then evaluate, log, checkpoint (:meth:`finish`) and show the progress."""
-        if self.reset_envs is not None:
-            self.reset_envs()
         now = time.monotonic()
         self.state.count_epoch(now - self._epoch_start)
         self._epoch_start = now
@@ -147,6 +146,7 @@ class TrainingEpoch:
         self.progress_display.show()
         if self.state.epoch >= self.state.epochs or self.state.stop_requested:
             signum = self.state.stop_signal
+            assert self.trainer is not None, "TrainingEpoch.register(trainer) plugs the steps in first"
             self.trainer.request_stop("epochs reached" if signum is None else signal.Signals(signum).name)
 
     def before_first(self) -> None:
@@ -168,7 +168,9 @@ class TrainingEpoch:
         self._collecting = timeit("collect").start()
 
     def register(self, trainer: Trainer) -> None:
-        """Each step on the Trainer's stage that runs it (the table of the module docstring)."""
+        """Each step on the Trainer's stage that runs it (the table of the module docstring); ``trainer`` is the
+        one :meth:`progress` stops."""
+        self.trainer = trainer
         trainer.register_op("setup", self.setup)
         trainer.register_op("batch_process", self.collected)
         trainer.register_op("pre_steps_log", self.record)

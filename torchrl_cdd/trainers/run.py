@@ -91,7 +91,6 @@ class CDDTrainingRun:
             config,
             self.run_dir,
             collector=self.collector,
-            recipe=self.recipe,
             agent=self.agent,
             losses=self.losses,
             stepper=self.stepper,
