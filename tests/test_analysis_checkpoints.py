@@ -16,8 +16,8 @@ from torchrl_cdd.analysis.composition import collect_command_latents
 from torchrl_cdd.analysis.planning import mental_plan
 from torchrl_cdd.envs import CDDEnv
 from torchrl_cdd.language import Goal, LanguageError
-from torchrl_cdd.playback.trained_agent import ACTOR_PREFIX, LoadedAgent, load_agent
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint, make_agent, save_checkpoint
+from torchrl_cdd.trainers.trained_agent import ACTOR_PREFIX, LoadedAgent, load_agent
 
 
 @pytest.fixture(autouse=True)

@@ -34,3 +34,30 @@ def test_every_module_imports_first() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", SCRIPT, *names], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+
+def _subpackage_imports() -> dict[str, set[str]]:
+    """Which of the package's subpackages (and top-level modules) each imports, counting imports inside functions."""
+    import ast
+
+    graph: dict[str, set[str]] = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = path.relative_to(PACKAGE).with_suffix("").parts
+        unit = parts[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("torchrl_cdd."):
+                other = node.module.split(".")[1]
+                if other != unit:
+                    graph.setdefault(unit, set()).add(other)
+    return graph
+
+
+def test_no_two_subpackages_import_each_other_even_inside_a_function() -> None:
+    graph = _subpackage_imports()
+    assert "trainers" in graph.get("play", set())  # the graph sees the package's real imports
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        return any(n == goal or (n not in seen and reaches(n, goal, seen | {n})) for n in graph.get(start, ()))
+
+    cycles = sorted(unit for unit in graph if reaches(unit, unit, {unit}))
+    assert cycles == [], f"subpackages in an import cycle: {cycles}"

@@ -266,7 +266,7 @@ def test_a_run_logs_a_video_numeric_hparams_and_split_timings(tmp_path: Path) ->
 def test_the_dashboard_falls_back_to_a_strip_without_video_support(tmp_path: Path, monkeypatch) -> None:
     from test_training import SMALL
 
-    monkeypatch.setattr("torchrl_cdd.playback.video_file.tensorboard_video_supported", lambda: False)
+    monkeypatch.setattr("torchrl_cdd.trainers.assembly.tensorboard_video_supported", lambda: False)
     CDDTrainingRun(
         tmp_path, epochs=2, seed=0, checkpoint_every=0, hidden_size=32, **{**SMALL, "strip_every": 2}
     ).train()

@@ -31,9 +31,9 @@ from torchrl.modules.utils import get_env_transforms_from_module
 from torchrl_cdd.devices import device_argument
 from torchrl_cdd.language import Goal, LanguageError
 from torchrl_cdd.playback.film import EpisodeFilm, film_episode
-from torchrl_cdd.playback.trained_agent import LoadedAgent, load_agent
 from torchrl_cdd.playback.video_file import VideoError, check_video_path, write_video
 from torchrl_cdd.trainers.checkpoint import CheckpointError
+from torchrl_cdd.trainers.trained_agent import LoadedAgent, load_agent
 
 __all__ = ["main", "play_goal", "heard_words"]
 

@@ -292,8 +292,8 @@ def _cmd_collect_latents(args: argparse.Namespace) -> int:
     import time
 
     from torchrl_cdd.analysis.composition import collect_command_latents
-    from torchrl_cdd.playback.trained_agent import load_agent
     from torchrl_cdd.trainers.checkpoint import CheckpointError
+    from torchrl_cdd.trainers.trained_agent import load_agent
 
     try:
         loaded = load_agent(args.checkpoint)
@@ -331,8 +331,8 @@ def _cmd_collect_latents(args: argparse.Namespace) -> int:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from torchrl_cdd.analysis.planning import mental_plan
-    from torchrl_cdd.playback.trained_agent import load_agent
     from torchrl_cdd.trainers.checkpoint import CheckpointError
+    from torchrl_cdd.trainers.trained_agent import load_agent
 
     try:
         loaded = load_agent(args.checkpoint)

@@ -38,7 +38,7 @@ from torchrl_cdd.analysis.acting import play_episode
 from torchrl_cdd.analysis.pca import CommandLatents
 from torchrl_cdd.language import Goal
 from torchrl_cdd.modules import CDDWorldModel
-from torchrl_cdd.playback.trained_agent import LoadedAgent
+from torchrl_cdd.trainers.trained_agent import LoadedAgent
 
 __all__ = ["CompositionData", "collect_command_latents"]
 
@@ -146,7 +146,7 @@ def collect_command_latents(
     """Play ``episodes_per_goal`` episodes per goal and collect the command latent at every frame (reference_code.rst §5.2).
 
     Args:
-        loaded: the agent and its run's settings (:func:`~torchrl_cdd.playback.trained_agent.load_agent`).
+        loaded: the agent and its run's settings (:func:`~torchrl_cdd.trainers.trained_agent.load_agent`).
         episodes_per_goal: episodes per goal (5).
         seed: seeds the environment's episodes and torch's draws.
         goals: the commanded goals (default: every goal of the run's vocabulary, train and test).

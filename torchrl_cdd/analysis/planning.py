@@ -44,7 +44,7 @@ from torchrl_cdd.analysis.figures import imagined_vision_error, plot_mental_plan
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.language import Goal
 from torchrl_cdd.modules import CDDWorldModel
-from torchrl_cdd.playback.trained_agent import LoadedAgent
+from torchrl_cdd.trainers.trained_agent import LoadedAgent
 
 __all__ = ["MentalPlan", "mental_plan", "predict_next_observation"]
 
@@ -157,7 +157,7 @@ def mental_plan(
     """Closed-loop imagination from the first real observation, the actions executed in the real environment.
 
     Args:
-        loaded: the agent (:func:`~torchrl_cdd.playback.trained_agent.load_agent`).
+        loaded: the agent (:func:`~torchrl_cdd.trainers.trained_agent.load_agent`).
         goal: the commanded goal (a :class:`~torchrl_cdd.language.Goal` or its text, e.g.
             ``"touch the top yellow pillar"``); it must belong to the run's vocabulary.
         seed: seeds the scene (environment) and the agent's draws (torch).

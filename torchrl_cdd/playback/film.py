@@ -1,7 +1,7 @@
 """Film one episode: per step, the over-the-shoulder view, what the agent sees, optionally what its world model
 predicted it would see, and a caption with the step, the command, the feedback heard and a success mark.
 
-:func:`film_episode` plays the episode (with :func:`~torchrl_cdd.trainers.evaluation.run_episode`, so it is the
+:func:`film_episode` plays the episode (with :func:`~torchrl_cdd.playback.episode.run_episode`, so it is the
 same episode an evaluation plays) and renders each frame as it goes; :class:`EpisodeFilm` holds the frames as an
 ``(F, H, W, 3)`` uint8 array, ready for :func:`~torchrl_cdd.playback.video_file.write_video`, TensorBoard's
 ``log_video`` or a strip (:func:`film_strip`; :func:`behaviour_strip` plays and lays out one episode, for
@@ -28,7 +28,7 @@ from torchrl.envs import EnvBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import Goal, tokens_to_text
-from torchrl_cdd.trainers.evaluation import run_episode
+from torchrl_cdd.playback.episode import run_episode
 
 __all__ = ["EpisodeFilm", "film_episode", "film_strip", "behaviour_strip", "FONT_SIZE"]
 

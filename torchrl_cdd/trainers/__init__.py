@@ -1,9 +1,11 @@
 """Training: the typed config, recipes, builders, episode replay, the optimisation stepper, one epoch
-(:mod:`~torchrl_cdd.trainers.epoch`), evaluation and checkpoints. A trained robot's playback is
-:mod:`torchrl_cdd.playback`."""
+(:mod:`~torchrl_cdd.trainers.epoch`), evaluation, checkpoints and a trained agent loaded from them
+(:func:`~torchrl_cdd.trainers.trained_agent.load_agent`). Episodes are played and filmed by
+:mod:`torchrl_cdd.playback`, which the trainers use and which does not import them."""
 
 from torchrl_cdd.losses import CDDLosses as CDDLosses  # documented with torchrl_cdd.losses
 from torchrl_cdd.modules import CDDAgent as CDDAgent  # documented with torchrl_cdd.modules
+from torchrl_cdd.playback.episode import run_episode
 from torchrl_cdd.trainers.builders import (
     make_agent,
     make_collector,
@@ -20,7 +22,7 @@ from torchrl_cdd.trainers.checkpoint import (
     seed_everything,
 )
 from torchrl_cdd.trainers.config import ConfigError, TrainConfig
-from torchrl_cdd.trainers.evaluation import Evaluator, run_episode
+from torchrl_cdd.trainers.evaluation import Evaluator
 from torchrl_cdd.trainers.recipes import RECIPES, CDDRecipe, Recipe, SACGRURecipe
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeSampler, make_replay_buffer
 from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter

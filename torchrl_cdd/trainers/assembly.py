@@ -17,6 +17,8 @@ from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs import CDDEnv
 from torchrl_cdd.language import ExceptionMap, Vocabulary
 from torchrl_cdd.optimization import DelayedActorStepper
+from torchrl_cdd.playback.film import film_episode, film_strip
+from torchrl_cdd.playback.video_file import tensorboard_video_supported
 from torchrl_cdd.trainers.builders import make_collector, make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
 from torchrl_cdd.trainers.clocks import EpochClocks, RunState
@@ -205,11 +207,6 @@ def _write_behaviour(evaluator: Evaluator, policy: nn.Module, logger: Logger, ma
     ``behaviour/video``, through TorchRL's ``log_video`` where TensorBoard can encode one (moviepy 1.x,
     :func:`~torchrl_cdd.playback.video_file.tensorboard_video_supported`), else the same frames as an image strip,
     ``behaviour/strip``."""
-    # imported here: torchrl_cdd.playback plays episodes with trainers.evaluation, so a module-level import would
-    # make the two packages import each other
-    from torchrl_cdd.playback.film import film_episode, film_strip
-    from torchrl_cdd.playback.video_file import tensorboard_video_supported
-
     film = film_episode(evaluator.envs["train"], policy, max_steps=max_steps)
     if isinstance(logger, CSVLogger) or tensorboard_video_supported():
         logger.log_video("behaviour/video", film.video, step=epoch, fps=BEHAVIOUR_FPS)

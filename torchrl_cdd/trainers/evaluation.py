@@ -1,7 +1,8 @@
 """Evaluation episodes: the reference's periodic generalisation test and full goal sweeps.
 
-* :func:`run_episode` plays one episode of the acting policy on a given (or sampled) commanded goal, with
-  stochastic or deterministic (tanh of the mean) actions, without learning or storing anything.
+* :func:`~torchrl_cdd.playback.episode.run_episode` (imported here) plays one episode of the acting policy on a
+  given (or sampled) commanded goal, with stochastic or deterministic (tanh of the mean) actions, without learning
+  or storing anything.
 * :class:`Evaluator` owns an evaluation environment (one per split) wrapped with the policy's primers and runs the
   reference's "one stochastic episode on an unlearned goal every 50 epochs" (reference_code.rst §4.8) and sweeps over
   every learned and unlearned goal with both action modes.
@@ -13,19 +14,16 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, TransformedEnv
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules.utils import get_env_transforms_from_module
 
-from torchrl_cdd import keys
 from torchrl_cdd.language import Goal, Vocabulary
+from torchrl_cdd.playback.episode import EpisodeOutcome, run_episode
 from torchrl_cdd.trainers.checkpoint import capture_rng_state, restore_rng_state
 from torchrl_cdd.trainers.clocks import EpochClocks, RunState
 from torchrl_cdd.trainers.results import EpisodeRecord
@@ -39,66 +37,6 @@ __all__ = [
     "PeriodicEvaluation",
     "sweep_seed",
 ]
-
-
-@dataclass(frozen=True)
-class EpisodeOutcome:
-    """What one evaluation episode produced. ``goal`` is the commanded goal."""
-
-    goal: Goal
-    success: bool
-    reward: float
-    steps: int
-    rollout: TensorDictBase
-
-    def record(self, *, epoch: int, phase: str, vocabulary: Vocabulary, is_exception: bool) -> EpisodeRecord:
-        return EpisodeRecord(
-            epoch=epoch,
-            phase=phase,
-            verb=self.goal.verb,
-            colour=self.goal.colour,
-            shape=self.goal.shape,
-            split=vocabulary.split_of(self.goal),
-            is_exception=int(is_exception),
-            success=int(self.success),
-            reward=self.reward,
-            steps=self.steps,
-        )
-
-
-def _commanded_goal(td: TensorDictBase) -> Goal:
-    return Goal.from_tokens(td.get(keys.COMMAND).reshape(-1).tolist())
-
-
-@torch.no_grad()
-def run_episode(
-    env: EnvBase,
-    policy: TensorDictModuleBase,
-    *,
-    goal: Goal | None = None,
-    deterministic: bool = False,
-    max_steps: int = 30,
-    callback: Callable[[EnvBase, TensorDictBase], Any] | None = None,
-) -> EpisodeOutcome:
-    """Play one episode; ``env`` must already carry the policy's primers (see :class:`Evaluator`).
-
-    ``callback(env, tensordict)``, when given, is called after the reset and after every step, the last included
-    (:meth:`~torchrl.envs.EnvBase.rollout` skips the last), e.g. to render each frame."""
-    td = env.reset() if goal is None else env.reset(goal=goal)
-    commanded = _commanded_goal(td)
-    if callback is not None:
-        callback(env, td)
-    mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-    with set_exploration_type(mode):
-        rollout = env.rollout(
-            max_steps, policy, tensordict=td, auto_reset=False, break_when_any_done=True, callback=callback
-        )
-    if callback is not None:  # rollout calls it after every step but the last
-        callback(env, rollout[-1].get("next"))
-    nxt = rollout.get("next")
-    success = bool(nxt.get(keys.SUCCESS).any())
-    reward = float(nxt.get(keys.REWARD).sum())
-    return EpisodeOutcome(goal=commanded, success=success, reward=reward, steps=rollout.batch_size[-1], rollout=rollout)
 
 
 def sweep_seed(seed: int, epoch: int) -> int:
@@ -146,9 +84,22 @@ class Evaluator:
 
     def generalisation_test(self, epoch: int) -> EpisodeRecord:
         """One stochastic episode on a sampled unlearned (test-split) goal, as the reference runs every 50 epochs."""
-        outcome = run_episode(self.envs["test"], self.policy, max_steps=self.max_steps)
-        return outcome.record(
-            epoch=epoch, phase="test", vocabulary=self.vocabulary, is_exception=self.is_exception(outcome.goal)
+        return self._record(run_episode(self.envs["test"], self.policy, max_steps=self.max_steps), epoch, "test")
+
+    def _record(self, outcome: EpisodeOutcome, epoch: int, phase: str) -> EpisodeRecord:
+        """The ``episodes.csv`` row of an evaluation episode."""
+        goal = outcome.goal
+        return EpisodeRecord(
+            epoch=epoch,
+            phase=phase,
+            verb=goal.verb,
+            colour=goal.colour,
+            shape=goal.shape,
+            split=self.vocabulary.split_of(goal),
+            is_exception=int(self.is_exception(goal)),
+            success=int(outcome.success),
+            reward=outcome.reward,
+            steps=outcome.steps,
         )
 
     def sweep(
@@ -200,11 +151,7 @@ class Evaluator:
                     out = run_episode(
                         self.envs[split], self.policy, goal=goal, deterministic=deterministic, max_steps=self.max_steps
                     )
-                    records.append(
-                        out.record(
-                            epoch=epoch, phase=phase, vocabulary=self.vocabulary, is_exception=self.is_exception(goal)
-                        )
-                    )
+                    records.append(self._record(out, epoch, phase))
         return records
 
     def state_dict(self) -> dict:

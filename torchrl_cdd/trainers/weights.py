@@ -5,7 +5,7 @@ It is a checkpoint-format file (:func:`~torchrl_cdd.trainers.checkpoint.save_che
 ``torch.load(..., weights_only=True)``) tagged :data:`WEIGHTS_FORMAT`, holding:
 
 * ``fingerprint``: the run's settings, as in its training checkpoints (what rebuilding the agent and its arena
-  reads: :func:`~torchrl_cdd.playback.trained_agent.load_agent`);
+  reads: :func:`~torchrl_cdd.trainers.trained_agent.load_agent`);
 * ``state``: the architecture's model modules (the world model) and ``"sac"``, the SAC loss's ``state_dict``
   (the actor, the twin critics and their targets, and the entropy temperature);
 * ``provenance``: the preset, seed, fidelity and epochs, every resolved fidelity flag, each launch's code
