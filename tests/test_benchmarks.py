@@ -169,3 +169,12 @@ def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
     assert probe_report._core_hours_to(blocks, 0.5, "learned", 1.8) == "1,001-2,000, 1.00 core-h"
     assert probe_report._core_hours_to(blocks, 0.5, "unlearned", 1.8) == "1-1,000, 0.50 core-h"
     assert probe_report._core_hours_to(blocks, 0.7, "unlearned", None) == "not reached"
+
+
+def test_host_reads_counts_one_update_by_site() -> None:
+    import host_reads
+
+    reads = host_reads.count_update_reads("reference")
+    files = {site.rsplit(":", 1)[0] for _, site in reads.sites}
+    assert "torchrl_cdd/modules/encoders.py" in files  # the token-range check reads: the count sees real reads
+    assert "torchrl_cdd/trainers/stepper.py" not in files  # the β of each modality is read once, when built

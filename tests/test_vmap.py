@@ -8,6 +8,8 @@ BatchNorm running statistics must equal those of the networks run one by one.
 from __future__ import annotations
 
 import copy
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -158,3 +160,16 @@ def test_value_reads_are_skipped_only_inside_transforms() -> None:
     for i in range(3):
         torch.testing.assert_close(batched[i], masked_mean(value[i], mask[i]))
     assert torch.vmap(masked_mean)(value, torch.zeros(3, 4, dtype=torch.bool)).eq(0).all()
+
+
+def test_asking_whether_values_can_be_read_reads_none() -> None:
+    # the question is asked before every value check of an update; on a GPU a read there would wait for the device
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from host_reads import HostReads
+
+    probe = torch.ones(2, 3)
+    with HostReads() as reads:
+        assert can_read_values(probe)
+        torch.vmap(lambda x: x * can_read_values(x))(probe)
+        bool(probe.any())  # a real read, counted
+    assert [method for method, _ in reads.sites] == ["__bool__"], reads.sites

@@ -26,16 +26,15 @@ def can_read_values(probe: torch.Tensor) -> bool:
     Not while ``torch.compile`` traces (``torch.compiler.is_compiling``), nor inside a ``torch.func`` transform such
     as ``torch.vmap`` (a population of stacked networks), where reading a transformed tensor raises: data-dependent
     control flow is not allowed there. There the modules skip their value checks (NaN, token range; shapes and
-    dtypes are still checked) and take their branch-free path, which gives the same numbers. The test reads one
-    element of ``probe``.
+    dtypes are still checked) and take their branch-free path, which gives the same numbers. The test itself reads
+    nothing from the device (no synchronisation on a GPU).
     """
     if torch.compiler.is_compiling():
         return False
-    try:
-        bool(probe.reshape(-1)[:1].any())
-    except RuntimeError:  # torch.func's wrapped tensors refuse a read on the host
-        return False
-    return True
+    # torch has no public query for "this tensor is inside a torch.func transform"; functorch's own predicate
+    # answers it without reading a value (a read of a wrapped tensor raises, and any other RuntimeError must not be
+    # taken for that)
+    return not torch._C._functorch.is_functorch_wrapped_tensor(probe)
 
 
 def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:

@@ -103,6 +103,14 @@ class CDDOptimizationStepper(DelayedActorStepper):
         super().__init__(optimizers, actor_delay=actor_delay, first_update_epoch=fidelity.first_update_epoch)
         self.losses = losses
         self.fidelity = fidelity
+        free_energy = losses.free_energy
+        # β = 1 over valid frames only: the complexity term is the KL itself, logged as train/kl_<m> (read once
+        # here, not on every update: β is a constant of the loss)
+        self._complexity_is_kl = tuple(
+            f"loss_complexity_{m}"
+            for m in free_energy.modalities
+            if float(getattr(free_energy, f"beta_{m}")) == 1.0 and not free_energy.reference_padding_dilution
+        )
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One full update on ``batch`` (usable without a Trainer); returns detached metrics. Its wall time is
@@ -146,12 +154,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
                 else:
                     sac = self._joint_sac_steps(batch, actor_step)
 
-        metrics = self.scalar_metrics(fe, sac)
-        free_energy = losses.free_energy
-        for m in free_energy.modalities:
-            # β = 1 over valid frames only: the complexity term is the KL itself, logged as train/kl_<m>
-            if float(getattr(free_energy, f"beta_{m}")) == 1.0 and not free_energy.reference_padding_dilution:
-                metrics = metrics.exclude(f"loss_complexity_{m}")
+        metrics = self.scalar_metrics(fe, sac).exclude(*self._complexity_is_kl)
         eta = losses.curiosity.eta
         for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
             if eta.get(m, 0.0) > 0:  # a modality with η = 0 adds nothing: its chart would be a flat zero
