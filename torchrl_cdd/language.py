@@ -17,7 +17,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -51,6 +51,7 @@ __all__ = [
     "exception_map",
     "tokens_to_text",
     "Split",
+    "Task",
 ]
 
 VERBS: tuple[str, ...] = (
@@ -508,3 +509,11 @@ def exception_map(kind: str | ExceptionMap | None) -> ExceptionMap:
     if kind not in table:
         raise LanguageError(f"unknown exceptions setting {kind!r}; use 'none', 'exceptions' or 'pseudo_exceptions'")
     return table[kind]()
+
+
+class Task(NamedTuple):
+    """What a run's robot is commanded: the vocabulary (learned and unlearned goals; paper Table S1) and the
+    exception map (paper Experiment 3; :data:`no_exceptions` when there is none)."""
+
+    vocabulary: Vocabulary
+    exceptions: ExceptionMap

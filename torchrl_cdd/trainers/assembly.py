@@ -15,7 +15,7 @@ from torchrl.record.loggers import CSVLogger, Logger
 
 from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs import CDDEnv
-from torchrl_cdd.language import ExceptionMap, Vocabulary
+from torchrl_cdd.language import ExceptionMap, Task, Vocabulary
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.playback.film import film_episode, film_strip
 from torchrl_cdd.playback.video_file import tensorboard_video_supported
@@ -48,9 +48,7 @@ __all__ = [
 BEHAVIOUR_FPS = 4
 
 
-def make_run_replay(
-    config: TrainConfig, task: tuple[Vocabulary, ExceptionMap], device: torch.device
-) -> EpisodeReplayBuffer:
+def make_run_replay(config: TrainConfig, task: Task, device: torch.device) -> EpisodeReplayBuffer:
     """The run's episode replay (``replay.*``), seeded ``seed + 1``, on the update's device (the collector hands
     over its episodes there), with the feedback-voice hindsight where ``replay.hindsight`` > 0."""
     r = config.replay
@@ -62,8 +60,7 @@ def make_run_replay(
         device=device,
     )
     if r.hindsight > 0:
-        vocabulary, exceptions = task
-        replay.append_transform(FeedbackHindsight(vocabulary, probability=r.hindsight, exceptions=exceptions))
+        replay.append_transform(FeedbackHindsight(task.vocabulary, probability=r.hindsight, exceptions=task.exceptions))
     return replay
 
 
@@ -129,7 +126,7 @@ def build_epoch(
     losses: Losses,
     stepper: DelayedActorStepper,
     replay: EpisodeReplayBuffer,
-    task: tuple[Vocabulary, ExceptionMap],
+    task: Task,
     checkpointer: Checkpointer,
     purge_step: int | None,
 ) -> tuple[TrainingEpoch, Logger | None, ResultsWriter]:
@@ -154,9 +151,8 @@ def build_epoch(
         checkpoint_every=config.checkpoint.every,
     )
     state = RunState(epochs=config.epochs)
-    vocabulary, exceptions = task
     statistics = EpisodeStatistics(
-        state, results, vocabulary=vocabulary, exceptions=exceptions, window=config.eval.rolling_window
+        state, results, vocabulary=task.vocabulary, exceptions=task.exceptions, window=config.eval.rolling_window
     )
     evaluation = _periodic_evaluation(config, agent.policy, state, statistics, clocks, task=task, logger=logger)
     epoch = TrainingEpoch(
@@ -186,12 +182,11 @@ def _periodic_evaluation(
     statistics: EpisodeStatistics,
     clocks: EpochClocks,
     *,
-    task: tuple[Vocabulary, ExceptionMap],
+    task: Task,
     logger: Logger | None,
 ) -> PeriodicEvaluation:
     """The evaluate step: the run's evaluator on the test, sweep and strip clocks."""
-    vocabulary, exceptions = task
-    evaluator = make_evaluator(config, policy, vocabulary=vocabulary, exceptions=exceptions)
+    evaluator = make_evaluator(config, policy, vocabulary=task.vocabulary, exceptions=task.exceptions)
     return PeriodicEvaluation(
         state,
         evaluator,

@@ -22,11 +22,14 @@ import warnings
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
+
+if TYPE_CHECKING:  # the registry imports this module
+    from torchrl_cdd.trainers.parts import RunParts
 
 __all__ = [
     "CheckpointError",
@@ -303,7 +306,7 @@ class Checkpointer:
         #: the file the run resumed from (:meth:`find`), or None
         self.resumed_from: Path | None = None
         #: the run's parts, whose state :meth:`save` writes
-        self.parts: Any | None = None
+        self.parts: RunParts | None = None
 
     @property
     def last_path(self) -> Path:

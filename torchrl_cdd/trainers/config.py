@@ -28,6 +28,7 @@ from torchrl_cdd.language import (
     VERBS,
     ExceptionMap,
     LanguageError,
+    Task,
     Vocabulary,
     exception_map,
     restrict_verbs,
@@ -355,14 +356,14 @@ class TrainConfig:
     def get(self, path: tuple[str, ...]) -> object:
         return getattr(self if len(path) == 1 else getattr(self, path[0]), path[-1])
 
-    def task(self) -> tuple[Vocabulary, ExceptionMap]:
+    def task(self) -> Task:
         """The vocabulary (restricted to ``env.verbs``, if given) and the exception map of ``env``."""
         vocabulary = self.env.vocabulary
         if not isinstance(vocabulary, Vocabulary):
             vocabulary = make_vocabulary(vocabulary)
         if self.env.verbs is not None:
             vocabulary = restrict_verbs(vocabulary, list(self.env.verbs))
-        return vocabulary, exception_map(self.env.exceptions)
+        return Task(vocabulary, exception_map(self.env.exceptions))
 
     def env_kwargs(self) -> dict[str, Any]:
         """:func:`~torchrl_cdd.trainers.make_env`'s keywords (every one but ``split``, ``seed`` and ``device``)."""

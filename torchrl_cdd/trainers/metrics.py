@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from tensordict import TensorDictBase
 from torchrl import timeit
+from torchrl.record.loggers import Logger
 
 from torchrl_cdd.trainers.clocks import RunState
 from torchrl_cdd.trainers.results import ResultsWriter
@@ -40,7 +41,7 @@ class LossLogger:
         state: RunState,
         results: ResultsWriter,
         statistics: EpisodeStatistics,
-        logger: Any | None,
+        logger: Logger | None,
         *,
         every: int = 10,
     ) -> None:

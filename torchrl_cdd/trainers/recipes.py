@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import torch
 from tensordict import TensorDictBase
@@ -57,7 +57,7 @@ class BuiltAgent:
     optimizers: dict[str, torch.optim.Optimizer]
     stepper: DelayedActorStepper
 
-    def __iter__(self) -> Iterator[Any]:
+    def __iter__(self) -> Iterator[object]:
         """``agent, losses, optimizers, stepper = recipe.build(...)``."""
         return iter((self.agent, self.losses, self.optimizers, self.stepper))
 

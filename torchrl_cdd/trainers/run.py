@@ -48,7 +48,7 @@ class CDDTrainingRun:
         config: TrainConfig | None = None,
         *,
         hparams: Mapping[str, Any] | None = None,
-        **settings: Any,
+        **settings: object,
     ) -> None:
         self.config = config = (config or TrainConfig()).replace(**settings)
         self.recipe = RECIPES[config.agent.architecture]
@@ -68,7 +68,8 @@ class CDDTrainingRun:
 
     # ------------------------------------------------------------------------------------------ build, restore
     def _build(self, config: TrainConfig, hparams: Mapping[str, Any] | None) -> None:
-        self.vocabulary, self.exceptions = task = config.task()
+        task = config.task()
+        self.vocabulary, self.exceptions = task.vocabulary, task.exceptions
         self.checkpointer, checkpoint = open_checkpoints(
             self.run_dir, config, hidden_size=self.recipe.hidden_size(config)
         )
