@@ -8,8 +8,10 @@ SAC) on a batch of 32 padded episodes × 30 steps, after two warm-up updates, in
 
     python benchmarks/host_reads.py [--sac-updates 1] [--device cpu]
 
-It prints, per fidelity, the total and one line per reading site, most frequent first. The metrics' conversion to
-Python numbers happens after the update, when the logger flushes, and is not counted here.
+It prints, per fidelity, the total and one line per reading site, most frequent first. The count covers
+``CDDOptimizationStepper.update`` (its one check of the batch's values included); the stepper's check of every loss
+term and parameter after it (one read per device) and the metrics' conversion to Python numbers when the logger
+flushes are outside it.
 """
 
 from __future__ import annotations

@@ -175,6 +175,10 @@ def test_host_reads_counts_one_update_by_site() -> None:
     import host_reads
 
     reads = host_reads.count_update_reads("reference")
-    files = {site.rsplit(":", 1)[0] for _, site in reads.sites}
-    assert "torchrl_cdd/modules/encoders.py" in files  # the token-range check reads: the count sees real reads
-    assert "torchrl_cdd/trainers/stepper.py" not in files  # the β of each modality is read once, when built
+    by_file: dict[str, int] = {}
+    for (_, site), n in reads.sites.items():
+        by_file[site.rsplit(":", 1)[0]] = by_file.get(site.rsplit(":", 1)[0], 0) + n
+    # the stepper's one check of the batch is seen (the β of each modality is read once, when built, not here)
+    assert by_file["torchrl_cdd/trainers/stepper.py"] == 1
+    # and inside the update the modules leave their input checks to it: no read in the encoders or the curiosity
+    assert "torchrl_cdd/modules/encoders.py" not in by_file and "torchrl_cdd/losses/curiosity.py" not in by_file

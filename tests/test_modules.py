@@ -427,6 +427,20 @@ def test_world_model_rejects_bad_input(world_model, mutate, error, match):
         world_model.train()(td)
 
 
+def test_inside_an_update_the_value_checks_are_left_to_the_stepper(world_model):
+    from torchrl_cdd.tensor_ops import value_checks_on, without_value_checks
+
+    td = episode_batch()
+    td.get(keys.PROPRIOCEPTION)[0, 0, 0] = float("nan")
+    with without_value_checks():
+        assert not value_checks_on()
+        out = world_model.train()(td.clone())  # the NaN is not looked for here
+    assert value_checks_on()  # restored on leaving
+    assert not bool(torch.isfinite(out.get(("next", "kl", keys.PROPRIOCEPTION))).all())  # it went through
+    with pytest.raises(ValueError, match="NaN"):  # and outside, the same batch is refused
+        world_model.train()(td.clone())
+
+
 def test_world_model_rejects_flat_batch(world_model):
     with pytest.raises(ValueError, match=r"\[B, T\] batch"):
         world_model(episode_batch().reshape(-1))

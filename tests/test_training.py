@@ -542,6 +542,25 @@ def test_a_non_finite_update_stops_the_run_naming_it_and_keeps_the_good_checkpoi
     assert all(bool(torch.isfinite(v).all()) for v in params)  # never a non-finite model on disk
 
 
+def test_bad_values_in_an_updates_batch_are_named_by_one_check_before_it() -> None:
+    from _episodes import padded_episodes
+
+    from torchrl_cdd import keys
+    from torchrl_cdd.language import NUM_TOKENS
+    from torchrl_cdd.trainers import CDDOptimizationStepper, make_agent, make_losses, make_optimizers
+
+    agent = make_agent()
+    losses = make_losses(agent)
+    stepper = CDDOptimizationStepper(losses, make_optimizers(losses))
+    batch = padded_episodes()
+    batch.get(("next", keys.TOUCH))[0, 0, 0] = float("nan")
+    batch.get(keys.COMMAND)[1, 0, 0] = NUM_TOKENS
+    # one check of the batch before the update (the modules skip theirs inside it) names every bad entry
+    with pytest.raises(ValueError, match=r"\('next', 'touch'\) \(NaN or inf\), 'command' \(a token id outside"):
+        stepper.update(batch)
+    assert stepper.updates == 0  # nothing was stepped
+
+
 def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(tmp_path: Path) -> None:
     CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=2, **SMALL).train()
     with pytest.raises(

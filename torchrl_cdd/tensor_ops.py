@@ -6,10 +6,15 @@ on torch alone), so that the formula that defines the curiosity and the free ene
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 
 __all__ = [
     "can_read_values",
+    "value_checks_on",
+    "without_value_checks",
     "gaussian_kl",
     "standard_normal_kl",
     "broadcast_mask",
@@ -35,6 +40,27 @@ def can_read_values(probe: torch.Tensor) -> bool:
     # answers it without reading a value (a read of a wrapped tensor raises, and any other RuntimeError must not be
     # taken for that)
     return not torch._C._functorch.is_functorch_wrapped_tensor(probe)
+
+
+_value_checks = [True]
+
+
+def value_checks_on() -> bool:
+    """Whether the modules check the values of their inputs (NaN, token ids in range, one episode per row): yes,
+    except inside :func:`without_value_checks`. Shape and dtype checks do not depend on it."""
+    return _value_checks[-1]
+
+
+@contextmanager
+def without_value_checks() -> Iterator[None]:
+    """Inside, the modules and losses skip their checks of input values, each a read back to the host (a wait on a
+    GPU): for a caller that checks once itself, as an update does (the optimisation stepper's finite check of every
+    loss term and parameter). The numbers computed are the same."""
+    _value_checks.append(False)
+    try:
+        yield
+    finally:
+        _value_checks.pop()
 
 
 def gaussian_kl(q_loc: torch.Tensor, q_scale: torch.Tensor, p_loc: torch.Tensor, p_scale: torch.Tensor) -> torch.Tensor:

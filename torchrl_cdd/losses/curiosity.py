@@ -34,7 +34,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.rnd import RunningMeanStd
 
 from torchrl_cdd import keys
-from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl
+from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl, value_checks_on
 
 __all__ = [
     "DecayingMeanStd",
@@ -304,7 +304,7 @@ class KLCuriosity(TensorDictModuleBase):
                 f"{owner}: the KL of {modality!r} ({key!r}) must have a trailing dimension of size 1 (dim-averaged "
                 f"KL, reference_code.rst §4.2), got shape {tuple(value.shape)}."
             )
-        if self.check_finite and not torch.isfinite(value).all():
+        if self.check_finite and value_checks_on() and not torch.isfinite(value).all():
             raise ValueError(f"{owner}: the KL of {modality!r} ({key!r}) contains NaN or inf.")
         return value
 

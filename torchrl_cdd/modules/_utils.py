@@ -21,7 +21,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_cdd import keys
-from torchrl_cdd.tensor_ops import can_read_values
+from torchrl_cdd.tensor_ops import can_read_values, value_checks_on
 
 __all__ = [
     "xavier_init_",
@@ -127,7 +127,7 @@ def _dims(shape: Sequence[int]) -> str:
 def check_finite(name: str, x: torch.Tensor) -> None:
     """Raise a :class:`ValueError` if ``x`` holds NaN or infinity (skipped where values cannot be read:
     :func:`~torchrl_cdd.tensor_ops.can_read_values`)."""
-    if not can_read_values(x):
+    if not value_checks_on() or not can_read_values(x):
         return
     if not bool(torch.isfinite(x).all()):
         raise ValueError(f"{name}: the input holds NaN or infinite values")

@@ -28,7 +28,7 @@ from torchrl_cdd.modules._utils import (
     xavier_init_,
 )
 from torchrl_cdd.modules.sizes import WorldModelSizes
-from torchrl_cdd.tensor_ops import can_read_values
+from torchrl_cdd.tensor_ops import can_read_values, value_checks_on
 
 __all__ = [
     "make_observation_encoders",
@@ -161,7 +161,8 @@ class VoiceEncoder(nn.Module):
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
         check_features(self.name, tokens, (self.sequence_length,), kind="int")
         if (
-            can_read_values(tokens)
+            value_checks_on()
+            and can_read_values(tokens)
             and tokens.numel()
             and (bool((tokens < 0).any()) or bool((tokens >= self.num_tokens).any()))
         ):

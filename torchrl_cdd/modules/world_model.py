@@ -42,7 +42,7 @@ from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, Vi
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
-from torchrl_cdd.tensor_ops import can_read_values, gather_valid, scatter_valid
+from torchrl_cdd.tensor_ops import can_read_values, gather_valid, scatter_valid, value_checks_on
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES", "observation_shapes"]
 
@@ -199,7 +199,7 @@ class CDDWorldModel(TensorDictModuleBase):
         if is_init is None:
             return mask, frame_valid, None
         is_init = is_init.reshape(b, t).bool()
-        if can_read_values(is_init) and bool((is_init[:, 1:] & mask[:, 1:]).any()):
+        if value_checks_on() and can_read_values(is_init) and bool((is_init[:, 1:] & mask[:, 1:]).any()):
             raise ValueError(
                 "CDDWorldModel expects one episode per row (the collector's padded layout, rows starting at an "
                 "episode start), but 'is_init' is set at a valid step t > 0"

@@ -28,11 +28,12 @@ from torchrl import timeit
 
 from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
+from torchrl_cdd.language import NUM_TOKENS
 from torchrl_cdd.losses import CDDLosses
 from torchrl_cdd.optimization import DelayedActorStepper
-from torchrl_cdd.tensor_ops import masked_mean
+from torchrl_cdd.tensor_ops import masked_mean, without_value_checks
 
-__all__ = ["CDDOptimizationStepper", "DelayedActorStepper", "PROFILE_LABELS", "PRECISIONS"]
+__all__ = ["CDDOptimizationStepper", "check_update_inputs", "DelayedActorStepper", "PROFILE_LABELS", "PRECISIONS"]
 
 #: The world model's forward-pass precisions: fp32, or bf16 autocast (``torch.autocast``; the backward follows it,
 #: and the weights, the optimisers and the SAC stay fp32).
@@ -58,6 +59,23 @@ def _spread_actions(like: torch.Tensor, size: int = 4) -> torch.Tensor:
 
 def _sum_losses(td: TensorDictBase) -> torch.Tensor:
     return sum(v for k, v in td.items() if k.startswith("loss_"))
+
+
+def check_update_inputs(batch: TensorDictBase) -> None:
+    """Raise a :class:`ValueError` naming the entry if an observation of ``batch`` holds NaN or infinity, or a voice
+    a token id outside the vocabulary: every modality at t and t + 1, and the actions, in one read back to the host
+    (only a failed check reads each entry, to name it)."""
+    float_keys = [k for m in keys.SENSORY_MODALITIES for k in (m, ("next", m))] + [keys.ACTION, keys.PREV_ACTION]
+    token_keys = [k for m in keys.VOICE_MODALITIES for k in (m, ("next", m))]
+    floats = {k: batch.get(k) for k in float_keys if k in batch.keys(True)}
+    tokens = {k: batch.get(k) for k in token_keys if k in batch.keys(True)}
+    good = {k: torch.isfinite(v).all() for k, v in floats.items()}
+    good.update({k: ((v >= 0) & (v < NUM_TOKENS)).all() for k, v in tokens.items()})
+    if not good or bool(torch.stack(list(good.values())).all()):
+        return
+    problem = {k: f"a token id outside [0, {NUM_TOKENS - 1}]" for k in tokens}
+    bad = [f"{k!r} ({problem.get(k, 'NaN or inf')})" for k, v in good.items() if not bool(v)]
+    raise ValueError(f"the update's batch holds bad values: {', '.join(bad)}")
 
 
 class CDDOptimizationStepper(DelayedActorStepper):
@@ -114,9 +132,14 @@ class CDDOptimizationStepper(DelayedActorStepper):
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
         """One full update on ``batch`` (usable without a Trainer); returns detached metrics. Its wall time is
-        recorded as ``time/update`` (TorchRL's ``timeit``)."""
+        recorded as ``time/update`` (TorchRL's ``timeit``). The batch's values are checked once
+        (:func:`check_update_inputs`), so the modules skip their own checks
+        (:func:`~torchrl_cdd.tensor_ops.without_value_checks`); :meth:`step` then checks every loss term and
+        parameter once."""
         with timeit("update"):
-            return self._update(batch)
+            check_update_inputs(batch)
+            with without_value_checks():
+                return self._update(batch)
 
     def _update(self, batch: TensorDictBase) -> TensorDictBase:
         losses, opt = self.losses, self.optimizers
