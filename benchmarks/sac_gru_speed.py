@@ -23,8 +23,8 @@ import torch
 from _cli import positive_int
 
 from torchrl_cdd.devices import device_argument
+from torchrl_cdd.playback.episode import run_episode
 from torchrl_cdd.trainers import CDDTrainingRun
-from torchrl_cdd.trainers.evaluation import run_episode
 
 
 def _measure(architecture: str, *, epochs: int, fill: int, eval_episodes: int, device: str) -> dict[str, float]:

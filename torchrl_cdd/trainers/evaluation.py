@@ -30,8 +30,6 @@ from torchrl_cdd.trainers.results import EpisodeRecord
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
 __all__ = [
-    "EpisodeOutcome",
-    "run_episode",
     "Evaluator",
     "EvaluationInterrupted",
     "PeriodicEvaluation",
