@@ -6,7 +6,8 @@ Reads ``<root>/<probe>/`` folders (as ``development_report.py --pack`` writes th
 
 * per probe and block of ``--block`` epochs: the training episodes' success on the learned goals, and the unlearned
   curve (the deterministic sweep of every unlearned goal at the block's end, where the run has one);
-* per verb, per colour and per shape, the learned goals' success over the probe's last block;
+* per block and verb, the learned goals' success (does a verb the policy fails on ever start?), and per verb, per
+  colour and per shape over the probe's last block;
 * at each block's end: α, the policy's entropy, the critics' spread over actions (``train/q_action_spread``), the
   curiosity's and the reward's size per step (``train/intrinsic_reward``, ``train/extrinsic_reward``) and the
   batch's winning episodes (``train/batch_wins``), each the mean of the block's last logged 100 epochs;
@@ -81,6 +82,16 @@ def _per_word(rows: list[dict[str, str]], start: int, end: int) -> dict[str, dic
     return {kind: {w: counts[w] for w in names[kind] if w in counts} for kind, counts in out.items()}
 
 
+def verb_table(rows: list[dict[str, str]], blocks: list[dict]) -> list[str]:
+    """A Markdown table: per block, the training episodes' success on the learned goals of each verb."""
+    lines = ["| epochs | " + " | ".join(VERBS) + " |", "|" + "---|" * (len(VERBS) + 1)]
+    for b in blocks:
+        counts = _per_word(rows, b["start"], b["end"])["verb"]
+        cells = [f"{counts[v][0] / counts[v][1]:.2f}" if v in counts else "–" for v in VERBS]
+        lines.append(f"| {b['start']:,}-{b['end']:,} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _core_hours_to(blocks: list[dict], level: float, which: str, cpu_per_epoch: float | None) -> str:
     for b in blocks:
         if which == "learned":
@@ -110,6 +121,12 @@ def probe_section(folder: Path, block: int) -> str:
         cells = [f"{b['start']:,}-{b['end']:,}", rate(*b["learned"]), curve]
         cells += ["–" if v is None else f"{v:.4g}" for v in d.values()]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Learned goals per block, by verb (a verb at 0.00 block after block is one the policy never found):",
+        "",
+    ]
+    lines += verb_table(rows, blocks)
     start = blocks[-1]["start"]
     lines += ["", f"Learned goals over epochs {start:,}-{last:,}, by word:", ""]
     for kind, counts in _per_word(rows, start, last).items():

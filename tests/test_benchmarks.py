@@ -162,10 +162,19 @@ def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
     text = (root / "probes.md").read_text()
     assert "Keys: `replay.hindsight=1.0`; 4 epochs; 0.01 CPU h for 4 epochs." in text
     rows = [line for line in text.splitlines() if line.startswith("| 1-2 |") or line.startswith("| 3-4 |")]
-    assert len(rows) == 2 and all("n=3)" in row for row in rows)  # the curve: three unlearned goals at 2 and 4
+    assert len(rows) == 4  # the blocks' table, then the per-verb one
+    assert all("n=3)" in row for row in rows[:2])  # the curve: three unlearned goals at 2 and 4
     assert (root / "tiny" / "launches.csv").exists()
     blocks = [{"start": 1, "end": 1000, "learned": (1, 4), "curve": [1, 1, 0]}]
     blocks.append({"start": 1001, "end": 2000, "learned": (2, 4), "curve": None})
+    rows = [
+        {"phase": "train", "is_exception": "0", "epoch": str(e), "verb": str(v), "colour": "0", "shape": "0"}
+        | {"success": str(int(e > 2 and v == 1))}
+        for e, v in ((1, 1), (2, 0), (3, 1), (4, 0), (4, 1))
+    ]
+    table = probe_report.verb_table(rows, [{"start": 1, "end": 2}, {"start": 3, "end": 4}])
+    assert table[2] == "| 1-2 | 0.00 | 0.00 | – | – | – | – |"  # watch 0/1, be near 0/1, the others unseen
+    assert table[3] == "| 3-4 | 0.00 | 1.00 | – | – | – | – |"  # be near won both its episodes of 3-4
     assert probe_report._core_hours_to(blocks, 0.5, "learned", 1.8) == "1,001-2,000, 1.00 core-h"
     assert probe_report._core_hours_to(blocks, 0.5, "unlearned", 1.8) == "1-1,000, 0.50 core-h"
     assert probe_report._core_hours_to(blocks, 0.7, "unlearned", None) == "not reached"
