@@ -282,34 +282,19 @@ class CuriositySACLoss(SACLoss):
         * d_{t+1}: ``("next", terminated)``; with ``fidelity="reference"`` the run points it at ``done``, so the
           target also stops at the 30-step limit (:doc:`/differences`).
 
-        The numerics are TorchRL's: :class:`~torchrl.objectives.SACLoss`'s twin-Q evaluation and the loss's value
-        estimator, which reads the summed reward and the soft value (``value_estimate(..., next_value=...)``).
-        With the default TD(0) estimator that is the equation above; ``make_value_estimator(ValueEstimators.
-        TDLambda, lmbda=...)`` gives the TD(λ) return of the same soft values along the episode's time dimension
-        (the last batch dimension). Returns ``y`` without its trailing feature dimension, as TorchRL's SAC v2
-        target.
+        Given the summed reward under the loss's reward key, TorchRL's own SAC v2 target *is* this equation
+        (twin target critics, a fresh action of the current actor, min over critics of Q̄ − α log π, then the loss's
+        value estimator), so this method writes the sum and hands over to
+        :meth:`SACLoss._compute_target_v2 <torchrl.objectives.SACLoss._compute_target_v2>`. The only hook TorchRL
+        offers for the target is that private method; no public one exists. With the default TD(0) estimator the
+        result is the equation above; ``make_value_estimator(ValueEstimators.TDLambda, lmbda=...)`` gives the TD(λ)
+        return of the same soft values along the episode's time dimension (the last batch dimension). Returns ``y``
+        without its trailing feature dimension, as TorchRL's SAC v2 target.
         """
         extrinsic = keys.require(tensordict, keys.next_key(self.tensor_keys.extrinsic_reward), "CuriositySACLoss")
         curiosity = keys.require(tensordict, keys.next_key(self.tensor_keys.intrinsic_reward), "CuriositySACLoss")
-        reward = extrinsic + curiosity.detach()
-        tensordict.set(keys.next_key(self.tensor_keys.reward), reward)
-        next_state = tensordict.get("next").copy()
-        with (
-            set_exploration_type(ExplorationType.RANDOM),
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
-        ):
-            next_action, next_log_prob = compute_rsample_log_prob(self.actor_network.get_dist(next_state))
-        next_state.set(self.tensor_keys.action, next_action)
-        target_q = self._vmap_qnetworkN0(next_state, self.target_qvalue_network_params).get(
-            self.tensor_keys.state_action_value
-        )  # [2, ..., 1]: each target critic's Q̄_i(h_{t+1}, a')
-        if target_q.shape[-next_log_prob.dim() :] != next_log_prob.shape:
-            next_log_prob = next_log_prob.unsqueeze(-1)
-        soft_value = (target_q - self._alpha * next_log_prob).min(0)[0]  # min_i Q̄_i − α log π
-        # the value estimator turns the soft value of h_{t+1} into the target: TD(0) (the paper's) gives
-        # r + γ (1 − d) V exactly as written above; TD(λ) (make_value_estimator(ValueEstimators.TDLambda)) mixes
-        # the n-step returns along each [B, T] episode, stopping at its done steps
-        return self.value_estimator.value_estimate(tensordict, next_value=soft_value).squeeze(-1)
+        tensordict.set(keys.next_key(self.tensor_keys.reward), extrinsic + curiosity.detach())
+        return super()._compute_target_v2(tensordict)
 
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
         """SACLoss's target hook: :meth:`q_target` (paper Eq. 4)."""
