@@ -361,6 +361,11 @@ class CuriositySACLoss(SACLoss):
         """``α·log π(a | h) − min_i Q_i(h, a) − action_prior_coef·log N(a; 0, I)``, with ``a ~ π(· | h)`` reparameterised.
 
         reference_code.rst §4.5; the Q networks enter with detached parameters, so only the actor gets a gradient.
+
+        Why not ``SACLoss.actor_loss`` plus a term: the action prior needs the reparameterised action ``a`` of the
+        same sample, which TorchRL's method draws and drops (it returns only ``log_prob``), and a second draw would
+        be another action. The rest is TorchRL's computation, step for step; the valid-step entropy and the policy's
+        Q are kept for the diagnostics.
         """
         with (
             set_exploration_type(ExplorationType.RANDOM),
