@@ -245,7 +245,7 @@ class CuriositySACLoss(SACLoss):
         intrinsic = self.intrinsic_reward(tensordict)
         out = super().forward(tensordict)
         if self.reduction != "none":
-            self._add_diagnostics(out, tensordict, intrinsic)
+            self.add_diagnostics(out, tensordict, intrinsic)
         return out
 
     def intrinsic_reward(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -300,7 +300,9 @@ class CuriositySACLoss(SACLoss):
         """SACLoss's target hook: :meth:`q_target` (paper Eq. 4)."""
         return self.q_target(tensordict)
 
-    def _add_diagnostics(self, out: TensorDictBase, tensordict: TensorDictBase, intrinsic: torch.Tensor) -> None:
+    def add_diagnostics(self, out: TensorDictBase, tensordict: TensorDictBase, intrinsic: torch.Tensor) -> None:
+        """Write the detached diagnostics of :meth:`forward` into ``out`` (also used by
+        :meth:`SequentialSACLosses.metrics`): the mean curiosity, the valid-step entropy, α and the policy's Q."""
         mean_intrinsic = self._reduce_loss(intrinsic.squeeze(-1), tensordict=tensordict, reduction="mean")
         out.set("intrinsic_reward", mean_intrinsic.detach())
         # SACLoss logs the entropy as a plain mean, padding included; log the mean over valid steps instead.
@@ -443,7 +445,7 @@ class SequentialSACLosses:
     def metrics(self) -> TensorDictBase:
         """The computed terms and the diagnostics (``alpha``, ``entropy``, ``intrinsic_reward``, ``q_value``)."""
         out = TensorDict({k: v for k, v in self.values.items() if k != "alpha"}, [])
-        self.loss._add_diagnostics(out, self.tensordict, self.intrinsic)
+        self.loss.add_diagnostics(out, self.tensordict, self.intrinsic)
         if "alpha" in self.values:
             out.set("alpha", self.values["alpha"])
         return out
