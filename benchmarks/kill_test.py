@@ -3,8 +3,9 @@ with the same run uninterrupted.
 
 A cluster preempts with SIGTERM and kills with SIGKILL; a user presses Ctrl-C or closes the terminal. The script
 first runs the command once to its end (the reference, and the time a launch takes), then launches it in a second
-folder and stops it ``--stops`` times, each after a random delay drawn from ``--seed`` between 0 and the reference's
-wall time (so the stops fall in start-up, collection, update, evaluation and checkpoint writes alike) with a signal
+folder and stops it ``--stops`` times, each after a random delay drawn from ``--seed`` between 0 and the start-up
+plus twice the stop's share of the training still to do, shared with the final launch (so the stops fall in start-up, collection, update,
+evaluation and checkpoint writes alike, and the run is still unfinished at the last stop) with a signal
 drawn from ``--signals``, and finally lets it finish. The two folders must then hold:
 
 * ``episodes.csv``: byte-identical (the goal draws included);
@@ -36,6 +37,7 @@ from pathlib import Path
 
 import torch
 from _cli import nonnegative_int, positive_int
+from omegaconf import OmegaConf
 
 SIGNALS = {"term": signal.SIGTERM, "kill": signal.SIGKILL, "int": signal.SIGINT, "hup": signal.SIGHUP}
 #: a launch's own records, which differ between the two folders by design
@@ -156,13 +158,18 @@ def main(argv: list[str] | None = None) -> int:
     if not (straight / "weights.pt").exists():
         print(f"the uninterrupted run failed: see {straight / 'stdout.txt'}", file=sys.stderr)
         return 1
-    # delays up to the start-up plus twice a stop's share of the training: some stops hit the start-up, the rest
-    # fall anywhere in the epochs, and the run is still unfinished after every stop on average
-    longest = startup + 2.0 * max(wall - startup, 1.0) / args.stops
+    epochs = int(OmegaConf.load(straight / "config.yaml").epochs)
+    training = max(wall - startup, 1.0)
 
     stopped = args.out / "stopped"
     stops = 0
     while stops < args.stops:
+        # a delay up to the start-up plus twice this stop's share of the training still to do (shared with the final
+        # launch): some stops hit the start-up, the rest fall anywhere in the epochs, a launch trains less than its
+        # share on average, and even the last stop's longest delay ends the training no sooner than it would end
+        done = checkpoint_epoch(stopped) if (stopped / "checkpoints" / "last.pt").exists() else None
+        remaining = 1.0 - (done or 0) / epochs
+        longest = startup + 2.0 * training * remaining / (args.stops - stops + 1)
         name, delay = rng.choice(names), rng.uniform(0.0, longest)
         process = launch(stopped, args.overrides)
         try:
