@@ -67,8 +67,8 @@ def check_update_inputs(batch: TensorDictBase) -> None:
     (only a failed check reads each entry, to name it)."""
     float_keys = [k for m in keys.SENSORY_MODALITIES for k in (m, ("next", m))] + [keys.ACTION, keys.PREV_ACTION]
     token_keys = [k for m in keys.VOICE_MODALITIES for k in (m, ("next", m))]
-    floats = {k: batch.get(k) for k in float_keys if k in batch.keys(True)}
-    tokens = {k: batch.get(k) for k in token_keys if k in batch.keys(True)}
+    floats = {k: v for k in float_keys if (v := batch.get(k, None)) is not None}
+    tokens = {k: v for k in token_keys if (v := batch.get(k, None)) is not None}
     good = {k: torch.isfinite(v).all() for k, v in floats.items()}
     good.update({k: ((v >= 0) & (v < NUM_TOKENS)).all() for k, v in tokens.items()})
     if not good or bool(torch.stack(list(good.values())).all()):
