@@ -50,12 +50,9 @@ def test_three_stops_of_a_short_run_resume_exactly(tmp_path: Path) -> None:
         (),  # the smoke preset: fidelity=reference
         ("fidelity=improved", "replay.hindsight=1.0", "loss.sac_updates=8"),  # the fast presets' levers
         ("preset=exp3_exceptions", "replay.batch_size=8"),  # Experiment 3's exception map
-        pytest.param(
-            ("preset=baseline_sac_gru", "env.vocabulary=1", "replay.batch_size=8"),  # the SAC-GRU baseline
-            # a known fault (docs/training.rst, "What a resume guarantees"): resumed from its checkpoint at epoch 59,
-            # the last epoch's update differs in the fourth digit; the episodes stay byte-identical
-            marks=pytest.mark.xfail(reason="SAC-GRU: an update resumed from a checkpoint is not exact yet"),
-        ),
+        # the SAC-GRU baseline: its run has a win (an episode ending early) at epoch 51, after which a collector
+        # that acted ahead into the next episode left steps that no checkpoint held (docs/training.rst)
+        ("preset=baseline_sac_gru", "env.vocabulary=1", "replay.batch_size=8"),
     ],
     ids=["reference", "fast-levers", "exceptions", "sac-gru"],
 )

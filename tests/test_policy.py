@@ -351,3 +351,27 @@ def test_a_compiled_policy_collects_the_eager_policys_episodes():
         torch.testing.assert_close(runs[1][key], runs[0][key], rtol=1e-4, atol=1e-5)
     with pytest.raises(ValueError, match="compile_policy must be True or False"):
         make_collector(make_env_factory(seed=0), agent.policy, compile_policy="yes")
+
+
+def test_the_training_collector_acts_no_step_of_the_next_episode_before_handing_one_over(agent):
+    """With one environment, ``make_collector`` hands each episode over the step it ends, including episodes
+    that end early: the policy has then acted exactly the steps handed over, so every episode is acted from its
+    first step by the weights of that moment (after the previous update), and no partial episode is left inside
+    the collector, where no checkpoint could hold it."""
+    from torchrl_cdd.trainers import make_collector
+
+    _, _, policy = agent
+    calls = {"n": 0}
+    handle = policy.register_forward_pre_hook(lambda *_: calls.__setitem__("n", calls["n"] + 1))
+    collector = make_collector(ToyCDDEnv(max_steps=6, seed=3), policy, max_steps=6)
+    calls["n"] = 0  # the collector ran the policy once on a spec example to learn its outputs
+    try:
+        acted, lengths = 0, []
+        for _, episode in zip(range(6), collector, strict=False):
+            lengths.append(int(episode[keys.MASK].sum()))
+            acted += lengths[-1]
+            assert calls["n"] == acted, (calls["n"], lengths)
+    finally:
+        collector.shutdown()
+        handle.remove()
+    assert min(lengths) < 6  # episodes that ended before the step limit were among them

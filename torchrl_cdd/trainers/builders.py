@@ -206,6 +206,14 @@ def make_collector(
     actions as the eager policy, to float rounding. ``postproc`` is the collector's own: applied to each batch
     before it is yielded (a training run's drops what every update recomputes:
     :meth:`~torchrl_cdd.trainers.recipes.Recipe.batch_process`).
+
+    With one environment the collector steps one frame per iteration (``frames_per_batch=1``), so it hands over an
+    episode the step it ends, and the next episode is acted from its first step by the policy of that moment (as
+    the reference plays each epoch's episode after the previous update, reference_code.rst §4.9). With
+    ``frames_per_batch=max_steps``, an episode that ended early (a win) would leave the collector already acting
+    the next one for the rest of the batch, with the weights before the update, in a partial trajectory that no
+    checkpoint holds. With several environments (their episodes end apart) each iteration steps each of them
+    ``max_steps`` times; the run restarts them between epochs (:func:`~torchrl_cdd.trainers.assembly.build_epoch`).
     """
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
@@ -226,7 +234,7 @@ def make_collector(
         return Collector(
             create_env,
             policy,
-            frames_per_batch=max_steps * num_envs,
+            frames_per_batch=1 if num_envs == 1 else max_steps * num_envs,
             total_frames=-1,
             trajs_per_batch=num_envs,
             traj_format="padded",
