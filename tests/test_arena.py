@@ -389,8 +389,9 @@ def test_two_identical_runs_are_bit_identical(arena):
 
 
 def test_reset_forgets_the_previous_episode():
-    # PyBullet keeps contact manifolds (and their warm-start impulses) across teleports: without the flush in
-    # reset(), this episode on a reused arena drifts from the same episode on a fresh one (~1e-3 in vision)
+    # PyBullet keeps contact manifolds (and their warm-start impulses) across teleports, and more state that no
+    # getter shows: in a reused world this episode drifts from the same episode on a fresh one (~1e-3 in vision),
+    # so reset() builds every episode a world of its own
     used, fresh = Arena(), Arena()
 
     def episode(a: Arena, objects, positions, seed: int, steps: int):

@@ -208,9 +208,7 @@ class Arena:
         self.timings: dict[str, float] = {"physics": 0.0, "contacts": 0.0, "camera": 0.0}
 
         self._client = self._connect(gui)
-        assets = urdf.asset_directory()
-        self._load_floor_and_robot(assets)
-        self._preload_objects(assets)
+        self._build_world()
         self._projection = self._camera_projection()
 
         self._objects: list[tuple[int, int]] = []
@@ -253,20 +251,38 @@ class Arena:
 
     # ------------------------------------------------------------------------------------------------ set-up
     def _connect(self, gui: bool) -> int:
-        """A fresh PyBullet client with the physics of reference_code.rst §1.1: gravity, one solver iteration."""
+        """A PyBullet client (its world is built by :meth:`_build_world`)."""
         client = p.connect(p.GUI if gui else p.DIRECT)
         if client < 0:
             raise RuntimeError("could not connect to PyBullet")
-        p.resetSimulation(physicsClientId=client)
-        p.setGravity(0.0, 0.0, float(self.physics.gravity), physicsClientId=client)
+        return client
+
+    def _build_world(self) -> None:
+        """An empty world with the physics of reference_code.rst §1.1 (gravity, one solver iteration), then the
+        floor, the robot and the parked objects.
+
+        :meth:`reset` builds it anew for every episode after the first. PyBullet carries state that no getter shows
+        from one episode to the next in a reused world (the order of its contact pairs and constraint rows among
+        it), and rounds an episode's contacts differently by the episodes before it: a world that had played 26
+        episodes and a new one, both playing episodes 27 and 28 from the same draws and actions, parted in the
+        fourth digit of the proprioception in episode 28. Built anew, an episode's physics depends on its own
+        draws and actions only, so a resumed run (whose environment is new) and an evaluation (whatever it
+        played before) replay exactly; it costs about 23 ms of CPU per episode.
+        """
+        cid = self._client
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, float(self.physics.gravity), physicsClientId=cid)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.time_step,
             numSolverIterations=int(self.physics.solver_iterations),
             numSubSteps=1,
             deterministicOverlappingPairs=1,
-            physicsClientId=client,
+            physicsClientId=cid,
         )
-        return client
+        assets = urdf.asset_directory()
+        self._load_floor_and_robot(assets)
+        self._preload_objects(assets)
+        self._world_is_new = True
 
     def _load_floor_and_robot(self, assets: Path) -> None:
         """Load the floor (reference_code.rst §1.2) and the robot (§1.3), and find the robot's joints and slabs."""
@@ -398,16 +414,11 @@ class Arena:
                 raise ValueError(f"at most {_COPIES_PER_SHAPE} objects of shape {SHAPES[shape]!r}, got {n}")
 
         cid = self._client
-        for body in self._bodies:  # park the previous episode's objects
-            shape, copy = self._locate(body)
-            self._park(body, shape, copy)
+        if not self._world_is_new:  # every episode in a world of its own (see _build_world)
+            self._build_world()
+        self._world_is_new = False
         self._bodies = []
         self._objects = []
-        # PyBullet keeps contact manifolds (with their warm-start impulses) across teleports, so a reused arena
-        # would not replay a fresh one's physics. Lift the robot clear of everything and run collision detection
-        # once: the now-empty overlapping pairs drop their manifolds, and every episode starts from the same state.
-        p.resetBasePositionAndOrientation(self._robot, [0.0, 0.0, 500.0], [0, 0, 0, 1], physicsClientId=cid)
-        p.performCollisionDetection(physicsClientId=cid)
         self.set_robot_pose(0.0, 0.0, 0.0, arm_yaw=0.0, arm_pitch=sum(urdf.PITCH_LIMITS) / 2)
         used = [0] * len(SHAPES)
         for (colour, shape), (x, y) in zip(wanted, positions, strict=True):
@@ -421,12 +432,6 @@ class Arena:
             self._objects.append((colour, shape))
         self._counts = np.zeros((len(self._bodies), NUM_TOUCH_SENSORS), dtype=np.int64)
         self._vision = None
-
-    def _locate(self, body: int) -> tuple[int, int]:
-        for shape, copies in enumerate(self._pool):
-            if body in copies:
-                return shape, copies.index(body)
-        raise KeyError(body)
 
     # ------------------------------------------------------------------------------------------------ stepping
     def _base_velocity(self) -> tuple[float, float, float]:
