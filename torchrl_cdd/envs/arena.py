@@ -267,7 +267,7 @@ class Arena:
         episodes and a new one, both playing episodes 27 and 28 from the same draws and actions, parted in the
         fourth digit of the proprioception in episode 28. Built anew, an episode's physics depends on its own
         draws and actions only, so a resumed run (whose environment is new) and an evaluation (whatever it
-        played before) replay exactly; it costs about 23 ms of CPU per episode.
+        played before) replay exactly (docs: Training, "Speed", for its cost).
         """
         cid = self._client
         p.resetSimulation(physicsClientId=cid)
