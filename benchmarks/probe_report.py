@@ -17,6 +17,10 @@ Reads ``<root>/<probe>/`` folders (as ``development_report.py --pack`` writes th
     python benchmarks/probe_report.py docs/_static/development/probes --pack <run folder> --name fast_te0 --keys "..."
     python benchmarks/probe_report.py docs/_static/development/probes
 
+``--verbs-of`` prints, for measured run folders instead, only the per-verb table of each (no ``probes.md``)::
+
+    python benchmarks/probe_report.py --verbs-of docs/_static/development/fast/seed* --block 2500
+
 ``--pack`` copies a probe's folder first (as ``development_report.py --pack`` does, local paths stripped from
 ``time.txt``) and records its keys in ``<root>/<name>/keys.txt``.
 """
@@ -140,12 +144,20 @@ def probe_section(folder: Path, block: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("root", type=Path, help="the folder of probe folders")
+    parser.add_argument("root", type=Path, nargs="?", help="the folder of probe folders")
     parser.add_argument("--block", type=positive_int, default=1000)
     parser.add_argument("--pack", type=Path, help="a probe's run folder to copy in first")
     parser.add_argument("--name", help="the probe's name (with --pack)")
     parser.add_argument("--keys", default="", help="the probe's config keys (with --pack)")
+    parser.add_argument("--verbs-of", type=Path, nargs="+", help="run folders: print each one's per-verb table only")
     args = parser.parse_args()
+    if args.verbs_of:
+        for folder in args.verbs_of:
+            rows = read_rows(folder, "episodes.csv")
+            print(f"{folder}:", *verb_table(rows, _blocks(rows, args.block)[1]), "", sep="\n")
+        return
+    if args.root is None:
+        parser.error("give the folder of probe folders (or --verbs-of)")
     if args.pack is not None:
         if not args.name:
             parser.error("--pack needs --name")

@@ -165,6 +165,15 @@ def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
     assert len(rows) == 4  # the blocks' table, then the per-verb one
     assert all("n=3)" in row for row in rows[:2])  # the curve: three unlearned goals at 2 and 4
     assert (root / "tiny" / "launches.csv").exists()
+    verbs = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "probe_report.py"), "--verbs-of", str(run_dir), "--block", "2"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert verbs.returncode == 0, verbs.stderr
+    printed = verbs.stdout.splitlines()
+    assert printed[1].startswith("| epochs | watch |") and [r[:7] for r in printed[3:5]] == ["| 1-2 |", "| 3-4 |"]
     blocks = [{"start": 1, "end": 1000, "learned": (1, 4), "curve": [1, 1, 0]}]
     blocks.append({"start": 1001, "end": 2000, "learned": (2, 4), "curve": None})
     rows = [
