@@ -261,11 +261,11 @@ class Arena:
         """An empty world with the physics of reference_code.rst §1.1 (gravity, one solver iteration), then the
         floor, the robot and the parked objects.
 
-        :meth:`reset` builds it anew for every episode after the first. PyBullet carries state that no getter shows
-        from one episode to the next in a reused world (the order of its contact pairs and constraint rows among
-        it), and rounds an episode's contacts differently by the episodes before it: a world that had played 26
-        episodes and a new one, both playing episodes 27 and 28 from the same draws and actions, parted in the
-        fourth digit of the proprioception in episode 28. Built anew, an episode's physics depends on its own
+        :meth:`reset` builds it anew for every episode after the first. A reused world carries something from one
+        episode to the next that none of PyBullet's getters shows (poses, velocities, joint states, dynamics and
+        contact points all compared equal), and rounds an episode's contacts by the episodes before it: a world
+        that had played 26 episodes and a new one, both playing episodes 27 and 28 from the same draws and actions,
+        parted in the fourth digit of the proprioception in episode 28. Built anew, an episode's physics depends on its own
         draws and actions only, so a resumed run (whose environment is new) and an evaluation (whatever it
         played before) replay exactly (docs: Training, "Speed", for its cost).
         """
