@@ -153,7 +153,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.verbs_of:
         for folder in args.verbs_of:
-            rows = read_rows(folder, "episodes.csv")
+            try:
+                rows = read_rows(folder, "episodes.csv")
+            except FileNotFoundError as err:
+                parser.error(str(err))
             print(f"{folder}:", *verb_table(rows, _blocks(rows, args.block)[1]), "", sep="\n")
         return
     if args.root is None:

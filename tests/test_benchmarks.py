@@ -174,6 +174,13 @@ def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
     assert verbs.returncode == 0, verbs.stderr
     printed = verbs.stdout.splitlines()
     assert printed[1].startswith("| epochs | watch |") and [r[:7] for r in printed[3:5]] == ["| 1-2 |", "| 3-4 |"]
+    missing = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "probe_report.py"), "--verbs-of", str(tmp_path / "nothing")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert missing.returncode == 2 and "no episodes.csv" in missing.stderr and "Traceback" not in missing.stderr
     blocks = [{"start": 1, "end": 1000, "learned": (1, 4), "curve": [1, 1, 0]}]
     blocks.append({"start": 1001, "end": 2000, "learned": (2, 4), "curve": None})
     rows = [
