@@ -12,13 +12,20 @@ It prints, per fidelity, the total and one line per reading site, most frequent 
 ``CDDOptimizationStepper.update`` (its one check of the batch's values included); the stepper's check of every loss
 term and parameter after it (one read per device) and the metrics' conversion to Python numbers when the logger
 flushes are outside it.
+
+On the CPU a read costs nothing, so the modules read where it picks a faster path to the same numbers (all frames
+valid, no row restarting at a frame: :func:`~torchrl_cdd.tensor_ops.shortcut_reads_allowed`). ``--reads-wait``
+counts on the CPU what an update reads on a device where each read waits (a GPU): the CPU is taken out of
+:data:`~torchrl_cdd.tensor_ops.FREE_READ_DEVICES` for the count. The sparse dropout's positions are still read
+there; on a GPU itself the dropout is ``nn.Dropout``, which reads nothing.
 """
 
 from __future__ import annotations
 
 import collections
+import contextlib
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import torch
@@ -27,7 +34,7 @@ from model_speed import episode_batch
 from tensordict import TensorDict
 from torch.overrides import TorchFunctionMode
 
-from torchrl_cdd import keys
+from torchrl_cdd import keys, tensor_ops
 from torchrl_cdd.trainers import CDDOptimizationStepper, make_agent, make_losses, make_optimizers
 
 #: the tensor methods that read a value back to the host
@@ -82,8 +89,27 @@ def update_batch(batch: int = 32, steps: int = 30, *, device: str = "cpu") -> Te
     return td
 
 
-def count_update_reads(fidelity: str, *, sac_updates: int = 1, device: str = "cpu", seed: int = 0) -> HostReads:
-    """The host reads of one update (the third on the same batch shape) of a fresh agent in ``fidelity``."""
+@contextlib.contextmanager
+def reads_wait() -> Iterator[None]:
+    """Inside, no device counts as one where a read is free (the modules take the paths that read nothing)."""
+    free = tensor_ops.FREE_READ_DEVICES
+    tensor_ops.FREE_READ_DEVICES = ()
+    try:
+        yield
+    finally:
+        tensor_ops.FREE_READ_DEVICES = free
+
+
+def count_update_reads(
+    fidelity: str, *, sac_updates: int = 1, device: str = "cpu", seed: int = 0, waiting: bool = False
+) -> HostReads:
+    """The host reads of one update (the third on the same batch shape) of a fresh agent in ``fidelity``; with
+    ``waiting``, as on a device where each read waits (:func:`reads_wait`)."""
+    with reads_wait() if waiting else contextlib.nullcontext():
+        return _count_update_reads(fidelity, sac_updates=sac_updates, device=device, seed=seed)
+
+
+def _count_update_reads(fidelity: str, *, sac_updates: int, device: str, seed: int) -> HostReads:
     torch.manual_seed(seed)
     agent = make_agent(fidelity=fidelity, device=device)
     losses = make_losses(agent, fidelity=fidelity)
@@ -100,11 +126,15 @@ def main() -> None:
     parser = benchmark_parser(__doc__, threads=1)
     parser.add_argument("--sac-updates", type=positive_int, default=1)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--reads-wait", action="store_true", help="count as on a device where each read waits")
     args = parser.parse_args()
     apply_threads_and_seed(args)
     for fidelity in ("reference", "improved"):
-        reads = count_update_reads(fidelity, sac_updates=args.sac_updates, device=args.device, seed=args.seed)
-        print(f"{fidelity}: {sum(reads.sites.values())} host reads in one update")
+        reads = count_update_reads(
+            fidelity, sac_updates=args.sac_updates, device=args.device, seed=args.seed, waiting=args.reads_wait
+        )
+        where = " where reads wait" if args.reads_wait else ""
+        print(f"{fidelity}: {sum(reads.sites.values())} host reads in one update{where}")
         for (method, site), n in reads.sites.most_common():
             print(f"  {n:4d}  {method:14s} {site}")
 

@@ -13,6 +13,8 @@ import torch
 
 __all__ = [
     "can_read_values",
+    "FREE_READ_DEVICES",
+    "shortcut_reads_allowed",
     "value_checks_on",
     "without_value_checks",
     "gaussian_kl",
@@ -40,6 +42,18 @@ def can_read_values(probe: torch.Tensor) -> bool:
     # answers it without reading a value (a read of a wrapped tensor raises, and any other RuntimeError must not be
     # taken for that)
     return not torch._C._functorch.is_functorch_wrapped_tensor(probe)
+
+
+#: The device types on which reading a value back to the host costs nothing (no queue of kernels to wait for).
+FREE_READ_DEVICES: tuple[str, ...] = ("cpu",)
+
+
+def shortcut_reads_allowed(probe: torch.Tensor) -> bool:
+    """Whether code may read ``probe`` only to pick a faster path to the same numbers (all frames valid, no row
+    restarting at a frame): where values can be read (:func:`can_read_values`) and the read is free, on a device in
+    :data:`FREE_READ_DEVICES`. On a GPU such a read would wait for every queued kernel, so the code takes the
+    path that needs no read; both paths give the same numbers (``tests/test_host_reads.py``)."""
+    return probe.device.type in FREE_READ_DEVICES and can_read_values(probe)
 
 
 _value_checks = [True]
@@ -96,13 +110,15 @@ def broadcast_mask(mask: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
 
 def masked_mean(value: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     """The mean of ``value`` over the valid entries of ``mask`` (all of them without a mask; 0 when none is
-    valid)."""
+    valid). On a device where a read waits for the kernels (:func:`shortcut_reads_allowed`), a sum over the
+    masked entries, which reads nothing back, and whose last bits can differ from the mean of the selection."""
     if mask is None:
         return value.mean()
     valid = broadcast_mask(mask, value)
-    if not can_read_values(valid):
+    if not shortcut_reads_allowed(valid):  # no read: the same mean up to the summation's order
         return torch.where(valid, value, torch.zeros_like(value)).sum() / valid.sum().clamp_min(1)
-    return value[valid].mean() if valid.any() else value.new_zeros(())
+    # the boolean index is a read (free here); an empty selection's NaN mean becomes 0 without another one
+    return torch.where(valid.any(), value[valid].mean(), value.new_zeros(()))
 
 
 def gather_valid(x: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:

@@ -193,14 +193,18 @@ class SparseDropout(nn.Dropout):
     Each element is dropped independently with probability ``p`` and the survivors are scaled by 1 / (1 − p),
     exactly as ``nn.Dropout``. Instead of one Bernoulli draw per element, the gaps between dropped elements are
     drawn from a geometric distribution (an i.i.d. Bernoulli sequence has i.i.d. geometric gaps), so a
-    4-million-element activation needs about 4,000 draws. Above ``p = 0.01`` it falls back to ``nn.Dropout``.
+    4-million-element activation needs about 4,000 draws. Above ``p = 0.01``, and off the CPU (where finding the
+    positions reads values back, a wait for the device each time), it falls back to ``nn.Dropout``, whose draws
+    differ (as a GPU's generator's differ from the CPU's anyway).
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training or self.p == 0.0:
             return x
-        if self.p > 0.01 or self.inplace or not can_read_values(x):
-            return super().forward(x)  # also under torch.vmap: one Bernoulli draw per element and network
+        if self.p > 0.01 or self.inplace or x.device.type != "cpu" or not can_read_values(x):
+            # also under torch.vmap, and off the CPU, where the positions' reads would wait for the device: one
+            # Bernoulli draw per element (and network)
+            return super().forward(x)
         n = x.numel()
         if n == 0:
             return x

@@ -25,7 +25,7 @@ Outputs use the key schema of :mod:`torchrl_cdd.keys`: ``("posterior", m, "loc" 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 
 import torch
 import torch.nn.functional as F
@@ -38,7 +38,7 @@ from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import check_features, gru_cell, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
 from torchrl_cdd.modules.sizes import WorldModelSizes
-from torchrl_cdd.tensor_ops import can_read_values, gaussian_kl, standard_normal_kl
+from torchrl_cdd.tensor_ops import gaussian_kl, shortcut_reads_allowed, standard_normal_kl
 
 __all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "STATE_MODALITIES", "CORE_ORDER"]
 
@@ -298,6 +298,7 @@ class VRNN(nn.Module):
         is_init: torch.Tensor | None = None,
         noise: Mapping[str, torch.Tensor] | None = None,
         initial_belief: torch.Tensor | None = None,
+        restart_frames: Collection[int] | None = None,
     ) -> dict[NestedKey, torch.Tensor]:
         """``[B, T]`` frames (training): the cell applied along time, with priors and KLs.
 
@@ -308,6 +309,11 @@ class VRNN(nn.Module):
                 from zero.
             noise: optional ε per modality, ``[B, T, d_m]``.
             initial_belief: h_{-1}, ``[B, hidden]`` (zeros by default).
+            restart_frames: the frames at which ``is_init`` can be set, where the caller knows them (the world
+                model: frame 0, each row one episode); otherwise they are read from ``is_init`` (one read back to
+                the host) where reads are free (:func:`~torchrl_cdd.tensor_ops.shortcut_reads_allowed`), else every
+                frame restarts where ``is_init`` says (a multiply by 1 elsewhere: the same values, though the
+                gradients' sums can part in the last bits).
 
         Returns:
             A dict keyed like :mod:`torchrl_cdd.keys`, with ``[B, T, ...]`` tensors, including ``"belief"``
@@ -321,7 +327,7 @@ class VRNN(nn.Module):
             )
         n, t_len = prev_action.shape[:2]
         self._check_embeddings(embeddings, (n, t_len))
-        keep, resets = self._restarts(is_init, n, t_len, prev_action.dtype)
+        keep, resets = self._restarts(is_init, n, t_len, prev_action.dtype, restart_frames)
         if keep is not None:
             prev_action = prev_action * keep
         belief = prev_action.new_zeros(n, self.hidden_size) if initial_belief is None else initial_belief
@@ -343,16 +349,22 @@ class VRNN(nn.Module):
 
     @staticmethod
     def _restarts(
-        is_init: torch.Tensor | None, n: int, t_len: int, dtype: torch.dtype
+        is_init: torch.Tensor | None,
+        n: int,
+        t_len: int,
+        dtype: torch.dtype,
+        restart_frames: Collection[int] | None = None,
     ) -> tuple[torch.Tensor | None, set[int]]:
         """Where the belief and the previous action restart from zero: ``keep``, 0 at those frames and 1 elsewhere
-        (``[B, T, 1]``, ``None`` without ``is_init``), and the frames where some row restarts."""
+        (``[B, T, 1]``, ``None`` without ``is_init``), and the frames that multiply by it (see :meth:`rollout`)."""
         if is_init is None:
             return None, set()
         keep = (~is_init.reshape(n, t_len, 1).bool()).to(dtype)
-        # frames where some row restarts (one host sync here instead of a multiply at every frame); where values
-        # cannot be read (torch.vmap), every frame multiplies: by 1 where no row restarts, the same numbers
-        if can_read_values(keep):
+        if restart_frames is not None:
+            return keep, {t for t in restart_frames if 0 <= t < t_len}
+        # frames where some row restarts (one read here instead of a multiply at every frame); where values cannot
+        # be read (torch.vmap) or a read waits for the device, every frame multiplies: by 1 where no row restarts
+        if shortcut_reads_allowed(keep):
             resets = set((keep == 0).any(0).flatten().nonzero().flatten().tolist())
         else:
             resets = set(range(t_len))

@@ -42,7 +42,13 @@ from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, Vi
 from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
 from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
-from torchrl_cdd.tensor_ops import can_read_values, gather_valid, scatter_valid, value_checks_on
+from torchrl_cdd.tensor_ops import (
+    can_read_values,
+    gather_valid,
+    scatter_valid,
+    shortcut_reads_allowed,
+    value_checks_on,
+)
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES", "observation_shapes"]
 
@@ -175,7 +181,8 @@ class CDDWorldModel(TensorDictModuleBase):
         mask, frame_valid, frame_init = self._frame_layout(td, b, t)
         embeddings, all_valid = self._encode(td, frame_valid, b, t)
         prev_actions = torch.cat([td.get(keys.PREV_ACTION)[:, :1], td.get(keys.ACTION)], dim=1)
-        out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise)
+        # rows restart at frame 0 only (one episode per row): no read of where they restart
+        out = self.vrnn.rollout(prev_actions, embeddings, is_init=frame_init, noise=noise, restart_frames=(0,))
         predictions = self._decode(out, mask, b, t)
         self._write(td, out, predictions, frame_valid, all_valid, t)
         return td
@@ -210,7 +217,8 @@ class CDDWorldModel(TensorDictModuleBase):
         self, td: TensorDictBase, frame_valid: torch.Tensor, b: int, t: int
     ) -> tuple[dict[str, torch.Tensor], bool]:
         """e_{t,m} of the T + 1 frames of every modality (reference_code.rst §3.1), ``[B, T + 1, e_m]``, and
-        whether every frame is valid (``False`` where values cannot be read).
+        whether every frame is valid (``False`` where it is not read:
+        :func:`~torchrl_cdd.tensor_ops.shortcut_reads_allowed`).
 
         One batched call per modality, over the valid frames only ("improved") or over every frame, padding
         included, as the reference (its BatchNorm statistics then include the padded zeros).
@@ -222,8 +230,9 @@ class CDDWorldModel(TensorDictModuleBase):
                 "without it each network's valid "
                 "frames, whose number differs from network to network"
             )
-        # unknown where values cannot be read: then mask as if some frame were padded (the same numbers)
-        all_valid = readable and bool(frame_valid.all())
+        # unknown where values cannot be read, or not read where a read waits for the device: then mask as if
+        # some frame were padded (the same numbers)
+        all_valid = shortcut_reads_allowed(frame_valid) and bool(frame_valid.all())
         every_frame = all_valid or self.fidelity.batchnorm_over_padding
         frame_index = None if every_frame else frame_valid.reshape(-1).nonzero().squeeze(1)
         embeddings = {}
@@ -238,7 +247,7 @@ class CDDWorldModel(TensorDictModuleBase):
     ) -> dict[str, torch.Tensor]:
         """The decoders' prediction of ``("next", m)`` from (h_t, enc(a_t)) (reference_code.rst §3.3), ``[B, T, ...]``,
         over the valid steps only or (reference) every step."""
-        every_step = self.fidelity.batchnorm_over_padding or bool(mask.all())
+        every_step = self.fidelity.batchnorm_over_padding or (shortcut_reads_allowed(mask) and bool(mask.all()))
         step_index = None if every_step else mask.reshape(-1).nonzero().squeeze(1)
         dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
         dec_in = gather_valid(dec_in, step_index)

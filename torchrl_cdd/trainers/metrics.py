@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import torch
 from tensordict import TensorDictBase
 from torchrl import timeit
 from torchrl.record.loggers import Logger
@@ -50,7 +51,7 @@ class LossLogger:
         self.statistics = statistics
         self.logger = logger
         self.every = every
-        self._sums: dict[str, float] = {}
+        self._sums: dict[str, float | torch.Tensor] = {}
         self._count = 0
         # timeit's totals (process-wide) when the current window of epochs began, and that epoch
         self._section_start = _section_totals()
@@ -73,14 +74,16 @@ class LossLogger:
         """One update's metrics (the Trainer's average over the epoch's optimisation steps; None: no update)."""
         if average_losses is None:
             return
+        # kept as float64 tensors, on the update's device, until the flush reads them: the same sums as Python
+        # floats (float32 to float64 is exact, and each sum a float64 addition), and no read back per update
         for k, v in average_losses.items():
-            self._sums[k] = self._sums.get(k, 0.0) + float(v)
+            self._sums[k] = self._sums.get(k, 0.0) + v.detach().to(torch.float64)
         self._count += 1
 
     def flush(self) -> None:
         """Write the averages since the last flush, the rolling success rates and the timings."""
         epoch = self.state.epoch
-        values = {self.tag(k): v / self._count for k, v in self._sums.items()} if self._count else {}
+        values = {self.tag(k): float(v) / self._count for k, v in self._sums.items()} if self._count else {}
         values.update(self.statistics.summary())
         if self.statistics.sweep_unlogged:  # once per sweep, at the flush after it
             values.update(self.statistics.last_sweep)
@@ -103,7 +106,7 @@ class LossLogger:
         self._sums, self._count = {}, 0
 
     def state_dict(self) -> dict[str, Any]:
-        return {"sums": dict(self._sums), "count": self._count}
+        return {"sums": {k: float(v) for k, v in self._sums.items()}, "count": self._count}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self._sums, self._count = dict(state_dict["sums"]), int(state_dict["count"])
