@@ -12,13 +12,19 @@ was stopped and resumed), and writes
 * a uniformly random policy's success on the same learned and unlearned goals, in each preset's arena (the
   fidelity modes render differently), measured once and kept in ``<root>/random_policy.json``;
 * per run: wall time, CPU time and epochs per second (from ``time.txt``), and the first block whose learned-goal
-  success reaches 50% with the core-hours that took at the run's own speed.
+  success reaches 50% with the core-hours that took at the run's own speed;
+* curiosity against none, paired by seed (H1): for each preset ``P`` with a twin ``P_no_curiosity``, the runs of
+  both that reached ``--epochs``, paired by seed, with the code each ran (``launches.csv``); per measure (the
+  learned goals over the last block and over all blocks, the unlearned sweep at the end and its curve's mean) the
+  per-pair differences, their mean with a 95% t interval, the paired t-test and the exact sign-flip test
+  (:mod:`torchrl_cdd.analysis.paired`), over all pairs and over the pairs of each commit.
 
 Rows after ``--epochs`` (default 10,000, the measurement's span) are left out: a run of a longer preset (``paper``
 has 60,000) stopped by SIGTERM after its sweep at 10,000 still finishes the epoch it is in.
 
-``--pack RUN --preset NAME --seed N`` first copies a run folder's CSVs (gzip-compressed), its ``config.yaml`` and
-its ``time.txt`` (each absolute path in it reduced to its last part) into ``<root>/NAME/seedN/``.
+``--pack RUN --preset NAME --seed N`` first copies a run folder's CSVs (gzip-compressed), its ``config.yaml``, its
+``launches.csv`` (the code of each launch) and its ``time.txt`` (each absolute path in it reduced to its last part)
+into ``<root>/NAME/seedN/``.
 
     python benchmarks/development_report.py docs/_static/development --pack <run folder> --preset fast --seed 0
     python benchmarks/development_report.py docs/_static/development
@@ -27,6 +33,7 @@ its ``time.txt`` (each absolute path in it reduced to its last part) into ``<roo
 from __future__ import annotations
 
 import argparse
+import csv
 import gzip
 import json
 import re
@@ -40,6 +47,7 @@ from _cli import nonnegative_int, positive_int
 from learning_check import random_policy_success, wilson_interval
 from paper_run_report import read_rows
 
+from torchrl_cdd.analysis.paired import PairedComparison, paired_comparison
 from torchrl_cdd.language import vocabulary
 
 #: The presets in the order the report shows them, with the arena (fidelity) each runs in.
@@ -58,6 +66,8 @@ class Run:
     epochs: int = 0
     blocks: list[dict] = field(default_factory=list)
     sweeps: dict[int, dict[str, tuple[int, int]]] = field(default_factory=dict)
+    #: the commits its launches ran (``launches.csv``; empty where the run recorded none)
+    commits: tuple[str, ...] = ()
 
 
 def rate(wins: int, n: int) -> str:
@@ -91,6 +101,7 @@ def read_run(folder: Path, preset: str, seed: int, block: int, last_epoch: int) 
     rows = [r for r in read_rows(folder, "episodes.csv") if int(r["epoch"]) <= last_epoch]
     run = Run(preset, seed, rows)
     run.wall_s, run.cpu_s = parse_time_file(folder / "time.txt")
+    run.commits = read_commits(folder / "launches.csv")
     train = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "train" and r["is_exception"] == "0"]
     run.epochs = max(e for e, _ in train)
     tests = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "test"]
@@ -107,6 +118,83 @@ def read_run(folder: Path, preset: str, seed: int, block: int, last_epoch: int) 
             wins, n = entry.get(key, (0, 0))
             entry[key] = (wins + int(r["success"]), n + 1)
     return run
+
+
+def read_commits(path: Path) -> tuple[str, ...]:
+    """The distinct commits of a run's launches, in launch order (none where the file is missing)."""
+    if not path.exists():
+        return ()
+    with path.open(newline="") as f:
+        commits = [row["commit"] for row in csv.DictReader(f) if row.get("commit")]
+    return tuple(dict.fromkeys(commits))
+
+
+def pair_measures(run: Run, last_epoch: int) -> dict[str, float] | None:
+    """The per-run numbers H1 compares (see the module docstring), or None where the run did not reach
+    ``last_epoch`` or has no unlearned sweep at it."""
+    if run.epochs < last_epoch or not run.blocks:
+        return None
+    end = run.sweeps.get(last_epoch, {}).get("unlearned_deterministic")
+    if end is None or not end[1]:
+        return None
+    curve = [s["unlearned_deterministic"] for e, s in sorted(run.sweeps.items()) if "unlearned_deterministic" in s]
+    last = run.blocks[-1]["learned"]
+    blocks = [b["learned"][0] / b["learned"][1] for b in run.blocks if b["learned"][1]]
+    return {
+        f"learned, epochs {run.blocks[-1]['start']:,}-{run.blocks[-1]['end']:,}": last[0] / last[1],
+        "learned, mean over blocks": float(np.mean(blocks)),
+        f"unlearned sweep at {last_epoch:,}": end[0] / end[1],
+        "unlearned curve, mean over its sweeps": float(np.mean([w / n for w, n in curve if n])),
+    }
+
+
+def paired_section(runs: list[Run], last_epoch: int) -> list[str]:
+    """The H1 section of the report: each preset against its ``_no_curiosity`` twin, paired by seed."""
+    lines = ["", "## Curiosity against none, paired by seed", ""]
+    by_key = {(r.preset, r.seed): r for r in runs}
+    twins = sorted({r.preset for r in runs if (f"{r.preset}_no_curiosity", r.seed) in by_key})
+    if not twins:
+        return [*lines, "No preset has runs of its `_no_curiosity` twin on the same seeds."]
+    for preset in twins:
+        twin = f"{preset}_no_curiosity"
+        pairs = []
+        for seed in sorted(s for p, s in by_key if p == preset and (twin, s) in by_key):
+            a, b = by_key[(preset, seed)], by_key[(twin, seed)]
+            ma, mb = pair_measures(a, last_epoch), pair_measures(b, last_epoch)
+            if ma is not None and mb is not None:
+                pairs.append((seed, a, b, ma, mb))
+        lines += [f"### {preset} against {twin}", ""]
+        if not pairs:
+            lines += [f"No pair in which both runs reached epoch {last_epoch:,} with a sweep there.", ""]
+            continue
+        measures = list(pairs[0][3])
+        lines += [
+            "| seed | code (curiosity / none) | " + " | ".join(measures) + " |",
+            "|---" * (len(measures) + 2) + "|",
+        ]
+        for seed, a, b, ma, mb in pairs:
+            code = f"{'+'.join(c[:7] for c in a.commits) or '–'} / {'+'.join(c[:7] for c in b.commits) or '–'}"
+            cells = [f"{ma[m]:.3f} − {mb[m]:.3f} = {ma[m] - mb[m]:+.3f}" for m in measures]
+            lines.append(f"| {seed} | {code} | " + " | ".join(cells) + " |")
+        groups = {"all pairs": pairs}
+        for commit in sorted({a.commits for _, a, b, _, _ in pairs if a.commits and a.commits == b.commits}):
+            groups[f"pairs whose both runs ran {'+'.join(c[:7] for c in commit)}"] = [
+                p for p in pairs if p[1].commits == commit and p[2].commits == commit
+            ]
+        for name, group in groups.items():
+            lines += ["", f"Over {name} ({len(group)}):", ""]
+            if len(group) < 2:
+                lines.append("- one pair: no test (the seed is the unit)")
+                continue
+            for m in measures:
+                result: PairedComparison = paired_comparison(
+                    {seed: ma[m] for seed, _, _, ma, _ in group},
+                    {seed: mb[m] for seed, _, _, _, mb in group},
+                    measure=m,
+                )
+                lines.append(f"- {result.summary()}")
+        lines.append("")
+    return lines
 
 
 def first_block_at(run: Run, level: float) -> dict | None:
@@ -142,8 +230,9 @@ def pack(run_dir: Path, target: Path) -> None:
             raise FileNotFoundError(f"{str(src)!r} is missing")
         with src.open("rb") as f_in, gzip.open(target / f"{name}.gz", "wb", compresslevel=9) as f_out:
             shutil.copyfileobj(f_in, f_out)
-    if (run_dir / "config.yaml").exists():
-        shutil.copyfile(run_dir / "config.yaml", target / "config.yaml")
+    for name in ("config.yaml", "launches.csv"):
+        if (run_dir / name).exists():
+            shutil.copyfile(run_dir / name, target / name)
     if (run_dir / "time.txt").exists():  # its command line names the machine's folders: keep the last parts only
         text = (run_dir / "time.txt").read_text()
         (target / "time.txt").write_text(strip_local_paths(text))
@@ -155,7 +244,7 @@ def strip_local_paths(text: str) -> str:
     return re.sub(r"(?<![\w.])/(?:[^\s/\"']+/)+([^\s/\"']+)", r"\1", text)
 
 
-def report(runs: list[Run], random: dict[str, dict[str, float]], block: int) -> str:
+def report(runs: list[Run], random: dict[str, dict[str, float]], block: int, last_epoch: int = 10_000) -> str:
     lines = ["# Development per preset", ""]
     lines.append("A uniformly random policy on the same goals (its arena per fidelity):")
     lines.append("")
@@ -217,6 +306,7 @@ def report(runs: list[Run], random: dict[str, dict[str, float]], block: int) -> 
             f"{f'{eps:.2f}' if eps else '–'} | {reached} | "
             f"{f'{core_h:.1f}' if core_h else '–'} |"
         )
+    lines += paired_section(runs, last_epoch)
     return "\n".join(lines) + "\n"
 
 
@@ -285,7 +375,7 @@ def main() -> None:
     fidelities = sorted({PRESET_FIDELITY.get(r.preset, "improved") for r in runs})
     random = random_rates(args.root, fidelities, args.random_episodes, args.random_seed)
     random = {f: random[f] for f in fidelities}
-    text = report(runs, random, args.block)
+    text = report(runs, random, args.block, args.epochs)
     print(text)
     (args.root / "development.md").write_text(text)
     figure(runs, random, args.block, args.root / "development.png")

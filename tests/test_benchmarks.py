@@ -129,6 +129,51 @@ def test_development_report_reads_a_run_up_to_the_measurements_last_epoch(tmp_pa
     assert run.sweeps == {2: {"unlearned_deterministic": (1, 1)}}
 
 
+def _paired_run_folder(folder: Path, *, wins_every: int, unlearned_wins: int, commit: str) -> None:
+    """A 4-epoch run: a training win every ``wins_every``-th epoch, an unlearned sweep of 4 goals at epochs 2 and
+    4 with ``unlearned_wins`` wins at epoch 4 (one at epoch 2), launched once from ``commit``."""
+    folder.mkdir(parents=True)
+    header = "epoch,phase,verb,colour,shape,split,is_exception,success,reward,steps\n"
+    rows = [f"{e},train,0,0,0,train,0,{int(e % wins_every == 0)},0.0,30\n" for e in range(1, 5)]
+    for epoch, wins in ((2, 1), (4, unlearned_wins)):
+        rows += [f"{epoch},sweep_deterministic,0,0,{g},test,0,{int(g < wins)},0.0,30\n" for g in range(4)]
+    (folder / "episodes.csv").write_text(header + "".join(rows))
+    (folder / "launches.csv").write_text(f"time,host,pid,start_epoch,epochs,commit\nt,h,1,0,4,{commit}\n")
+
+
+def test_development_report_pairs_curiosity_and_its_twin_by_seed_and_commit(tmp_path: Path) -> None:
+    """H1's section: pairs by seed with each side's commit, the per-pair differences, and a paired test over all
+    pairs and over the pairs of one commit; a run that did not reach the last epoch is no pair."""
+    import development_report
+
+    for seed, (curious, none) in {1: ((2, 3), (4, 1)), 2: ((2, 4), (2, 2)), 3: ((1, 2), (2, 2))}.items():
+        commit = "a" * 40 if seed < 3 else "b" * 40
+        _paired_run_folder(
+            tmp_path / "fast" / f"seed{seed}", wins_every=curious[0], unlearned_wins=curious[1], commit=commit
+        )
+        _paired_run_folder(
+            tmp_path / "fast_no_curiosity" / f"seed{seed}", wins_every=none[0], unlearned_wins=none[1], commit=commit
+        )
+    runs = [
+        development_report.read_run(f, f.parent.name, int(f.name[4:]), block=2, last_epoch=4)
+        for f in sorted(tmp_path.glob("*/seed*"))
+    ]
+    measures = development_report.pair_measures(runs[0], 4)
+    assert measures == {
+        "learned, epochs 3-4": 0.5,
+        "learned, mean over blocks": 0.5,
+        "unlearned sweep at 4": 0.75,
+        "unlearned curve, mean over its sweeps": 0.5,
+    }
+    assert development_report.pair_measures(runs[0], 5) is None  # it did not reach epoch 5
+    text = "\n".join(development_report.paired_section(runs, 4))
+    assert "| 1 | aaaaaaa / aaaaaaa | 0.500 − 0.500 = +0.000 | 0.500 − 0.250 = +0.250 |" in text
+    assert "Over all pairs (3):" in text and "Over pairs whose both runs ran aaaaaaa (2):" in text
+    assert "Over pairs whose both runs ran bbbbbbb (1):" in text and "one pair: no test" in text
+    # seeds 1-3 on the unlearned sweep at 4: +0.5, +0.5, 0.0
+    assert "unlearned sweep at 4: mean difference +0.333 over 3 pairs" in text
+
+
 def test_pack_strips_the_machines_folders_from_the_time_record() -> None:
     import development_report
 

@@ -4,6 +4,8 @@
   vs unlearned, exception goals; median and 99% band across robots; the combined curve). reference_code.rst §4.8.
 * :mod:`~torchrl_cdd.analysis.u_shape` - the U-shape score and the one-tailed Welch t-test. reference_code.rst §5.1.
 * :mod:`~torchrl_cdd.analysis.pca` - PCA of the command latents and the TensorBoard embedding. reference_code.rst §5.2.
+* :mod:`~torchrl_cdd.analysis.paired` - two presets compared over seeds, the seed as the unit (paired t and exact
+  sign-flip tests; H1, curiosity against none).
 * :mod:`~torchrl_cdd.analysis.figures` - the paper's figures, headless (PNG / SVG).
 * :mod:`~torchrl_cdd.analysis.cli` - ``python -m torchrl_cdd.analysis figures | u-shape | pca | planning``.
 """
