@@ -3,6 +3,8 @@
 * :class:`FreeEnergyLoss` trains the world model (per-modality complexity β·KL and accuracy υ·NLL).
 * :class:`KLCuriosity` / :class:`KLCuriosityTransform` turn the per-modality KL into an intrinsic reward that any
   TorchRL loss can read through ``set_keys(reward=...)``.
+* :class:`Curiosity`: the protocol of a curiosity, which the SAC loss and the stepper read without knowing which
+  one it is.
 * :class:`TransitionELBOLoss` trains :class:`~torchrl_cdd.modules.GaussianTransitionModel`, the one-latent world
   model whose KL feeds the curiosity of other agents.
 * :class:`TransitionEnsembleLoss` trains :class:`~torchrl_cdd.modules.TransitionEnsemble`, whose disagreement feeds
@@ -21,12 +23,14 @@ from torchrl_cdd.losses.curiosity import (
     resolve_eta,
 )
 from torchrl_cdd.losses.free_energy import BETA, LIKELIHOODS, UPSILON, FreeEnergyLoss
+from torchrl_cdd.losses.intrinsic import Curiosity
 from torchrl_cdd.losses.sac import ACTION_PRIOR_COEF, GAMMA, QVALUE_LOSS_COEF, TARGET_ENTROPY, CuriositySACLoss
 from torchrl_cdd.losses.transition_elbo import TransitionELBOLoss
 from torchrl_cdd.losses.transition_ensemble import TransitionEnsembleLoss
 
 __all__ = [
     "CDDLosses",
+    "Curiosity",
     "FreeEnergyLoss",
     "BETA",
     "UPSILON",

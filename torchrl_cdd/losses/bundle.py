@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 from torchrl.objectives import SoftUpdate
 
-from torchrl_cdd.losses.curiosity import KLCuriosity
 from torchrl_cdd.losses.free_energy import FreeEnergyLoss
+from torchrl_cdd.losses.intrinsic import Curiosity
 from torchrl_cdd.losses.sac import CuriositySACLoss
 
 __all__ = ["CDDLosses"]
@@ -19,6 +19,7 @@ class CDDLosses:
     """The three loss modules of one update and the critics' target updater."""
 
     free_energy: FreeEnergyLoss
-    curiosity: KLCuriosity
+    #: any :class:`~torchrl_cdd.losses.intrinsic.Curiosity` (the paper's: :class:`~torchrl_cdd.losses.KLCuriosity`)
+    curiosity: Curiosity
     sac: CuriositySACLoss
     target_updater: SoftUpdate

@@ -276,6 +276,15 @@ class KLCuriosity(TensorDictModuleBase):
         self.in_keys = in_keys
         self.out_keys = out_keys
 
+    @property
+    def terms(self) -> tuple[str, ...]:
+        """The modalities whose term the dashboards show: those with η > 0, in η's order (one with η = 0 adds
+        nothing, and its chart would be a flat zero); none where ``curiosity_key`` is ``None``
+        (:class:`~torchrl_cdd.losses.intrinsic.Curiosity`)."""
+        if self.curiosity_key is None:
+            return ()
+        return tuple(m for m, weight in self.eta.items() if weight > 0)
+
     def term_key(self, modality: str) -> NestedKey:
         """The key of modality ``modality``'s term η_m·clamp(KL_m) (``(*curiosity_key, m)``)."""
         if self.curiosity_key is None:

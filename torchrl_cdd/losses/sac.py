@@ -28,7 +28,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import ValueEstimators
 
 from torchrl_cdd import keys
-from torchrl_cdd.losses.curiosity import KLCuriosity
+from torchrl_cdd.losses.intrinsic import Curiosity
 
 __all__ = [
     "CuriositySACLoss",
@@ -96,8 +96,9 @@ class CuriositySACLoss(SACLoss):
             between each tensor's min and max).
 
     Keyword Args:
-        curiosity: optional :class:`KLCuriosity` run on the batch before the loss; its
-            ``intrinsic_reward_key`` must be ``("next", <intrinsic_reward key>)``.
+        curiosity: optional :class:`~torchrl_cdd.losses.intrinsic.Curiosity` (the paper's:
+            :class:`~torchrl_cdd.losses.KLCuriosity`) run on the batch before the loss; its ``intrinsic_reward_key``
+            must be ``("next", <intrinsic_reward key>)``.
         action_prior_coef: weight of −log N(a; 0, I) in the actor loss (default 0.05).
         qvalue_loss_coef: factor on TorchRL's critic loss (default 0.5, with ``loss_function="l2"``: 0.5·MSE).
         reference_padding_dilution: if ``True``, the critic loss is divided by all B·T entries instead of the
@@ -158,7 +159,7 @@ class CuriositySACLoss(SACLoss):
         actor_network: ProbabilisticTensorDictSequential,
         qvalue_network: TensorDictModule,
         *,
-        curiosity: KLCuriosity | None = None,
+        curiosity: Curiosity | None = None,
         action_prior_coef: float = ACTION_PRIOR_COEF,
         qvalue_loss_coef: float = QVALUE_LOSS_COEF,
         loss_function: str = "l2",

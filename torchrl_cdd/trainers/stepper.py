@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torch.profiler import record_function
 from torchrl import timeit
 
@@ -178,14 +178,10 @@ class CDDOptimizationStepper(DelayedActorStepper):
                     sac = self._joint_sac_steps(batch, actor_step)
 
         metrics = self.scalar_metrics(fe, sac).exclude(*self._complexity_is_kl)
-        eta = losses.curiosity.eta
-        for m, v in batch.get(("next", "curiosity"), TensorDict({}, [])).items():
-            if eta.get(m, 0.0) > 0:  # a modality with η = 0 adds nothing: its chart would be a flat zero
-                metrics.set(f"curiosity_{m}", masked_mean(v.detach(), batch.get(keys.MASK, None)))
-        metrics.set(
-            "intrinsic_reward",
-            masked_mean(batch.get(("next", keys.INTRINSIC_REWARD)).detach(), batch.get(keys.MASK, None)),
-        )
+        curiosity, mask = losses.curiosity, batch.get(keys.MASK, None)
+        for name in curiosity.terms:  # whichever curiosity it is (losses.intrinsic.Curiosity): its own terms
+            metrics.set(f"curiosity_{name}", masked_mean(batch.get(curiosity.term_key(name)).detach(), mask))
+        metrics.set("intrinsic_reward", masked_mean(batch.get(curiosity.intrinsic_reward_key).detach(), mask))
         metrics.update(self.diagnostics(batch))
         return metrics
 
