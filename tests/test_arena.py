@@ -10,6 +10,7 @@ import pytest
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.arena import Arena
 from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings
+from torchrl_cdd.fidelity import fidelity_flags
 from torchrl_cdd.language import COLOURS, SHAPES
 
 RED, GREEN, BLUE, CYAN = 0, 1, 2, 3
@@ -339,7 +340,7 @@ def test_no_self_occlusion_in_the_camera_centre(improved_arena):
 
 
 def test_reference_depth_is_min_max_normalised_per_image():
-    a = Arena(camera=CameraSettings(depth="reference"), fidelity="improved")
+    a = Arena(fidelity=fidelity_flags("improved", zbuffer_depth=True))
     try:
         a.reset([(RED, PILLAR)], [(5.0, 0.0)])
         d = a.vision()[3]
@@ -453,7 +454,9 @@ def test_bad_input_raises_clear_errors(arena):
         arena.set_robot_pose(math.inf, 0.0, 0.0)
     with pytest.raises(IndexError):
         arena.set_object_position(3, 0.0, 0.0)
-    with pytest.raises(ValueError, match="CameraSettings: depth must be 'linear' or 'reference', got 'log'"):
-        Arena(camera=CameraSettings(depth="log"))
+    with pytest.raises(ValueError, match=r"CameraSettings: far must be a finite positive number, got -1\.0"):
+        CameraSettings(far=-1.0)
+    with pytest.raises(ValueError, match=r"CameraSettings: far \(0\.9\) must lie beyond the near plane \(0\.91\)"):
+        Arena(camera=CameraSettings(far=0.9))
     with pytest.raises(ValueError, match="ArenaPhysics: n_substeps must be a positive int, got 0"):
         ArenaPhysics(n_substeps=0)

@@ -22,10 +22,10 @@ Sensors (read them after :meth:`reset` or :meth:`step`):
   happen. The arm and hand come into view when lowered, as in the paper's vision figure. The image is rendered at
   twice the size with PyBullet's tiny renderer and averaged over 2×2 blocks, as the reference resized 32 → 16.
 
-  Depth (``depth="linear"``, the default) is the metric distance along the view axis divided by the far plane:
+  Depth (without the flag ``zbuffer_depth``) is the metric distance along the view axis divided by the far plane:
   about 0.1 at the near plane, 1 at the far plane and beyond (sky). The same distance gives the same value in every
-  image. ``depth="reference"`` gives the reference's instead: the raw non-linear z-buffer, min-max normalised per
-  image (left unchanged when the image is constant).
+  image. With the flag (``fidelity="reference"``) it is the reference's instead: the raw non-linear z-buffer,
+  min-max normalised per image (left unchanged when the image is constant).
 
   The tiny renderer can stall on a face that lies almost exactly in the plane of the eye (parallel to the image
   and within ~1e-4 of it). The robot is built so that none of its faces comes near that plane, whatever the arm
@@ -54,7 +54,6 @@ into place, gives them their mass back and colours them (fast resets, reference_
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -66,12 +65,12 @@ import pybullet as p
 
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.actions import validate_action
-from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings, DepthMode
+from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
 
-__all__ = ["Arena", "gaussian_prefilter", "DepthMode", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
+__all__ = ["Arena", "gaussian_prefilter", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
 
 RenderView = Literal["shoulder", "agent", "above"]
 
@@ -121,18 +120,13 @@ def _touch_squash(x: np.ndarray) -> np.ndarray:
     return (np.tanh(10.0 * (x - 0.5)) + 1.0) / 2.0
 
 
-def _resolve_camera(camera: CameraSettings, flags: FidelityFlags) -> CameraSettings:
-    """``camera`` with the fidelity's near plane and depth where they are ``None`` (reference_code.rst §1.7: the
-    reference's near plane 0.91 and per-image min-max z-buffer depth, flags ``reference_near_plane`` and
-    ``zbuffer_depth``)."""
-    if camera.near is None:
-        near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
-        if not near < camera.far:
-            raise ValueError(f"need 0 < camera near < far, got {near!r}, {camera.far!r}")
-        camera = dataclasses.replace(camera, near=near)
-    if camera.depth is None:
-        camera = dataclasses.replace(camera, depth="reference" if flags.zbuffer_depth else "linear")
-    return camera
+def camera_near_plane(camera: CameraSettings, flags: FidelityFlags) -> float:
+    """The camera's near plane from the eye (reference_code.rst §1.7; flag ``reference_near_plane``: 0.91, else
+    0.92), checked against ``camera``'s far plane."""
+    near = _REFERENCE_CAMERA_NEAR if flags.reference_near_plane else _IMPROVED_CAMERA_NEAR
+    if not near < camera.far:
+        raise ValueError(f"CameraSettings: far ({camera.far!r}) must lie beyond the near plane ({near!r})")
+    return near
 
 
 def joint_speed_targets(
@@ -166,8 +160,8 @@ class Arena:
     Args:
         physics: PyBullet's settings and the robot's drive (:class:`~torchrl_cdd.envs.arena_settings.ArenaPhysics`,
             the reference's by default).
-        camera: the agent's camera (:class:`~torchrl_cdd.envs.arena_settings.CameraSettings`); its ``near`` and
-            ``depth`` left ``None`` follow the fidelity.
+        camera: the agent's camera (:class:`~torchrl_cdd.envs.arena_settings.CameraSettings`); its near plane and
+            depth channel are the fidelity's.
         gui: open a PyBullet GUI window instead of a DIRECT client.
         fidelity: a mode or :class:`~torchrl_cdd.fidelity.FidelityFlags` (:doc:`/differences`): the robot's body
             and the floor (``reference_robot``, ``white_floor``: :func:`~torchrl_cdd.envs.urdf.robot_urdf`), the
@@ -175,9 +169,10 @@ class Arena:
             ``zbuffer_depth``, ``reference_near_plane``: PyBullet's default light, skimage's Gaussian pre-filter of
             σ 0.5 before the 2×2 block mean, the per-image min-max depth, 0.91), and the joints (``joint_overshoot``).
         touch_squash: apply the reference's tanh squash to touch (True, reference_code.rst §1.8).
-        stop_at_limits: also cap each substep's joint speed target so that it would not carry the joint past a
-            software limit within the substep; ``None``: the fidelity's (``joint_overshoot``: False). The reference
-            only restored a joint once it was past a limit, so its joints overshot by up to about 0.04 rad.
+
+    Without the flag ``joint_overshoot`` each substep's joint speed target is also capped so that it would not carry
+    the joint past a software limit within the substep (:attr:`stop_at_limits`). The reference only restored a joint
+    once it was past a limit, so its joints overshot by up to about 0.04 rad.
     """
 
     def __init__(
@@ -188,19 +183,17 @@ class Arena:
         gui: bool = False,
         fidelity: Fidelity | FidelityFlags = "reference",
         touch_squash: bool = True,
-        stop_at_limits: bool | None = None,
     ) -> None:
         self.fidelity = flags = fidelity_flags(fidelity)
-        #: PyBullet's settings and the robot's drive, as given.
+        #: PyBullet's settings and the robot's drive.
         self.physics = physics
-        #: The camera's settings as given (``near`` and ``depth`` may be ``None``: the fidelity's).
+        #: The camera's settings.
         self.camera = camera
-        # the camera in effect: ``camera`` with the fidelity's near plane and depth where they are None
-        self._camera = _resolve_camera(camera, flags)
-        if stop_at_limits is None:
-            stop_at_limits = not flags.joint_overshoot
+        #: The camera's near plane from the eye (the fidelity's: :func:`camera_near_plane`).
+        self.camera_near = camera_near_plane(camera, flags)
         self.touch_squash = bool(touch_squash)
-        self.stop_at_limits = bool(stop_at_limits)
+        #: Whether each substep's joint speed target stops the joint at its limit (the flag ``joint_overshoot`` off).
+        self.stop_at_limits = not flags.joint_overshoot
         #: Accumulated seconds per phase ("physics", "contacts", "camera") when ``profile`` is True, measured with
         #: ``profile_clock`` (wall clock by default; ``time.process_time`` gives CPU time, robust to a busy machine).
         self.profile = False
@@ -247,7 +240,7 @@ class Arena:
     @property
     def image_size(self) -> int:
         """Side of the agent's square image (:attr:`CameraSettings.image_size`, 16; reference_code.rst §1.7)."""
-        return self._camera.image_size
+        return self.camera.image_size
 
     # ------------------------------------------------------------------------------------------------ set-up
     def _connect(self, gui: bool) -> int:
@@ -355,8 +348,8 @@ class Arena:
     def _camera_projection(self) -> tuple[float, ...]:
         """The agent's projection matrix: a square frustum of the camera's field of view from its near to its far
         plane (reference_code.rst §1.7)."""
-        camera = self._camera
-        near, far = float(camera.near), float(camera.far)
+        camera = self.camera
+        near, far = self.camera_near, float(camera.far)
         half = math.tan(math.radians(float(camera.fov)) / 2) * near
         return p.computeProjectionMatrix(-half, half, -half, half, near, far, physicsClientId=self._client)
 
@@ -634,7 +627,7 @@ class Arena:
         pos, orn = p.getBasePositionAndOrientation(self._robot, physicsClientId=self._client)
         rot = np.asarray(p.getMatrixFromQuaternion(orn), dtype=np.float64).reshape(3, 3)
         forward, up = rot[:, 0], rot[:, 2]
-        eye = np.asarray(pos) + float(self._camera.eye_offset) * forward
+        eye = np.asarray(pos) + float(self.camera.eye_offset) * forward
         view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=self._client)
         return view, eye.tolist(), forward
 
@@ -677,12 +670,12 @@ class Arena:
 
     def _render_vision(self) -> np.ndarray:
         view, _, _ = self._camera_matrices()
-        k, n = self._camera.supersample, self.image_size
+        k, n = self.camera.supersample, self.image_size
         rgba, zbuf = self._render(n * k, n * k, view, self._projection)
         rgb = rgba[..., :3].astype(np.float32) / 255.0
         zbuf = np.nan_to_num(zbuf, nan=1.0)
-        if self._camera.depth == "linear":
-            near, far = float(self._camera.near), float(self._camera.far)
+        if not self.fidelity.zbuffer_depth:  # metric depth over the far plane
+            near, far = self.camera_near, float(self.camera.far)
             depth = (far * near / (far - (far - near) * zbuf)) / far
         else:  # reference: raw z-buffer, per-image min-max (reference_code.rst §1.7)
             lo, hi = float(zbuf.min()), float(zbuf.max())

@@ -3,14 +3,12 @@ agent's camera (:class:`CameraSettings`). The defaults are the reference's (refe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Literal
 
 from torchrl_cdd.envs import urdf
 
-__all__ = ["ArenaPhysics", "CameraSettings", "DepthMode"]
-
-DepthMode = Literal["linear", "reference"]
+__all__ = ["ArenaPhysics", "CameraSettings"]
 
 
 def _positive_int(owner: str, name: str, value: object) -> None:
@@ -63,30 +61,26 @@ class CameraSettings:
         image_size: side of the agent's square image (16).
         fov: vertical and horizontal field of view in degrees (90).
         eye_offset: the eye's distance ahead of the body centre along the heading (0.1).
-        near: near plane from the eye; ``None``: the fidelity's (flag ``reference_near_plane``: 0.91, else 0.92, so
-            that the near plane, 1.02 ahead of the body centre, lies beyond every part of the robot's own front yet
-            before the front touch slab's face at 1.03 where a touching object starts).
         far: far plane from the eye (9); it also normalises linear depth.
         supersample: render at ``image_size·supersample`` and average blocks (2, as the reference rendered 32 × 32
             and resized to 16 × 16).
-        depth: ``"linear"`` (metric depth / far) or ``"reference"`` (per-image min-max of the raw z-buffer);
-            ``None``: the fidelity's (flag ``zbuffer_depth``).
+
+    The near plane and the depth channel are fidelity flags, not settings (:doc:`/differences`):
+    ``reference_near_plane`` (0.91 from the eye, else 0.92, so that the near plane, 1.02 ahead of the body centre,
+    lies beyond every part of the robot's own front yet before the front touch slab's face at 1.03 where a touching
+    object starts) and ``zbuffer_depth`` (the raw z-buffer, min-max normalised per image, else metric depth / far).
     """
 
     image_size: int = 16
     fov: float = 90.0
     eye_offset: float = 0.1
-    near: float | None = None
     far: float = 9.0
     supersample: int = 2
-    depth: DepthMode | None = None
 
     def __post_init__(self) -> None:
         _positive_int("CameraSettings", "image_size", self.image_size)
         _positive_int("CameraSettings", "supersample", self.supersample)
-        if self.depth not in (None, "linear", "reference"):
-            raise ValueError(f"CameraSettings: depth must be 'linear' or 'reference', got {self.depth!r}")
-        if self.near is not None and not 0 < self.near < self.far:
-            raise ValueError(f"CameraSettings: need 0 < near < far, got {self.near!r}, {self.far!r}")
+        if not (isinstance(self.far, (int, float)) and 0 < self.far < math.inf):
+            raise ValueError(f"CameraSettings: far must be a finite positive number, got {self.far!r}")
         if not 0 < self.fov < 180:
             raise ValueError(f"CameraSettings: fov must be in (0, 180) degrees, got {self.fov!r}")
