@@ -11,8 +11,8 @@ was stopped and resumed), and writes
   success, deterministic and stochastic, with intervals;
 * a uniformly random policy's success on the same learned and unlearned goals, in each preset's arena (the
   fidelity modes render differently), measured once and kept in ``<root>/random_policy.json``;
-* per run: wall time, CPU time and epochs per second (from ``time.txt``), and the first block whose learned-goal
-  success reaches 50% with the core-hours that took at the run's own speed;
+* per run: wall time, CPU time and epochs per second (from ``time.txt``), and the first block at 30% and at 50% on
+  the learned goals and on the unlearned goals' sweep, with the core-hours to it at the run's own speed;
 * curiosity against none, paired by seed (H1): for each preset ``P`` with a twin ``P_no_curiosity``, the runs of
   both that reached ``--epochs``, paired by seed, with the code each ran (``launches.csv``); per measure (the
   learned goals over the last block and over all blocks, the unlearned sweep at the end and its curve's mean) the
@@ -117,6 +117,8 @@ def read_run(folder: Path, preset: str, seed: int, block: int, last_epoch: int) 
             key = f"{'learned' if r['split'] == 'train' else 'unlearned'}_{mode}"
             wins, n = entry.get(key, (0, 0))
             entry[key] = (wins + int(r["success"]), n + 1)
+    for b in run.blocks:  # the unlearned curve at the block's end, where the run swept there
+        b["curve"] = run.sweeps.get(b["end"], {}).get("unlearned_deterministic")
     return run
 
 
@@ -197,8 +199,16 @@ def paired_section(runs: list[Run], last_epoch: int) -> list[str]:
     return lines
 
 
-def first_block_at(run: Run, level: float) -> dict | None:
-    return next((b for b in run.blocks if b["learned"][1] and b["learned"][0] / b["learned"][1] >= level), None)
+def core_hours_to(blocks: list[dict], level: float, which: str, cpu_per_epoch: float | None) -> str:
+    """The first block at ``level`` on the ``learned`` goals (its training episodes) or the ``unlearned`` ones (the
+    deterministic sweep at its end, ``curve``: (wins, goals) or None), with the core-hours to its end at
+    ``cpu_per_epoch``; "not reached" where none is."""
+    for b in blocks:
+        wins, n = b["learned"] if which == "learned" else (b["curve"] or (0, 0))
+        if n and wins / n >= level:
+            hours = "" if cpu_per_epoch is None else f", {cpu_per_epoch * b['end'] / 3600:.2f} core-h"
+            return f"{b['start']:,}-{b['end']:,}{hours}"
+    return "not reached"
 
 
 def random_rates(root: Path, fidelities: Sequence[str], episodes: int, seed: int) -> dict[str, dict[str, float]]:
@@ -291,20 +301,27 @@ def report(runs: list[Run], random: dict[str, dict[str, float]], block: int, las
             ]
             lines.append(f"| {run.preset} seed {run.seed} | {epoch:,} | " + " | ".join(cells) + " |")
     lines += ["", "## Cost", ""]
+    levels = [(which, level) for which in ("learned", "unlearned") for level in (0.3, 0.5)]
     lines += [
-        "| run | epochs | wall time | CPU time | epochs/s | first block at ≥ 50% learned | core-hours to it |",
-        "|---|---|---|---|---|---|---|",
+        "Each level: the first block at it (the learned goals' training episodes, or the unlearned goals' "
+        "deterministic sweep at the block's end), and the core-hours to the block's end at the run's mean CPU time "
+        "per epoch (from its own `time.txt`). A run that swept the unlearned goals only every 5,000 epochs "
+        "(those before the unlearned curve) gives the first swept block at the level, which may lie after the first "
+        "block that reached it.",
+        "",
+        "| run | epochs | wall time | CPU time | epochs/s | "
+        + " | ".join(f"{which} ≥ {level}" for which, level in levels)
+        + " |",
+        "|---" * (5 + len(levels)) + "|",
     ]
     for run in runs:
         eps = run.epochs / run.wall_s if run.wall_s else None
-        hit = first_block_at(run, 0.5)
-        reached = f"{hit['start']:,}-{hit['end']:,}" if hit else "not reached"
-        core_h = hit["end"] * (run.cpu_s / run.epochs) / 3600 if hit and run.cpu_s else None
+        cpu_per_epoch = run.cpu_s / run.epochs if run.cpu_s else None
+        reached = [core_hours_to(run.blocks, level, which, cpu_per_epoch) for which, level in levels]
         lines.append(
             f"| {run.preset} seed {run.seed} | {run.epochs:,} | "
             f"{f'{run.wall_s / 3600:.2f} h' if run.wall_s else '–'} | {f'{run.cpu_s / 3600:.2f} h' if run.cpu_s else '–'} | "
-            f"{f'{eps:.2f}' if eps else '–'} | {reached} | "
-            f"{f'{core_h:.1f}' if core_h else '–'} |"
+            f"{f'{eps:.2f}' if eps else '–'} | " + " | ".join(reached) + " |"
         )
     lines += paired_section(runs, last_epoch)
     return "\n".join(lines) + "\n"

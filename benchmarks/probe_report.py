@@ -33,7 +33,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from _cli import positive_int
-from development_report import pack, parse_time_file, rate
+from development_report import core_hours_to, pack, parse_time_file, rate
 from paper_run_report import read_rows
 
 from torchrl_cdd.language import COLOURS, SHAPES, VERBS
@@ -61,7 +61,10 @@ def _blocks(rows: list[dict[str, str]], block: int) -> tuple[int, list[dict]]:
     for start in range(0, last, block):
         end = min(start + block, last)
         b = [s for e, s in train if start < e <= end]
-        out.append({"start": start + 1, "end": end, "learned": (sum(b), len(b)), "curve": curve.get(end)})
+        sweep = curve.get(end)
+        out.append(
+            {"start": start + 1, "end": end, "learned": (sum(b), len(b)), "curve": sweep and (sum(sweep), len(sweep))}
+        )
     return last, out
 
 
@@ -96,19 +99,6 @@ def verb_table(rows: list[dict[str, str]], blocks: list[dict]) -> list[str]:
     return lines
 
 
-def _core_hours_to(blocks: list[dict], level: float, which: str, cpu_per_epoch: float | None) -> str:
-    for b in blocks:
-        if which == "learned":
-            wins, n = b["learned"]
-            reached = n and wins / n >= level
-        else:
-            reached = b["curve"] is not None and sum(b["curve"]) / len(b["curve"]) >= level
-        if reached:
-            hours = "" if cpu_per_epoch is None else f", {cpu_per_epoch * b['end'] / 3600:.2f} core-h"
-            return f"{b['start']:,}-{b['end']:,}{hours}"
-    return "not reached"
-
-
 def probe_section(folder: Path, block: int) -> str:
     rows, scalars = read_rows(folder, "episodes.csv"), read_rows(folder, "scalars.csv")
     last, blocks = _blocks(rows, block)
@@ -121,7 +111,7 @@ def probe_section(folder: Path, block: int) -> str:
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for b in blocks:
         d = _diagnostics(scalars, b["end"])
-        curve = "–" if b["curve"] is None else rate(sum(b["curve"]), len(b["curve"]))
+        curve = "–" if b["curve"] is None else rate(*b["curve"])
         cells = [f"{b['start']:,}-{b['end']:,}", rate(*b["learned"]), curve]
         cells += ["–" if v is None else f"{v:.4g}" for v in d.values()]
         lines.append("| " + " | ".join(cells) + " |")
@@ -138,7 +128,7 @@ def probe_section(folder: Path, block: int) -> str:
     lines += ["", "First block at each level (core-hours at the run's mean CPU time per epoch):", ""]
     for level in LEVELS:
         for which in ("learned", "unlearned"):
-            lines.append(f"- {which} ≥ {level}: {_core_hours_to(blocks, level, which, cpu_per_epoch)}")
+            lines.append(f"- {which} ≥ {level}: {core_hours_to(blocks, level, which, cpu_per_epoch)}")
     return "\n".join(lines) + "\n"
 
 

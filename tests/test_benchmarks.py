@@ -226,7 +226,7 @@ def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
         timeout=300,
     )
     assert missing.returncode == 2 and "no episodes.csv" in missing.stderr and "Traceback" not in missing.stderr
-    blocks = [{"start": 1, "end": 1000, "learned": (1, 4), "curve": [1, 1, 0]}]
+    blocks = [{"start": 1, "end": 1000, "learned": (1, 4), "curve": (2, 3)}]
     blocks.append({"start": 1001, "end": 2000, "learned": (2, 4), "curve": None})
     rows = [
         {"phase": "train", "is_exception": "0", "epoch": str(e), "verb": str(v), "colour": "0", "shape": "0"}
@@ -236,9 +236,9 @@ def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
     table = probe_report.verb_table(rows, [{"start": 1, "end": 2}, {"start": 3, "end": 4}])
     assert table[2] == "| 1-2 | 0.00 | 0.00 | – | – | – | – |"  # watch 0/1, be near 0/1, the others unseen
     assert table[3] == "| 3-4 | 0.00 | 1.00 | – | – | – | – |"  # be near won both its episodes of 3-4
-    assert probe_report._core_hours_to(blocks, 0.5, "learned", 1.8) == "1,001-2,000, 1.00 core-h"
-    assert probe_report._core_hours_to(blocks, 0.5, "unlearned", 1.8) == "1-1,000, 0.50 core-h"
-    assert probe_report._core_hours_to(blocks, 0.7, "unlearned", None) == "not reached"
+    assert probe_report.core_hours_to(blocks, 0.5, "learned", 1.8) == "1,001-2,000, 1.00 core-h"
+    assert probe_report.core_hours_to(blocks, 0.5, "unlearned", 1.8) == "1-1,000, 0.50 core-h"
+    assert probe_report.core_hours_to(blocks, 0.7, "unlearned", None) == "not reached"
 
 
 def test_host_reads_counts_one_update_by_site() -> None:
