@@ -304,9 +304,9 @@ def train_seed(out: Path, seed: int, epochs: int, fidelity: str) -> Path:
         keep_every=0,
         progress_bar=False,
     )
-    t0, start = time.time(), run.state.epoch
+    t0, start = time.time(), run.counter.epoch
     run.train()
-    print(f"seed {seed}: epochs {start + 1}..{run.state.epoch} in {time.time() - t0:.0f} s", flush=True)
+    print(f"seed {seed}: epochs {start + 1}..{run.counter.epoch} in {time.time() - t0:.0f} s", flush=True)
     return run_dir
 
 

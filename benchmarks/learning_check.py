@@ -136,9 +136,9 @@ def main() -> None:
         keep_every=0,
         progress_bar=False,
     )
-    start_epoch = run.state.epoch
+    start_epoch = run.counter.epoch
     run.train()
-    report(args, vocabulary, training=(start_epoch, run.state.epoch, time.time() - t0))
+    report(args, vocabulary, training=(start_epoch, run.counter.epoch, time.time() - t0))
 
 
 def report(args: argparse.Namespace, vocabulary: Vocabulary, training: tuple[int, int, float] | None) -> None:

@@ -85,7 +85,7 @@ def main() -> None:
         with torch.no_grad():
             q = min_q(batch.select(keys.HIDDEN, keys.ACTION))
         win = (batch["next", keys.REWARD].squeeze(-1) > 0) & mask
-        print(f"checkpoint epoch {run.state.epoch}, alpha {float(loss.log_alpha.detach().exp()):.4f}")
+        print(f"checkpoint epoch {run.counter.epoch}, alpha {float(loss.log_alpha.detach().exp()):.4f}")
         print(
             f"valid transitions {int(mask.sum())}, winning {int(win.sum())}; min-Q at the wins "
             f"{q[win].mean():.2f}, elsewhere {q[mask & ~win].mean():.2f}"

@@ -98,7 +98,7 @@ def main() -> None:
     samples: list[tuple[int, float, float, float]] = []
 
     def sample() -> None:
-        epoch = run.state.epoch
+        epoch = run.counter.epoch
         if epoch % args.every == 0 or epoch == BASE_EPOCH:
             row = (epoch, rss_mb(), peak_mb(), time.perf_counter() - start)
             samples.append(row)

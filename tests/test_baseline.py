@@ -230,7 +230,7 @@ def test_training_run_with_the_baseline_resumes_exactly(tmp_path: Path) -> None:
 
     CDDTrainingRun(tmp_path / "resumed", epochs=2, seed=3, checkpoint_every=2, **SMALL).train()
     resumed = CDDTrainingRun(tmp_path / "resumed", epochs=4, seed=3, checkpoint_every=2, **SMALL)
-    assert resumed.state.epoch == 2
+    assert resumed.counter.epoch == 2
     resumed.train()
     final = _state(resumed)
     assert after.keys() == final.keys()

@@ -1,5 +1,5 @@
 """Issue 38, D4: a curiosity is a unit of change. The SAC loss and the optimisation stepper read a curiosity through
-:class:`~torchrl_cdd.losses.intrinsic.Curiosity` only, so a module of one's own, with no η and no KL, replaces the
+:class:`~torchrl_cdd.losses.Curiosity` only, so a module of one's own, with no η and no KL, replaces the
 paper's KL curiosity in the update with no other change."""
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ def test_an_epoch_runs_its_steps_in_order(tmp_path: Path, fidelity: str, stored_
         original = getattr(owner, name)
 
         def wrapped(*args, **kwargs):
-            calls.append((label or name, run.state.epoch, len(run.replay)))
+            calls.append((label or name, run.counter.epoch, len(run.replay)))
             return original(*args, **kwargs)
 
         setattr(owner, name, wrapped)

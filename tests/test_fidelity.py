@@ -266,7 +266,7 @@ def test_in_a_run_the_first_update_is_at_the_fidelitys_epoch(tmp_path, fidelity:
     update = run.stepper.update
 
     def spy(batch):
-        seen.append((run.state.epoch + 1, len(run.replay)))  # (the epoch in progress, episodes stored)
+        seen.append((run.counter.epoch + 1, len(run.replay)))  # (the epoch in progress, episodes stored)
         return update(batch)
 
     run.stepper.update = spy

@@ -110,7 +110,7 @@ class _CountingReads:
 def test_the_metrics_stay_tensors_until_the_flush_and_average_as_python_floats(tmp_path: Path) -> None:
     """The log step adds each update's metrics without a read; the flush writes the same means as summing the values
     as Python floats (float32 → float64 is exact, each sum a float64 addition), and a checkpoint holds floats."""
-    from torchrl_cdd.trainers.clocks import RunState
+    from torchrl_cdd.trainers.clocks import EpochCounter
 
     class Statistics:
         sweep_unlogged = False
@@ -124,8 +124,8 @@ def test_the_metrics_stay_tensors_until_the_flush_and_average_as_python_floats(t
         def scalars(self, epoch: int, values: dict[str, float]) -> None:
             written.update(values)
 
-    state = RunState(epochs=3)
-    log = LossLogger(state, Results(), Statistics(), None, every=3)  # type: ignore[arg-type]
+    counter = EpochCounter(epochs=3)
+    log = LossLogger(Results(), Statistics(), None, every=3)  # type: ignore[arg-type]
     g = torch.Generator().manual_seed(0)
     updates = [
         TensorDict({"loss_actor": torch.rand((), generator=g) * 7, "alpha": torch.rand((), generator=g)}, [])
@@ -136,7 +136,7 @@ def test_the_metrics_stay_tensors_until_the_flush_and_average_as_python_floats(t
             log.add(metrics)
     assert reads.count == 0
     assert log.state_dict()["sums"] == {k: sum(float(m[k]) for m in updates) for k in ("loss_actor", "alpha")}
-    state.epoch = 3
-    log.flush()
+    counter.epoch = 3
+    log.flush(counter)
     assert written["loss/actor"] == sum(float(m["loss_actor"]) for m in updates) / 3
     assert written["train/alpha"] == sum(float(m["alpha"]) for m in updates) / 3

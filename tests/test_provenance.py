@@ -181,6 +181,6 @@ def test_a_completed_run_leaves_its_compact_weights_with_their_provenance(tmp_pa
 
 def test_a_stopped_run_leaves_no_weights(tmp_path: Path) -> None:
     run = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=2, **SMALL)
-    run.state.stop_requested = True
+    run.request_stop()
     run.train()
-    assert run.state.epoch < 4 and not (tmp_path / "weights.pt").exists()
+    assert run.counter.epoch < 4 and not (tmp_path / "weights.pt").exists()

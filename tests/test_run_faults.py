@@ -103,7 +103,7 @@ def test_a_corrupt_last_checkpoint_resumes_from_the_one_before_and_says_so(tmp_p
     resumed = CDDTrainingRun(tmp_path / "run", epochs=4, seed=2, checkpoint_every=1, **SMALL)
     out = capsys.readouterr().out
     assert "corrupt or truncated" in out and "resuming from the checkpoint before it" in out and "(epoch 2)" in out
-    assert resumed.state.epoch == 2
+    assert resumed.counter.epoch == 2
     resumed.train()
     for k, v in straight.losses.sac.state_dict().items():
         assert torch.equal(v, resumed.losses.sac.state_dict()[k]), k
@@ -212,13 +212,12 @@ def test_a_signal_the_launch_was_started_ignoring_stays_ignored() -> None:
     """SIGHUP under ``nohup``: the user asked the run to survive a closed terminal."""
     import signal
 
-    from torchrl_cdd.trainers.clocks import RunState
     from torchrl_cdd.trainers.progress import Progress
 
     previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
     try:
-        progress = Progress(RunState(epochs=1), statistics=None, progress_bar=False)
-        progress.setup()
+        progress = Progress(1, statistics=None, progress_bar=False)
+        progress.setup(0)
         assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
         assert signal.getsignal(signal.SIGTERM) == progress._on_signal
         progress.shutdown()
@@ -245,7 +244,7 @@ def test_a_launch_killed_during_the_pending_evaluation_leaves_no_duplicate_rows(
 
     def stop_in_the_sweep(env, policy, **kwargs):
         if "goal" in kwargs:
-            first.state.stop_requested, first.state.stop_signal = True, signal.SIGTERM
+            first.request_stop(signal.SIGTERM)
         return real_run_episode(env, policy, **kwargs)
 
     monkeypatch.setattr(evaluation, "run_episode", stop_in_the_sweep)

@@ -210,7 +210,7 @@ def test_smoke_run_writes_results_events_and_checkpoint(tmp_path: Path) -> None:
     run = CDDTrainingRun(tmp_path, epochs=6, seed=0, checkpoint_every=3, **SMALL)
     before = {k: v.clone() for k, v in run.agent.world_model.state_dict().items()}
     rates = run.train()
-    assert run.state.epoch == 6
+    assert run.counter.epoch == 6
     assert "train/success" in rates
     episodes = _read(tmp_path / "episodes.csv")
     phases = [r["phase"] for r in episodes]
@@ -266,7 +266,7 @@ def test_resume_continues_exactly(tmp_path: Path) -> None:
     first = CDDTrainingRun(tmp_path / "resumed", epochs=2, seed=3, checkpoint_every=2, **SMALL)
     first.train()
     resumed = CDDTrainingRun(tmp_path / "resumed", epochs=4, seed=3, checkpoint_every=2, **SMALL)
-    assert resumed.state.epoch == 2
+    assert resumed.counter.epoch == 2
     resumed.train()
     a, b = _params(straight), _params(resumed)
     assert a.keys() == b.keys()
@@ -576,7 +576,7 @@ def test_resume_refuses_changed_settings_naming_them_and_applies_the_changeable(
     assert [(r["start_epoch"], r["epochs"]) for r in launches] == [("0", "2"), ("2", "4")]
     # the way out the message names works: the old results move aside and the run starts afresh
     fresh = CDDTrainingRun(tmp_path, epochs=1, seed=0, lr=1e-3, gamma=0.8, resume="never", overwrite=True, **SMALL)
-    assert fresh.state.epoch == 0 and list((tmp_path / "previous").iterdir())
+    assert fresh.counter.epoch == 0 and list((tmp_path / "previous").iterdir())
     fresh.close()
 
 
@@ -602,7 +602,7 @@ def test_resume_with_two_envs_continues_exactly(tmp_path: Path) -> None:
     straight.train()
     CDDTrainingRun(tmp_path / "resumed", epochs=2, seed=3, checkpoint_every=2, **two).train()
     resumed = CDDTrainingRun(tmp_path / "resumed", epochs=4, seed=3, checkpoint_every=2, **two)
-    assert resumed.state.epoch == 2
+    assert resumed.counter.epoch == 2
     resumed.train()
     a, b = _params(straight), _params(resumed)
     for k in a:
@@ -670,13 +670,13 @@ def test_a_stop_during_a_sweep_checkpoints_at_once_and_the_resumed_run_evaluates
         if "goal" in kwargs:  # a sweep's episode
             calls["sweep"] += 1
             if calls["sweep"] == 2:
-                interrupted.state.stop_requested, interrupted.state.stop_signal = True, signal.SIGTERM
+                interrupted.request_stop(signal.SIGTERM)
         return real_run_episode(env, policy, **kwargs)
 
     monkeypatch.setattr(evaluation, "run_episode", stop_in_the_sweep)
     interrupted.train()
     monkeypatch.setattr(evaluation, "run_episode", real_run_episode)
-    assert interrupted.state.epoch == 2 and calls["sweep"] == 2
+    assert interrupted.counter.epoch == 2 and calls["sweep"] == 2
     assert load_checkpoint(tmp_path / "resumed" / "checkpoints" / "last.pt")["state"]["evaluation"]["pending"] == 2
     assert not [r for r in _read(tmp_path / "resumed" / "episodes.csv") if r["epoch"] == "2" and r["phase"] != "train"]
 
@@ -714,27 +714,24 @@ def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
     assert run.replay.sample().device.type == "cuda"
     assert all(p.is_cuda for p in run.agent.world_model.parameters())
     resumed = CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=4, device="cuda", **SMALL)
-    assert resumed.state.epoch == 3
+    assert resumed.counter.epoch == 3
     resumed.train()
-    assert resumed.state.epoch == 4
+    assert resumed.counter.epoch == 4
 
 
 def test_progress_is_plain_lines_where_stderr_is_not_a_terminal(capsys) -> None:
     """No carriage-return bar in a log file: a line at most every PROGRESS_LINE_SECONDS, and one at the last epoch."""
-    from torchrl_cdd.trainers.clocks import RunState
     from torchrl_cdd.trainers.progress import Progress
 
     class _Stats:
         def summary(self) -> dict[str, float]:
             return {"train/success": 0.25}
 
-    state = RunState(epochs=5)
-    progress = Progress(state, _Stats(), progress_bar=True)
-    progress.setup()  # pytest's captured stderr is not a terminal
+    progress = Progress(5, _Stats(), progress_bar=True)
+    progress.setup(0)  # pytest's captured stderr is not a terminal
     try:
-        for _ in range(5):
-            state.count_epoch(0.01)
-            progress.show()
+        for epoch in range(1, 6):
+            progress.show(epoch)
     finally:
         progress.shutdown()
     err = capsys.readouterr().err

@@ -102,15 +102,15 @@ def main(cfg: DictConfig) -> None:
                 run.save_weights()
         finally:
             run.close()
-        _say(f"run folder: {run_dir} is already complete ({run.state.epoch} of {run.epochs} epochs); nothing to do")
+        _say(f"run folder: {run_dir} is already complete ({run.counter.epoch} of {run.epochs} epochs); nothing to do")
         return
     # the run's record of its settings, with every fidelity flag as resolved (null in the group: the mode's)
     record = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     record.fidelity_flags = config.flags().as_dict()
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(record))
     _say(f"run folder: {run_dir}  (tensorboard --logdir {run_dir / 'tb'})")
-    if run.state.epoch > 0:
-        _say(f"resuming from epoch {run.state.epoch} of {run.epochs}")
+    if run.counter.epoch > 0:
+        _say(f"resuming from epoch {run.counter.epoch} of {run.epochs}")
     try:
         rates = run.train()
     except NonFiniteError as err:
@@ -120,14 +120,14 @@ def main(cfg: DictConfig) -> None:
         _say(f"error: {err}", error=True)
         sys.exit(2)
     _say("rolling success rates: " + ", ".join(f"{k}={v:.3f}" for k, v in sorted(rates.items())))
-    if run.state.stop_signal is not None:
-        name = signal.Signals(run.state.stop_signal).name
+    if run.stop.signal is not None:
+        name = signal.Signals(run.stop.signal).name
         _say(
-            f"interrupted by {name} after epoch {run.state.epoch} of {run.epochs}; the checkpoint is written: run "
-            f"the same command to resume (exit code {128 + run.state.stop_signal})",
+            f"interrupted by {name} after epoch {run.counter.epoch} of {run.epochs}; the checkpoint is written: run "
+            f"the same command to resume (exit code {128 + run.stop.signal})",
             error=True,
         )
-        sys.exit(128 + run.state.stop_signal)
+        sys.exit(128 + run.stop.signal)
 
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"

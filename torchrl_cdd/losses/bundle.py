@@ -19,7 +19,7 @@ class CDDLosses:
     """The three loss modules of one update and the critics' target updater."""
 
     free_energy: FreeEnergyLoss
-    #: any :class:`~torchrl_cdd.losses.intrinsic.Curiosity` (the paper's: :class:`~torchrl_cdd.losses.KLCuriosity`)
+    #: any :class:`~torchrl_cdd.losses.Curiosity` (the paper's: :class:`~torchrl_cdd.losses.KLCuriosity`)
     curiosity: Curiosity
     sac: CuriositySACLoss
     target_updater: SoftUpdate

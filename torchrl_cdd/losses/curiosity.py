@@ -280,7 +280,7 @@ class KLCuriosity(TensorDictModuleBase):
     def terms(self) -> tuple[str, ...]:
         """The modalities whose term the dashboards show: those with η > 0, in η's order (one with η = 0 adds
         nothing, and its chart would be a flat zero); none where ``curiosity_key`` is ``None``
-        (:class:`~torchrl_cdd.losses.intrinsic.Curiosity`)."""
+        (:class:`~torchrl_cdd.losses.Curiosity`)."""
         if self.curiosity_key is None:
             return ()
         return tuple(m for m, weight in self.eta.items() if weight > 0)

@@ -96,7 +96,7 @@ class CuriositySACLoss(SACLoss):
             between each tensor's min and max).
 
     Keyword Args:
-        curiosity: optional :class:`~torchrl_cdd.losses.intrinsic.Curiosity` (the paper's:
+        curiosity: optional :class:`~torchrl_cdd.losses.Curiosity` (the paper's:
             :class:`~torchrl_cdd.losses.KLCuriosity`) run on the batch before the loss; its ``intrinsic_reward_key``
             must be ``("next", <intrinsic_reward key>)``.
         action_prior_coef: weight of −log N(a; 0, I) in the actor loss (default 0.05).

@@ -21,14 +21,14 @@ from torchrl_cdd.playback.film import film_episode, film_strip
 from torchrl_cdd.playback.video_file import tensorboard_video_supported
 from torchrl_cdd.trainers.builders import make_collector, make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
-from torchrl_cdd.trainers.clocks import EpochClocks, RunState
+from torchrl_cdd.trainers.clocks import EpochClocks, EpochCounter
 from torchrl_cdd.trainers.collection import TrainingEnvs
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.epoch import TrainingEpoch
 from torchrl_cdd.trainers.evaluation import Evaluator, PeriodicEvaluation
 from torchrl_cdd.trainers.hindsight import FeedbackHindsight
 from torchrl_cdd.trainers.metrics import LossLogger
-from torchrl_cdd.trainers.progress import Progress
+from torchrl_cdd.trainers.progress import Progress, StopRequest
 from torchrl_cdd.trainers.recipes import Agent, Losses, Recipe
 from torchrl_cdd.trainers.replay import EpisodeReplayBuffer, EpisodeReplayTrainer, make_replay_buffer
 from torchrl_cdd.trainers.results import ResultsWriter
@@ -150,13 +150,15 @@ def build_epoch(
         log_every=lg.scalar_every,
         checkpoint_every=config.checkpoint.every,
     )
-    state = RunState(epochs=config.epochs)
     statistics = EpisodeStatistics(
-        state, results, vocabulary=task.vocabulary, exceptions=task.exceptions, window=config.eval.rolling_window
+        results, vocabulary=task.vocabulary, exceptions=task.exceptions, window=config.eval.rolling_window
     )
-    evaluation = _periodic_evaluation(config, agent.policy, state, statistics, clocks, task=task, logger=logger)
+    progress = Progress(config.epochs, statistics, progress_bar=lg.progress_bar)
+    evaluation = _periodic_evaluation(
+        config, agent.policy, statistics, clocks, stop=progress.stop, task=task, logger=logger
+    )
     epoch = TrainingEpoch(
-        state=state,
+        counter=EpochCounter(epochs=config.epochs),
         clocks=clocks,
         replay=EpisodeReplayTrainer(
             replay,
@@ -165,9 +167,9 @@ def build_epoch(
         ),
         statistics=statistics,
         evaluation=evaluation,
-        metrics=LossLogger(state, results, statistics, logger, every=lg.scalar_every or config.epochs),
+        metrics=LossLogger(results, statistics, logger, every=lg.scalar_every or config.epochs),
         checkpointer=checkpointer,
-        progress_display=Progress(state, statistics, progress_bar=lg.progress_bar),
+        progress_display=progress,
     )
     if config.env.num_envs > 1:  # between epochs, restart every training environment (their episodes end apart)
         trainer.register_op("post_steps", collector.reset)
@@ -178,20 +180,21 @@ def build_epoch(
 def _periodic_evaluation(
     config: TrainConfig,
     policy: nn.Module,
-    state: RunState,
     statistics: EpisodeStatistics,
     clocks: EpochClocks,
     *,
+    stop: StopRequest,
     task: Task,
     logger: Logger | None,
 ) -> PeriodicEvaluation:
-    """The evaluate step: the run's evaluator on the test, sweep and strip clocks."""
+    """The evaluate step: the run's evaluator on the test, sweep and strip clocks; a ``stop`` interrupts a sweep."""
     evaluator = make_evaluator(config, policy, vocabulary=task.vocabulary, exceptions=task.exceptions)
     return PeriodicEvaluation(
-        state,
         evaluator,
         statistics,
         clocks=clocks,
+        epochs=config.epochs,
+        stop=stop,
         sweep_max_goals=config.eval.sweep_max_goals,
         strip_writer=partial(_write_behaviour, evaluator, policy, logger, config.env.max_steps),
     )

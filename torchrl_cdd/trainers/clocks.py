@@ -1,8 +1,9 @@
 """The run's counters and the named clocks of its epoch (:mod:`~torchrl_cdd.trainers.epoch`).
 
 TorchRL's :class:`~torchrl.trainers.Trainer` counts frames; the paper's schedule counts epochs (one epoch = one
-collected episode and its update, pseudocode Algorithm 1). :class:`RunState` holds the epoch count and a stop
-request for every step of the epoch; a :class:`Clock` says at which epochs a periodic step runs.
+collected episode and its update, pseudocode Algorithm 1). :class:`EpochCounter`, which the epoch owns, counts the
+epochs and keeps their timings; a :class:`Clock` says at which epochs a periodic step runs. The epoch's steps get
+the count as an argument; only the epoch counts, and only the checkpoint's ``epoch`` part restores the count.
 """
 
 from __future__ import annotations
@@ -10,9 +11,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-__all__ = ["EpochClocks", "Clock", "RunState", "TIMING_HISTORY"]
+__all__ = ["EpochClocks", "Clock", "EpochCounter", "TIMING_HISTORY"]
 
-#: how many recent epochs' timings and step counts :class:`RunState` keeps
+#: how many recent epochs' timings and step counts :class:`EpochCounter` keeps
 TIMING_HISTORY = 1000
 
 
@@ -40,20 +41,15 @@ class Clock:
 
 
 @dataclass
-class RunState:
-    """Shared by the epoch's steps: the completed epochs, the target, and a stop request (a signal)."""
+class EpochCounter:
+    """The completed epochs of a run of ``epochs``, and the recent epochs' wall times and environment steps."""
 
     epochs: int
     epoch: int = 0
-    stop_requested: bool = False
-    #: the signal that asked for the stop (``signal.SIGINT``, ``SIGTERM`` or ``SIGHUP``), or None
-    stop_signal: int | None = None
     started: float = field(default_factory=time.monotonic)
     epoch_times: list[float] = field(default_factory=list)
     #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
     epoch_steps: list[int] = field(default_factory=list)
-    #: the epoch whose evaluation a stop interrupted (rolled back; evaluated first on resume), or None
-    evaluation_pending: int | None = None
 
     def count_epoch(self, seconds: float) -> None:
         """The epoch just trained took ``seconds``: :attr:`epoch` + 1."""

@@ -34,10 +34,10 @@ from torchrl import timeit
 from torchrl.trainers import Trainer
 
 from torchrl_cdd.trainers.checkpoint import Checkpointer
-from torchrl_cdd.trainers.clocks import EpochClocks, RunState
+from torchrl_cdd.trainers.clocks import EpochClocks, EpochCounter
 from torchrl_cdd.trainers.evaluation import EvaluationInterrupted, Evaluator, PeriodicEvaluation
 from torchrl_cdd.trainers.metrics import LossLogger
-from torchrl_cdd.trainers.progress import Progress
+from torchrl_cdd.trainers.progress import Progress, StopRequest
 from torchrl_cdd.trainers.replay import EpisodeReplayTrainer
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
@@ -45,14 +45,17 @@ __all__ = ["TrainingEpoch"]
 
 
 class TrainingEpoch:
-    """The steps of one epoch (see the module docstring), sharing the run's :class:`RunState`.
+    """The steps of one epoch (see the module docstring). It owns the run's
+    :class:`~torchrl_cdd.trainers.clocks.EpochCounter` and hands each step the epoch it works on; the stop request
+    is the progress step's (:attr:`~torchrl_cdd.trainers.progress.Progress.stop`), and an evaluation a stop
+    interrupted is the evaluate step's (:attr:`~torchrl_cdd.trainers.evaluation.PeriodicEvaluation.pending`).
 
     The Trainer that drives the loop (and which :meth:`progress` stops) is the one :meth:`register` plugs the steps
     into; with several training environments, a ``post_steps`` op registered before :meth:`end` restarts them
     between epochs (their episodes end at different steps).
 
     Args:
-        state: the epoch count and the stop request.
+        counter: the epoch count (restored by the checkpoint's ``epoch`` part).
         clocks: when the periodic steps run.
         replay: the replay hook: store (now or after the update) and sample.
         statistics: the record step's ``episodes.csv`` and rates.
@@ -66,7 +69,7 @@ class TrainingEpoch:
     def __init__(
         self,
         *,
-        state: RunState,
+        counter: EpochCounter,
         clocks: EpochClocks,
         replay: EpisodeReplayTrainer,
         statistics: EpisodeStatistics,
@@ -75,7 +78,7 @@ class TrainingEpoch:
         checkpointer: Checkpointer,
         progress_display: Progress,
     ) -> None:
-        self.state = state
+        self.counter = counter
         self.clocks = clocks
         self.replay = replay
         self.statistics = statistics
@@ -91,6 +94,12 @@ class TrainingEpoch:
     def evaluator(self) -> Evaluator:
         return self.evaluation.evaluator
 
+    @property
+    def stop(self) -> StopRequest:
+        """The stop a signal (or :meth:`~torchrl_cdd.trainers.progress.StopRequest.request`) asked for: the
+        progress step's."""
+        return self.progress_display.stop
+
     # ------------------------------------------------------------------------------------------ the epoch
     def collected(self, batch: TensorDictBase) -> TensorDictBase:
         """collect → store: the episode arrives (the collection's clock stops); the replay stores it, or holds it
@@ -104,7 +113,7 @@ class TrainingEpoch:
     def record(self, batch: TensorDictBase) -> None:
         """record: the episode's row in ``episodes.csv`` and the rolling rates (it belongs to the coming epoch)."""
         with timeit("logging"):
-            self.statistics.record_training(batch)
+            self.counter.count_steps(self.statistics.record_training(batch, self.counter.epoch + 1))
 
     def sample(self, batch: TensorDictBase) -> TensorDictBase:
         """update, first half: the update's batch (``StopIteration`` where the replay is still empty: no update)."""
@@ -119,33 +128,33 @@ class TrainingEpoch:
     def end(self) -> None:
         """The epoch is trained: count it, then evaluate, log, checkpoint (:meth:`finish`) and show the progress."""
         now = time.monotonic()
-        self.state.count_epoch(now - self._epoch_start)
+        self.counter.count_epoch(now - self._epoch_start)
         self._epoch_start = now
         self.finish()
         self.progress()
         self._collecting = timeit("collect").start()  # the next epoch's collection
 
     def finish(self) -> None:
-        """evaluate → log → checkpoint for :attr:`RunState.epoch` (a resumed run calls this first for an epoch
+        """evaluate → log → checkpoint for the epoch just counted (a resumed run calls this first for an epoch
         whose evaluation a stop interrupted)."""
-        epoch, epochs = self.state.epoch, self.state.epochs
+        epoch, epochs = self.counter.epoch, self.counter.epochs
         with timeit("evaluation"):
             try:
                 self.evaluation.run(epoch)
             except EvaluationInterrupted:
                 print(f"the evaluation of epoch {epoch} was interrupted: it runs first on resume", flush=True)
-        if self.state.evaluation_pending is None and self.clocks.log.due(epoch, epochs=epochs):
+        if self.evaluation.pending is None and self.clocks.log.due(epoch, epochs=epochs):
             with timeit("logging"):
-                self.metrics.flush()
-        if self.clocks.checkpoint.due(epoch, epochs=epochs) or self.state.stop_requested:
+                self.metrics.flush(self.counter)
+        if self.clocks.checkpoint.due(epoch, epochs=epochs) or self.stop.requested:
             with timeit("checkpoint"):
                 self.checkpointer.save(epoch)
 
     def progress(self) -> None:
         """progress: the bar or line; after the last epoch or a stop signal, the Trainer's stop."""
-        self.progress_display.show()
-        if self.state.epoch >= self.state.epochs or self.state.stop_requested:
-            signum = self.state.stop_signal
+        self.progress_display.show(self.counter.epoch)
+        if self.counter.epoch >= self.counter.epochs or self.stop.requested:
+            signum = self.stop.signal
             assert self.trainer is not None, "TrainingEpoch.register(trainer) plugs the steps in first"
             self.trainer.request_stop("epochs reached" if signum is None else signal.Signals(signum).name)
 
@@ -153,17 +162,17 @@ class TrainingEpoch:
         """Before a launch's first epoch: the stop signals' handlers (a stop from here on is one during training:
         a checkpoint, then the stop); the epoch whose evaluation a stop interrupted (rolled back), finished first;
         at epoch 0, the generalisation test (the reference also tests before training)."""
-        self.progress_display.setup()
-        if self.state.evaluation_pending is not None:
+        self.progress_display.setup(self.counter.epoch)
+        if self.evaluation.pending is not None:
             self.finish()
-        if self.state.epoch == 0 and self.clocks.test.due(0):
+        if self.counter.epoch == 0 and self.clocks.test.due(0):
             self.statistics.add([self.evaluator.generalisation_test(0)])
 
     # ------------------------------------------------------------------------------------------ the Trainer
     def setup(self) -> None:
         """Before the first epoch of a launch: the timing window, the stop signals, the collection's clock."""
-        self.metrics.reset_timing_window()
-        self.progress_display.setup()
+        self.metrics.reset_timing_window(self.counter.epoch)
+        self.progress_display.setup(self.counter.epoch)
         self._epoch_start = time.monotonic()
         self._collecting = timeit("collect").start()
 

@@ -25,7 +25,8 @@ from torchrl.modules.utils import get_env_transforms_from_module
 from torchrl_cdd.language import Goal, Vocabulary
 from torchrl_cdd.playback.episode import EpisodeOutcome, run_episode
 from torchrl_cdd.trainers.checkpoint import capture_rng_state, restore_rng_state
-from torchrl_cdd.trainers.clocks import EpochClocks, RunState
+from torchrl_cdd.trainers.clocks import EpochClocks
+from torchrl_cdd.trainers.progress import StopRequest
 from torchrl_cdd.trainers.results import EpisodeRecord
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
@@ -174,24 +175,28 @@ class PeriodicEvaluation:
     the dashboard's behaviour film (``strip``). The sweeps draw no random number that training uses
     (:meth:`Evaluator.sweep`).
 
-    A stop request (:attr:`~torchrl_cdd.trainers.clocks.RunState.stop_requested`) during a sweep ends it at once:
-    the evaluation's effects (its episodes' rows, the rolling rates, every random state it drew from) are rolled
-    back to where the epoch's evaluation began and :attr:`~torchrl_cdd.trainers.clocks.RunState.evaluation_pending`
-    records the epoch, so that the epoch skips its log and writes its checkpoint at once. The resumed run evaluates
-    that epoch first, so its results equal an uninterrupted run's.
+    A stop request (``stop``, the progress step's :class:`~torchrl_cdd.trainers.progress.StopRequest`) during a
+    sweep ends it at once: the evaluation's effects (its episodes' rows, the rolling rates, every random state it
+    drew from) are rolled back to where the epoch's evaluation began and :attr:`pending` records the epoch, so that
+    the epoch skips its log and writes its checkpoint at once. The resumed run evaluates that epoch first, so its
+    results equal an uninterrupted run's. ``epochs``: the run's length (the unlearned curve's last sweep).
     """
 
     def __init__(
         self,
-        state: RunState,
         evaluator: Evaluator,
         statistics: EpisodeStatistics,
         *,
         clocks: EpochClocks,
+        epochs: int,
+        stop: StopRequest,
         sweep_max_goals: int | None = None,
         strip_writer: Callable[[int], None] | None = None,
     ) -> None:
-        self.state = state
+        self.epochs = epochs
+        self.stop = stop
+        #: the epoch whose evaluation a stop interrupted (rolled back; evaluated first on resume), or None
+        self.pending: int | None = None
         self.evaluator = evaluator
         self.statistics = statistics
         self.test = clocks.test
@@ -215,19 +220,11 @@ class PeriodicEvaluation:
         self.statistics.load_state_dict(snapshot["statistics"])
         self.statistics.results.truncate_to(snapshot["results"])
 
-    def __call__(self) -> None:
-        """Evaluate the epoch just trained (:attr:`RunState.epoch`)."""
-        epoch = self.state.epoch
-        try:
-            self.run(epoch)
-        except EvaluationInterrupted:
-            print(f"the evaluation of epoch {epoch} was interrupted: it runs first on resume", flush=True)
-
     def due_sweep(self, epoch: int) -> dict[str, tuple] | None:
         """The sweep that runs after ``epoch`` (its ``modes`` and ``splits``), or None."""
         if self.sweep.due(epoch):
             return {"modes": (True, False), "splits": ("train", "test")}
-        every, epochs = self.unlearned.every, self.state.epochs
+        every, epochs = self.unlearned.every, self.epochs
         if self.unlearned.due(epoch) or (every and epoch >= epochs >= every):
             return {"modes": (True,), "splits": ("test",)}
         return None
@@ -240,14 +237,14 @@ class PeriodicEvaluation:
                 self.statistics.add([self.evaluator.generalisation_test(epoch)])
             if sweep is not None:
                 records = self.evaluator.sweep(
-                    epoch, **sweep, max_goals=self.sweep_max_goals, should_stop=lambda: self.state.stop_requested
+                    epoch, **sweep, max_goals=self.sweep_max_goals, should_stop=lambda: self.stop.requested
                 )
                 self.statistics.add(records)
         except EvaluationInterrupted:
             self._roll_back(snapshot)
-            self.state.evaluation_pending = epoch
+            self.pending = epoch
             raise
-        self.state.evaluation_pending = None
+        self.pending = None
         if self.strip_writer is not None and self.strip.due(epoch):
             self._film(epoch)
 
@@ -263,8 +260,8 @@ class PeriodicEvaluation:
             self.evaluator.load_state_dict(generators)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"evaluator": self.evaluator.state_dict(), "pending": self.state.evaluation_pending}
+        return {"evaluator": self.evaluator.state_dict(), "pending": self.pending}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.evaluator.load_state_dict(state_dict["evaluator"])
-        self.state.evaluation_pending = state_dict.get("pending")
+        self.pending = state_dict.get("pending")

@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 from torchrl import timeit
 from torchrl.record.loggers import Logger
 
-from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.clocks import EpochCounter
 from torchrl_cdd.trainers.results import ResultsWriter
 from torchrl_cdd.trainers.statistics import EpisodeStatistics
 
@@ -39,14 +39,12 @@ class LossLogger:
 
     def __init__(
         self,
-        state: RunState,
         results: ResultsWriter,
         statistics: EpisodeStatistics,
         logger: Logger | None,
         *,
         every: int = 10,
     ) -> None:
-        self.state = state
         self.results = results
         self.statistics = statistics
         self.logger = logger
@@ -55,12 +53,12 @@ class LossLogger:
         self._count = 0
         # timeit's totals (process-wide) when the current window of epochs began, and that epoch
         self._section_start = _section_totals()
-        self._window_start = state.epoch
+        self._window_start = 0
 
-    def reset_timing_window(self) -> None:
-        """Start the window of the ``time/<section>_s`` averages at the current epoch (the run's start or resume)."""
+    def reset_timing_window(self, epoch: int) -> None:
+        """Start the window of the ``time/<section>_s`` averages at ``epoch`` (the run's start or resume)."""
         self._section_start = _section_totals()
-        self._window_start = self.state.epoch
+        self._window_start = epoch
 
     @staticmethod
     def tag(name: str) -> str:
@@ -80,18 +78,19 @@ class LossLogger:
             self._sums[k] = self._sums.get(k, 0.0) + v.detach().to(torch.float64)
         self._count += 1
 
-    def flush(self) -> None:
-        """Write the averages since the last flush, the rolling success rates and the timings."""
-        epoch = self.state.epoch
+    def flush(self, counter: EpochCounter) -> None:
+        """Write the averages since the last flush, the rolling success rates and the timings, at
+        ``counter.epoch`` (its recent epochs' times and steps give ``time/epoch_s`` and ``time/steps_per_s``)."""
+        epoch = counter.epoch
         values = {self.tag(k): float(v) / self._count for k, v in self._sums.items()} if self._count else {}
         values.update(self.statistics.summary())
         if self.statistics.sweep_unlogged:  # once per sweep, at the flush after it
             values.update(self.statistics.last_sweep)
             self.statistics.sweep_unlogged = False
-        times = self.state.epoch_times[-self.every :]
+        times = counter.epoch_times[-self.every :]
         if times:
             values["time/epoch_s"] = float(np.mean(times))
-            steps = self.state.epoch_steps[-len(times) :]
+            steps = counter.epoch_steps[-len(times) :]
             values["time/steps_per_s"] = float(sum(steps) / sum(times))
         epochs = epoch - self._window_start
         if epochs > 0:

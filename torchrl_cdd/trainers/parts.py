@@ -24,7 +24,7 @@ from torchrl_cdd.trainers.checkpoint import (
     restore_rng_state,
     warn_if_other_threads,
 )
-from torchrl_cdd.trainers.clocks import RunState
+from torchrl_cdd.trainers.clocks import EpochCounter
 from torchrl_cdd.trainers.results import ResultsWriter
 
 __all__ = [
@@ -148,16 +148,16 @@ class EpochCount:
     """The completed epochs; loaded, the results files are cut back to them (rows of later epochs came from a
     launch that stopped after the checkpoint)."""
 
-    def __init__(self, state: RunState, results: ResultsWriter) -> None:
-        self.state = state
+    def __init__(self, counter: EpochCounter, results: ResultsWriter) -> None:
+        self.counter = counter
         self.results = results
 
     def state_dict(self) -> int:
-        return self.state.epoch
+        return self.counter.epoch
 
     def load_state_dict(self, epoch: int) -> None:
-        self.state.epoch = int(epoch)
-        self.results.truncate(self.state.epoch)
+        self.counter.epoch = int(epoch)
+        self.results.truncate(self.counter.epoch)
 
 
 class LaunchHistory:

@@ -26,6 +26,7 @@ from torchrl_cdd.trainers.parts import (
     ThreadCount,
     TrainerFrames,
 )
+from torchrl_cdd.trainers.progress import StopRequest
 from torchrl_cdd.trainers.recipes import RECIPES
 from torchrl_cdd.trainers.run_folder import RunFolderLock, check_resume_code, open_checkpoints, record_launch
 from torchrl_cdd.trainers.weights import save_weights
@@ -100,7 +101,9 @@ class CDDTrainingRun:
             checkpointer=self.checkpointer,
             purge_step=purge_step,
         )
-        self.state, self.trainer, self.evaluator = self.epoch.state, self.epoch.trainer, self.epoch.evaluator
+        #: the completed epochs (the epoch's counter)
+        self.counter = self.epoch.counter
+        self.trainer, self.evaluator = self.epoch.trainer, self.epoch.evaluator
         self.parts = self.checkpointer.parts = self._parts()
         if saved is not None:
             self._restore(saved)
@@ -126,7 +129,7 @@ class CDDTrainingRun:
                 "threads": ThreadCount(),
                 "trainer": TrainerFrames(self.trainer),
                 "results": ResultsFiles(self.results),
-                "epoch": EpochCount(self.state, self.results),
+                "epoch": EpochCount(self.counter, self.results),
                 "launches": self.launches,
                 "rng": GlobalRandomStates(),
             }
@@ -149,7 +152,16 @@ class CDDTrainingRun:
     @property
     def complete(self) -> bool:
         """Whether the run has all its epochs, each evaluated (nothing is left for :meth:`train` to do)."""
-        return self.state.epoch >= self.epochs and self.state.evaluation_pending is None
+        return self.counter.epoch >= self.epochs and self.epoch.evaluation.pending is None
+
+    @property
+    def stop(self) -> StopRequest:
+        """The clean stop asked for (by a stop signal or :meth:`request_stop`), and its signal."""
+        return self.epoch.stop
+
+    def request_stop(self, signum: int | None = None) -> None:
+        """Ask for a checkpoint after the current epoch and a clean stop, as a stop signal does."""
+        self.epoch.stop.request(signum)
 
     def train(self) -> dict[str, float]:
         """Run the remaining epochs (recorded in ``launches.csv``); returns the final rolling success rates."""
@@ -158,12 +170,14 @@ class CDDTrainingRun:
             source = self.checkpointer.resumed_from
             checkpoint = "" if source is None else source.name
             record_launch(
-                self.run_dir, start_epoch=self.state.epoch, epochs=self.epochs, code=code, checkpoint=checkpoint
+                self.run_dir, start_epoch=self.counter.epoch, epochs=self.epochs, code=code, checkpoint=checkpoint
             )
-            self.launches.launches.append({"start_epoch": self.state.epoch, "checkpoint": checkpoint, **code.as_dict()})
+            self.launches.launches.append(
+                {"start_epoch": self.counter.epoch, "checkpoint": checkpoint, **code.as_dict()}
+            )
         try:
             self.epoch.before_first()
-            if self.state.epoch < self.epochs and not self.state.stop_requested:
+            if self.counter.epoch < self.epochs and not self.epoch.stop.requested:
                 self.trainer.train()
             if self.complete:
                 self.save_weights()
@@ -179,7 +193,7 @@ class CDDTrainingRun:
             self.run_dir / "weights.pt",
             modules={name: self.parts[name].state_dict() for name in (*self.recipe.model_modules, "sac")},
             config=self.config,
-            epoch=self.state.epoch,
+            epoch=self.counter.epoch,
             launches=self.launches.state_dict(),
         )
 

@@ -17,7 +17,6 @@ from tensordict import TensorDictBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.language import VERBS, ExceptionMap, Goal, Vocabulary
-from torchrl_cdd.trainers.clocks import RunState
 from torchrl_cdd.trainers.results import EpisodeRecord, ResultsWriter, RollingSuccess
 
 __all__ = ["EpisodeStatistics", "episode_records", "verb_tag"]
@@ -92,14 +91,12 @@ class EpisodeStatistics:
 
     def __init__(
         self,
-        state: RunState,
         results: ResultsWriter,
         *,
         vocabulary: Vocabulary,
         exceptions: ExceptionMap,
         window: int = 500,
     ) -> None:
-        self.state = state
         self.results = results
         self.vocabulary = vocabulary
         self.exceptions = exceptions
@@ -131,13 +128,12 @@ class EpisodeStatistics:
             self.last_sweep = {tag: float(np.mean(v)) for tag, v in sweep_counts.items()}
             self.sweep_unlogged = True
 
-    def record_training(self, batch: TensorDictBase) -> None:
-        """The training episodes just collected, which belong to the coming epoch (:attr:`RunState.epoch` + 1)."""
-        records = episode_records(
-            batch, epoch=self.state.epoch + 1, vocabulary=self.vocabulary, exceptions=self.exceptions
-        )
+    def record_training(self, batch: TensorDictBase, epoch: int) -> int:
+        """The training episodes just collected, which belong to ``epoch`` (the coming one); returns their
+        environment steps."""
+        records = episode_records(batch, epoch=epoch, vocabulary=self.vocabulary, exceptions=self.exceptions)
         self.add(records)
-        self.state.count_steps(sum(r.steps for r in records))
+        return sum(r.steps for r in records)
 
     def summary(self) -> dict[str, float]:
         out = {k: v for k, v in self.rates.values().items() if not math.isnan(v)}

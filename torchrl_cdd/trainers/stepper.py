@@ -179,7 +179,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
 
         metrics = self.scalar_metrics(fe, sac).exclude(*self._complexity_is_kl)
         curiosity, mask = losses.curiosity, batch.get(keys.MASK, None)
-        for name in curiosity.terms:  # whichever curiosity it is (losses.intrinsic.Curiosity): its own terms
+        for name in curiosity.terms:  # whichever curiosity it is (losses.Curiosity): its own terms
             metrics.set(f"curiosity_{name}", masked_mean(batch.get(curiosity.term_key(name)).detach(), mask))
         metrics.set("intrinsic_reward", masked_mean(batch.get(curiosity.intrinsic_reward_key).detach(), mask))
         metrics.update(self.diagnostics(batch))
