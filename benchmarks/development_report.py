@@ -17,7 +17,8 @@ was stopped and resumed), and writes
   both that reached ``--epochs``, paired by seed, with the code each ran (``launches.csv``); per measure (the
   learned goals over the last block and over all blocks, the unlearned sweep at the end and its curve's mean) the
   per-pair differences, their mean with a 95% t interval, the paired t-test and the exact sign-flip test
-  (:mod:`torchrl_cdd.analysis.paired`), over all pairs and over the pairs of each commit.
+  (:mod:`torchrl_cdd.analysis.paired`), over all pairs and over the pairs of each commit;
+* each launch of each run (``launches.csv``): its start epoch, the checkpoint it resumed from, its commit.
 
 Rows after ``--epochs`` (default 10,000, the measurement's span) are left out: a run of a longer preset (``paper``
 has 60,000) stopped by SIGTERM after its sweep at 10,000 still finishes the epoch it is in.
@@ -66,8 +67,13 @@ class Run:
     epochs: int = 0
     blocks: list[dict] = field(default_factory=list)
     sweeps: dict[int, dict[str, tuple[int, int]]] = field(default_factory=dict)
-    #: the commits its launches ran (``launches.csv``; empty where the run recorded none)
-    commits: tuple[str, ...] = ()
+    #: its launches (``launches.csv``; empty where the run recorded none)
+    launches: list[dict[str, str]] = field(default_factory=list)
+
+    @property
+    def commits(self) -> tuple[str, ...]:
+        """The distinct commits its launches ran, in launch order."""
+        return tuple(dict.fromkeys(launch["commit"] for launch in self.launches if launch.get("commit")))
 
 
 def rate(wins: int, n: int) -> str:
@@ -101,7 +107,7 @@ def read_run(folder: Path, preset: str, seed: int, block: int, last_epoch: int) 
     rows = [r for r in read_rows(folder, "episodes.csv") if int(r["epoch"]) <= last_epoch]
     run = Run(preset, seed, rows)
     run.wall_s, run.cpu_s = parse_time_file(folder / "time.txt")
-    run.commits = read_commits(folder / "launches.csv")
+    run.launches = read_launches(folder / "launches.csv")
     train = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "train" and r["is_exception"] == "0"]
     run.epochs = max(e for e, _ in train)
     tests = [(int(r["epoch"]), int(r["success"])) for r in rows if r["phase"] == "test"]
@@ -122,13 +128,32 @@ def read_run(folder: Path, preset: str, seed: int, block: int, last_epoch: int) 
     return run
 
 
-def read_commits(path: Path) -> tuple[str, ...]:
-    """The distinct commits of a run's launches, in launch order (none where the file is missing)."""
+def read_launches(path: Path) -> list[dict[str, str]]:
+    """A run's launches (``launches.csv``: start epoch, the checkpoint it resumed from, the commit), in order; none
+    where the file is missing."""
     if not path.exists():
-        return ()
+        return []
     with path.open(newline="") as f:
-        commits = [row["commit"] for row in csv.DictReader(f) if row.get("commit")]
-    return tuple(dict.fromkeys(commits))
+        return list(csv.DictReader(f))
+
+
+def launches_section(runs: list[Run]) -> list[str]:
+    """Each launch of each run that recorded them: where it started, from which checkpoint, with which code."""
+    lines = ["", "## Launches"]
+    recorded = [run for run in runs if run.launches]
+    if recorded:
+        lines += ["", "| run | start epoch | resumed from | commit |", "|---|---|---|---|"]
+    for run in recorded:
+        for launch in run.launches:
+            dirty = " (uncommitted changes)" if launch.get("dirty") == "True" else ""
+            lines.append(
+                f"| {run.preset} seed {run.seed} | {int(launch['start_epoch']):,} | "
+                f"{launch.get('checkpoint') or '(fresh start)'} | {launch.get('commit', '')[:7]}{dirty} |"
+            )
+    unrecorded = [f"{run.preset} seed {run.seed}" for run in runs if not run.launches]
+    if unrecorded:
+        lines += ["", f"Ran before launches were recorded: {', '.join(unrecorded)}."]
+    return lines
 
 
 def pair_measures(run: Run, last_epoch: int) -> dict[str, float] | None:
@@ -323,6 +348,7 @@ def report(runs: list[Run], random: dict[str, dict[str, float]], block: int, las
             f"{f'{run.wall_s / 3600:.2f} h' if run.wall_s else '–'} | {f'{run.cpu_s / 3600:.2f} h' if run.cpu_s else '–'} | "
             f"{f'{eps:.2f}' if eps else '–'} | " + " | ".join(reached) + " |"
         )
+    lines += launches_section(runs)
     lines += paired_section(runs, last_epoch)
     return "\n".join(lines) + "\n"
 

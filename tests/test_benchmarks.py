@@ -172,6 +172,9 @@ def test_development_report_pairs_curiosity_and_its_twin_by_seed_and_commit(tmp_
     assert "Over pairs whose both runs ran bbbbbbb (1):" in text and "one pair: no test" in text
     # seeds 1-3 on the unlearned sweep at 4: +0.5, +0.5, 0.0
     assert "unlearned sweep at 4: mean difference +0.333 over 3 pairs" in text
+    launches = development_report.launches_section(runs)
+    assert "| fast seed 1 | 0 | (fresh start) | aaaaaaa |" in launches
+    assert "| fast_no_curiosity seed 3 | 0 | (fresh start) | bbbbbbb |" in launches
 
 
 def test_pack_strips_the_machines_folders_from_the_time_record() -> None:
