@@ -367,11 +367,10 @@ class TrainConfig:
 
     def env_kwargs(self) -> dict[str, Any]:
         """:func:`~torchrl_cdd.trainers.make_env`'s keywords (every one but ``split``, ``seed`` and ``device``)."""
-        vocabulary, exceptions = self.task()
-        env = self.env
+        task, env = self.task(), self.env
         return dict(
-            vocabulary=vocabulary,
-            exceptions=exceptions,
+            vocabulary=task.vocabulary,
+            exceptions=task.exceptions,
             max_steps=env.max_steps,
             clip_actions=env.clip_actions,
             fidelity=self.flags(),
@@ -404,11 +403,11 @@ class TrainConfig:
     def fingerprint(self, *, hidden_size: int) -> dict[str, Any]:
         """What a checkpoint records and a resume must match: :data:`RESUME_FIXED` by their last names, the
         task by name, the replay capacity and the recurrent state size."""
-        vocabulary, exceptions = self.task()
+        task = self.task()
         out = {key.split(".")[-1]: self.get(tuple(key.split("."))) for key in RESUME_FIXED}
         out.update(
-            vocabulary=vocabulary.name,
-            exceptions=exceptions.name,
+            vocabulary=task.vocabulary.name,
+            exceptions=task.exceptions.name,
             hidden_size=hidden_size,
             verbs=None if self.env.verbs is None else sorted(str(v) for v in self.env.verbs),
             replay_capacity=self.replay.capacity,

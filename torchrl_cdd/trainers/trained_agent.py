@@ -32,7 +32,7 @@ from torch import nn
 from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import FidelityFlags, fidelity_flags
-from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Vocabulary, exception_map, vocabulary
+from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Task, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel
 from torchrl_cdd.trainers.builders import make_agent, make_env
 from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint
@@ -168,7 +168,7 @@ def load_agent(
     hidden_size, agent_voice = fingerprint["hidden_size"], fingerprint["agent_voice"]
     if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: bad hidden_size {hidden_size!r} in the fingerprint")
-    vocab, exceptions = _task(fingerprint, ckpt, vocabulary_override)
+    task = _task(fingerprint, ckpt, vocabulary_override)
     fidelity = _fidelity(fingerprint, ckpt)
     agent = make_agent(hidden_size=hidden_size, agent_voice=bool(agent_voice), fidelity=fidelity, device="cpu")
     _load_weights(agent.world_model, state["world_model"], "world model", ckpt)
@@ -180,8 +180,8 @@ def load_agent(
         agent=agent,
         epoch=int(payload["epoch"]),
         fingerprint=fingerprint,
-        vocabulary=vocab,
-        exceptions=exceptions,
+        vocabulary=task.vocabulary,
+        exceptions=task.exceptions,
         max_steps=int(fingerprint.get("max_steps", 30)),
         path=ckpt,
         device=device,
@@ -189,10 +189,9 @@ def load_agent(
     )
 
 
-def _task(
-    fingerprint: Mapping[str, Any], ckpt: Path, vocabulary_override: Vocabulary | None
-) -> tuple[Vocabulary, ExceptionMap]:
-    """The run's vocabulary (its name in the fingerprint, or the override) and exception map."""
+def _task(fingerprint: Mapping[str, Any], ckpt: Path, vocabulary_override: Vocabulary | None) -> Task:
+    """The run's :class:`~torchrl_cdd.language.Task`: its vocabulary (its name in the fingerprint, or the override)
+    and exception map."""
     if vocabulary_override is not None:
         vocab = vocabulary_override
     else:
@@ -204,7 +203,7 @@ def _task(
                 "sets; pass the run's Vocabulary as vocabulary_override"
             ) from err
     try:
-        return vocab, exception_map(fingerprint.get("exceptions", "none"))
+        return Task(vocab, exception_map(fingerprint.get("exceptions", "none")))
     except LanguageError as err:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err}") from err
 
