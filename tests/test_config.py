@@ -90,8 +90,20 @@ def test_from_mapping_reads_a_composed_config_and_ignores_hydra_keys() -> None:
     assert (config.epochs, config.optim.lr, config.optim.weight_decay) == (7, 1e-3, 1e-5)
     with pytest.raises(ConfigError, match=r"optim\.weight_decay=-1"):
         TrainConfig.from_mapping({"optim": {"weight_decay": -1}})
-    with pytest.raises(ConfigError, match=r"unknown config key\(s\) optim\.lrr"):
+    with pytest.raises(ConfigError, match=r"unknown config key\(s\) optim\.lrr \(did you mean optim\.lr\?\)"):
         TrainConfig.from_mapping({"optim": {"lrr": 1e-3}})
+
+
+def test_a_top_level_key_outside_the_schema_is_refused_by_name() -> None:
+    """Hydra's ``+epoch=3`` adds a key its schema lacks: refused (with the close key), not silently ignored while
+    the run goes on for its preset's epochs."""
+    from torchrl_cdd.train import check_overrides
+
+    with pytest.raises(ConfigError, match=r"^unknown config key\(s\) epoch \(did you mean epochs\?\)$"):
+        TrainConfig.from_mapping({"epoch": 3})
+    assert check_overrides(["preset=smoke", "+epoch=3"]) == "unknown config key(s) epoch (did you mean epochs?)"
+    assert check_overrides(["+foo=1"]) == "unknown config key(s) foo"
+    assert check_overrides(["preset=smoke", "epochs=3"]) is None
 
 
 def test_the_fingerprint_holds_every_setting_a_resume_cannot_change() -> None:

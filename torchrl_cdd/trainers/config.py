@@ -16,6 +16,7 @@ S1-S9 and :doc:`/differences`). In Python, :meth:`TrainConfig.replace` takes the
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -274,6 +275,18 @@ GROUPS: dict[str, type] = {
 }
 
 
+def _refuse_unknown(unknown: set[str], known: set[str], *, prefix: str) -> None:
+    """A :class:`ConfigError` naming the keys of ``unknown`` (each with ``prefix``), and the closest known key of
+    each where one is close."""
+    if not unknown:
+        return
+    names = []
+    for key in sorted(unknown):
+        close = difflib.get_close_matches(key, sorted(known), n=1)
+        names.append(f"{prefix}{key}" + (f" (did you mean {prefix}{close[0]}?)" if close else ""))
+    raise ConfigError(f"unknown config key(s) {', '.join(names)}")
+
+
 @dataclass
 class TrainConfig:
     """One training run: the top-level keys and one :mod:`dataclasses` instance per group."""
@@ -299,15 +312,17 @@ class TrainConfig:
     # ------------------------------------------------------------------------------------------ building
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> TrainConfig:
-        """A validated config from nested plain values (a resolved Hydra config's ``OmegaConf.to_container``);
-        keys outside the schema (``hydra``) are ignored, a missing key keeps its default."""
+        """A validated config from nested plain values (a resolved Hydra config's ``OmegaConf.to_container``); a
+        missing key keeps its default. A key outside the schema is refused by name (``+epoch=3`` for ``epochs``:
+        Hydra's ``+`` adds a key its schema does not hold), except Hydra's own ``hydra`` section."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        _refuse_unknown(set(values) - fields - {"hydra"}, fields, prefix="")
         top = {f.name: values[f.name] for f in dataclasses.fields(cls) if f.name not in GROUPS and f.name in values}
         groups = {}
         for name, group in GROUPS.items():
             given = dict(values.get(name) or {})
-            unknown = sorted(set(given) - {f.name for f in dataclasses.fields(group)})
-            if unknown:
-                raise ConfigError(f"unknown config key(s) {', '.join(f'{name}.{k}' for k in unknown)}")
+            known = {f.name for f in dataclasses.fields(group)}
+            _refuse_unknown(set(given) - known, known, prefix=f"{name}.")
             groups[name] = group(**given)
         config = cls(**top, **groups)
         config.validate()
