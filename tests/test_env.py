@@ -460,11 +460,31 @@ def test_multi_sync_collector():
 # ---------------------------------------------------------------------------------------------------- gymnasium
 
 
+def test_import_torchrl_cdd_registers_the_gymnasium_id_without_loading_the_arena():
+    """``gymnasium.make("torchrl_cdd/CDD-v0")`` after ``import torchrl_cdd`` alone (a fresh interpreter): the id is
+    registered by name, so neither PyBullet nor TorchRL is imported until the env is made; its step limit is the
+    env's."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, gymnasium, torchrl_cdd\n"
+        "from torchrl_cdd.registration import GYM_ID\n"
+        "assert GYM_ID in gymnasium.registry, 'not registered'\n"
+        "assert 'pybullet' not in sys.modules and 'torchrl' not in sys.modules, 'the arena was loaded'\n"
+        "env = gymnasium.make(GYM_ID, disable_env_checker=True)\n"
+        "from torchrl_cdd.envs.core import MAX_STEPS\n"
+        "assert env.spec.max_episode_steps == MAX_STEPS, env.spec.max_episode_steps\n"
+        "env.close()\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+
+
 def test_gymnasium_env_passes_check_env():
     import gymnasium
     from gymnasium.utils.env_checker import check_env, env_render_passive_checker
 
-    import torchrl_cdd.envs  # noqa: F401  (registers the id)
     from torchrl_cdd.envs.gym import GYM_ID, CDDGymEnv
 
     env = gymnasium.make(GYM_ID, render_mode="rgb_array", disable_env_checker=True)

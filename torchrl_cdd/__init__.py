@@ -6,4 +6,8 @@ with SAC actor and twin critics (:mod:`torchrl_cdd.modules`), and free-energy, K
 (:mod:`torchrl_cdd.losses`).
 """
 
+from torchrl_cdd.registration import register_gym_env as _register_gym_env
+
 __version__ = "0.1.0"
+
+_register_gym_env()  # gymnasium.make("torchrl_cdd/CDD-v0") after `import torchrl_cdd` (torchrl_cdd.registration)

@@ -1,17 +1,16 @@
 """The paper's world and task: the PyBullet arena, the success rules, and the TorchRL / gymnasium envs.
 
-Importing this package registers the gymnasium id ``"torchrl_cdd/CDD-v0"`` (:class:`CDDGymEnv`).
+The gymnasium id ``"torchrl_cdd/CDD-v0"`` (:class:`CDDGymEnv`) is registered by ``import torchrl_cdd``
+(:mod:`torchrl_cdd.registration`).
 """
 
 from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings
 from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.envs.core import CDDCore, validate_action
-from torchrl_cdd.envs.gym import GYM_ID, CDDGymEnv, register_gym_env
+from torchrl_cdd.envs.gym import GYM_ID, CDDGymEnv
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
 from torchrl_cdd.envs.rules import RuleThresholds, RuleTracker, StepOutcome, rules_step, win_reward
 from torchrl_cdd.envs.task import EpisodeTask, sample_task
-
-register_gym_env()
 
 __all__ = [
     "ArenaPhysics",

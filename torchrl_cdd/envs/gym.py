@@ -1,15 +1,15 @@
 """The same task behind ``gymnasium.Env``, for users outside TorchRL: :class:`CDDGymEnv`.
 
-Registered as ``"torchrl_cdd/CDD-v0"`` when :mod:`torchrl_cdd.envs` is imported::
+Registered as ``"torchrl_cdd/CDD-v0"`` when :mod:`torchrl_cdd` is imported (:mod:`torchrl_cdd.registration`)::
 
     import gymnasium as gym
-    import torchrl_cdd.envs  # noqa: F401  (registers the id)
+    import torchrl_cdd  # noqa: F401  (registers the id)
 
     env = gym.make("torchrl_cdd/CDD-v0", vocabulary=3, split="train")
     obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
 
 Without that import, name the module in the id and gymnasium imports it:
-``gym.make("torchrl_cdd.envs:torchrl_cdd/CDD-v0")`` (gymnasium 1.x has no plugin entry points).
+``gym.make("torchrl_cdd:torchrl_cdd/CDD-v0")`` (gymnasium 1.x has no plugin entry points).
 
 It runs the very same :class:`~torchrl_cdd.envs.core.CDDCore` as :class:`~torchrl_cdd.envs.cdd_env.CDDEnv`
 (goal sampling, rules, voices, input checks); only the containers differ. The env truncates at ``max_steps`` (30)
@@ -29,15 +29,15 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike
 
 from torchrl_cdd import keys
-from torchrl_cdd.envs.core import ACTION_SIZE, MAX_STEPS, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
+from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
 from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, Goal, tokens_to_text
+from torchrl_cdd.registration import GYM_ID, register_gym_env
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack  # PEP 692 (typing.Unpack from Python 3.11)
 
 __all__ = ["CDDGymEnv", "GYM_ID", "register_gym_env"]
 
-GYM_ID = "torchrl_cdd/CDD-v0"
 
 _OBSERVATION_KEYS = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.COMMAND, keys.FEEDBACK)
 
@@ -175,9 +175,3 @@ def _require_display() -> None:
 
 def _voice_text(tokens: np.ndarray) -> str:
     return tokens_to_text([int(t) for t in tokens])
-
-
-def register_gym_env() -> None:
-    """Register :data:`GYM_ID` with gymnasium (idempotent)."""
-    if GYM_ID not in gymnasium.registry:
-        gymnasium.register(id=GYM_ID, entry_point="torchrl_cdd.envs.gym:CDDGymEnv", max_episode_steps=MAX_STEPS)
