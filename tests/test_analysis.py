@@ -524,3 +524,31 @@ def test_cli_figures_and_u_shape(tmp_path, capsys):
     assert "has no rows yet" in capsys.readouterr().out
     with pytest.raises(ValueError, match="without episodes"):
         condition_curves(load_runs(tmp_path / "fresh"))
+
+
+def test_without_the_analysis_extra_the_tool_says_what_to_install_in_one_line(tmp_path: Path) -> None:
+    """matplotlib hidden (a stand-in package that fails to import): ``python -m torchrl_cdd.analysis --help`` stops
+    with one line naming the missing package and the extra (exit 2, no traceback); importing the package raises a
+    ModuleNotFoundError that says the same."""
+    import os
+    import subprocess
+    import sys
+
+    fake = tmp_path / "matplotlib"
+    fake.mkdir()
+    (fake / "__init__.py").write_text('raise ImportError("hidden by the test")\n')
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    cli = subprocess.run(
+        [sys.executable, "-m", "torchrl_cdd.analysis", "--help"], capture_output=True, text=True, env=env, timeout=300
+    )
+    lines = [line for line in cli.stderr.splitlines() if not line.startswith("pybullet build time")]
+    assert cli.returncode == 2 and "Traceback" not in cli.stderr, cli.stderr
+    assert lines == [
+        "error: torchrl_cdd.analysis needs the 'analysis' extra, and matplotlib is not installed: "
+        'pip install -e ".[analysis]" in a clone (or "<wheel>[analysis]")'
+    ]
+    imported = subprocess.run(
+        [sys.executable, "-c", "import torchrl_cdd.analysis"], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert imported.returncode == 1
+    assert "ModuleNotFoundError: torchrl_cdd.analysis needs the 'analysis' extra" in imported.stderr

@@ -8,8 +8,13 @@
   sign-flip tests; H1, curiosity against none).
 * :mod:`~torchrl_cdd.analysis.figures` - the paper's figures, headless (PNG / SVG).
 * :mod:`~torchrl_cdd.analysis.cli` - ``python -m torchrl_cdd.analysis figures | u-shape | pca | planning``.
+
+They need the ``analysis`` extra (scipy, scikit-learn, matplotlib: ``pip install -e ".[analysis]"`` in a clone,
+``pip install "<wheel>[analysis]"`` from a built wheel); without it, importing this package raises one
+``ModuleNotFoundError`` that says so.
 """
 
+import torchrl_cdd.analysis._extra  # noqa: F401  (first: checks that the analysis extra is installed)
 from torchrl_cdd.analysis.curves import (
     EPISODE_COLUMNS,
     PHASES,
