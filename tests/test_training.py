@@ -327,7 +327,9 @@ def test_bad_config_value_is_rejected_naming_it(tmp_path: Path, override: str, m
     ("override", "message"),
     [
         ("optim.lrr=3", "error: unknown config key optim.lrr; the keys of optim are: lr, alpha_lr, weight_decay"),
-        ("preset=nope", "error: unknown preset 'nope'; the presets are: baseline_sac_gru"),
+        ("preset=nope", "error: unknown preset 'nope'; the options of preset are: baseline_sac_gru"),
+        ("hydra/launcher=nosuch", "error: unknown hydra/launcher 'nosuch'; the options of hydra/launcher are: basic, "),
+        ("+epoch=3", "error: unknown config key(s) epoch (did you mean epochs?)"),
         ("optim.lr=abc", "error: config value optim.lr='abc' is invalid: expected float"),
     ],
 )

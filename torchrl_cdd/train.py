@@ -146,11 +146,14 @@ def describe_override_error(err: BaseException) -> str:
         chain.append(x)
         x = x.__cause__ or x.__context__
     first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-    missing = re.search(r"Could not find '([^/']+)/([^']+)'", first)
-    if missing:
+    missing = re.search(r"Could not find '(.+)/([^/']+)'", first)
+    if missing:  # a config group's option (preset=..., hydra/launcher=...): Hydra lists the available ones
         group, name = missing.groups()
-        options = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
-        return f"unknown {group} {name!r}; the {group}s are: {', '.join(options)}"
+        listed = re.search(r"Available options in '[^']+':\n((?:\t[^\n]*\n?)*)", str(err))
+        options = [o.strip() for o in listed.group(1).splitlines() if o.strip()] if listed else []
+        if not options:  # no listing: the package's own options of the group
+            options = sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+        return f"unknown {group} {name!r}; the options of {group} are: {', '.join(options) or '(none)'}"
     for cause in chain[1:]:
         text = str(cause)
         key = re.search(r"full_key: (\S+)", text)
