@@ -541,7 +541,7 @@ def test_without_the_analysis_extra_the_tool_says_what_to_install_in_one_line(tm
     cli = subprocess.run(
         [sys.executable, "-m", "torchrl_cdd.analysis", "--help"], capture_output=True, text=True, env=env, timeout=300
     )
-    lines = [line for line in cli.stderr.splitlines() if not line.startswith("pybullet build time")]
+    lines = cli.stderr.splitlines()
     assert cli.returncode == 2 and "Traceback" not in cli.stderr, cli.stderr
     assert lines == [
         "error: torchrl_cdd.analysis needs the 'analysis' extra, and matplotlib is not installed: "

@@ -542,3 +542,20 @@ def test_the_documented_gymnasium_id_works_in_a_fresh_interpreter() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "'vision'" in out.stdout
+
+
+def test_pybullet_loads_without_its_banner() -> None:
+    """PyBullet's C module prints 'pybullet build time: ...' when it loads; the package imports it quietly, so a
+    command's output starts with its own first line."""
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", "import torchrl_cdd.envs, pybullet; print('loaded', pybullet.isConnected())"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "pybullet build time" not in done.stdout + done.stderr
+    assert done.stdout == "loaded 0\n"

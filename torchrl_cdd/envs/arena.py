@@ -61,14 +61,16 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import pybullet as p
 
 from torchrl_cdd.envs import urdf
 from torchrl_cdd.envs.actions import validate_action
 from torchrl_cdd.envs.arena_settings import ArenaPhysics, CameraSettings
 from torchrl_cdd.envs.measurements import ObjectMeasurement, RobotMeasurement, StepMeasurements
+from torchrl_cdd.envs.quiet_pybullet import import_pybullet
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import COLOUR_RGBA, COLOURS, SHAPES
+
+p = import_pybullet()  # PyBullet without its build-time banner on standard output
 
 __all__ = ["Arena", "gaussian_prefilter", "RenderView", "NUM_TOUCH_SENSORS", "IMAGE_CHANNELS"]
 
