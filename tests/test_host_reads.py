@@ -125,7 +125,7 @@ def test_the_metrics_stay_tensors_until_the_flush_and_average_as_python_floats(t
             written.update(values)
 
     counter = EpochCounter(epochs=3)
-    log = LossLogger(Results(), Statistics(), None, every=3)  # type: ignore[arg-type]
+    log = LossLogger(Results(), Statistics(), None)  # type: ignore[arg-type]
     g = torch.Generator().manual_seed(0)
     updates = [
         TensorDict({"loss_actor": torch.rand((), generator=g) * 7, "alpha": torch.rand((), generator=g)}, [])

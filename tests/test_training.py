@@ -19,6 +19,7 @@ from tensordict import TensorDict
 
 from torchrl_cdd.fidelity import FIDELITY_FLAG_NAMES
 from torchrl_cdd.trainers import CDDTrainingRun, CheckpointError, load_checkpoint, make_replay_buffer, save_checkpoint
+from torchrl_cdd.trainers.metrics import TIMED_SECTIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -719,6 +720,23 @@ def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
     assert resumed.counter.epoch == 3
     resumed.train()
     assert resumed.counter.epoch == 4
+
+
+def test_the_time_sections_of_a_flush_cover_the_same_epochs_as_its_epoch_time(tmp_path: Path) -> None:
+    """Every ``time/*`` of a flush is a mean over the same epochs (those since the previous flush): the sections,
+    each timed inside that window, add up to no more than ``time/epoch_s``, even at a flush whose window holds a
+    long sweep (when the epoch time lagged one window, the sweep's seconds were in the sections but not in it)."""
+    settings = {**SMALL, "sweep_every": 2, "sweep_max_goals": 6, "test_every": 0, "logger": None}
+    CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=0, **settings).train()
+    by_epoch: dict[int, dict[str, float]] = {}
+    for r in _read(tmp_path / "scalars.csv"):
+        if r["tag"].startswith("time/"):
+            by_epoch.setdefault(int(r["epoch"]), {})[r["tag"]] = float(r["value"])
+    assert sorted(by_epoch) == [2, 4]
+    for epoch, times in by_epoch.items():
+        sections = sum(times[f"time/{name}_s"] for name in TIMED_SECTIONS)
+        assert times["time/evaluation_s"] > 0, epoch  # the sweep at the flush's own epoch is in its window
+        assert sections <= times["time/epoch_s"] * (1 + 1e-9), (epoch, sections, times["time/epoch_s"])
 
 
 def test_progress_is_plain_lines_where_stderr_is_not_a_terminal(capsys) -> None:

@@ -167,7 +167,7 @@ def build_epoch(
         ),
         statistics=statistics,
         evaluation=evaluation,
-        metrics=LossLogger(results, statistics, logger, every=lg.scalar_every or config.epochs),
+        metrics=LossLogger(results, statistics, logger),
         checkpointer=checkpointer,
         progress_display=progress,
     )

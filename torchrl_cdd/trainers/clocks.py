@@ -2,7 +2,7 @@
 
 TorchRL's :class:`~torchrl.trainers.Trainer` counts frames; the paper's schedule counts epochs (one epoch = one
 collected episode and its update, pseudocode Algorithm 1). :class:`EpochCounter`, which the epoch owns, counts the
-epochs and keeps their timings; a :class:`Clock` says at which epochs a periodic step runs. The epoch's steps get
+epochs and keeps their environment steps; a :class:`Clock` says at which epochs a periodic step runs. The epoch's steps get
 the count as an argument; only the epoch counts, and only the checkpoint's ``epoch`` part restores the count.
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 __all__ = ["EpochClocks", "Clock", "EpochCounter", "TIMING_HISTORY"]
 
-#: how many recent epochs' timings and step counts :class:`EpochCounter` keeps
+#: how many recent epochs' step counts :class:`EpochCounter` keeps
 TIMING_HISTORY = 1000
 
 
@@ -42,19 +42,16 @@ class Clock:
 
 @dataclass
 class EpochCounter:
-    """The completed epochs of a run of ``epochs``, and the recent epochs' wall times and environment steps."""
+    """The completed epochs of a run of ``epochs``, and the recent epochs' environment steps."""
 
     epochs: int
     epoch: int = 0
     started: float = field(default_factory=time.monotonic)
-    epoch_times: list[float] = field(default_factory=list)
     #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
     epoch_steps: list[int] = field(default_factory=list)
 
-    def count_epoch(self, seconds: float) -> None:
-        """The epoch just trained took ``seconds``: :attr:`epoch` + 1."""
-        self.epoch_times.append(seconds)
-        del self.epoch_times[:-TIMING_HISTORY]
+    def count_epoch(self) -> None:
+        """The epoch just trained: :attr:`epoch` + 1."""
         self.epoch += 1
 
     def count_steps(self, steps: int) -> None:

@@ -27,7 +27,6 @@ Each step is timed under its name (TorchRL's ``timeit``: ``time/<step>_s`` on th
 from __future__ import annotations
 
 import signal
-import time
 
 from tensordict import TensorDictBase
 from torchrl import timeit
@@ -88,7 +87,6 @@ class TrainingEpoch:
         self.progress_display = progress_display
         self.trainer: Trainer | None = None
         self._collecting: timeit | None = None
-        self._epoch_start = time.monotonic()
 
     @property
     def evaluator(self) -> Evaluator:
@@ -127,9 +125,7 @@ class TrainingEpoch:
 
     def end(self) -> None:
         """The epoch is trained: count it, then evaluate, log, checkpoint (:meth:`finish`) and show the progress."""
-        now = time.monotonic()
-        self.counter.count_epoch(now - self._epoch_start)
-        self._epoch_start = now
+        self.counter.count_epoch()
         self.finish()
         self.progress()
         self._collecting = timeit("collect").start()  # the next epoch's collection
@@ -173,7 +169,6 @@ class TrainingEpoch:
         """Before the first epoch of a launch: the timing window, the stop signals, the collection's clock."""
         self.metrics.reset_timing_window(self.counter.epoch)
         self.progress_display.setup(self.counter.epoch)
-        self._epoch_start = time.monotonic()
         self._collecting = timeit("collect").start()
 
     def register(self, trainer: Trainer) -> None:

@@ -7,9 +7,9 @@ Tags: ``loss/<term>``, ``curiosity/<modality>``, ``train/*``, ``time/*`` (docs/t
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl import timeit
@@ -34,31 +34,31 @@ def _section_totals() -> dict[str, float]:
 
 class LossLogger:
     """Collects the stepper's metrics (:meth:`add`); :meth:`flush` writes their means, the rolling success rates and
-    the timings to TensorBoard and ``scalars.csv`` (the epoch's log clock says when). ``every``: the epochs a flush
-    normally covers, the window of ``time/epoch_s``."""
+    the timings to TensorBoard and ``scalars.csv`` (the epoch's log clock says when). Every ``time/*`` value is a
+    mean over the epochs since the previous flush (or the launch's start): ``time/epoch_s`` their wall time, each
+    ``time/<section>_s`` the section's, so the sections add up to about the epoch."""
 
     def __init__(
         self,
         results: ResultsWriter,
         statistics: EpisodeStatistics,
         logger: Logger | None,
-        *,
-        every: int = 10,
     ) -> None:
         self.results = results
         self.statistics = statistics
         self.logger = logger
-        self.every = every
         self._sums: dict[str, float | torch.Tensor] = {}
         self._count = 0
         # timeit's totals (process-wide) when the current window of epochs began, and that epoch
         self._section_start = _section_totals()
         self._window_start = 0
+        self._window_clock = time.monotonic()
 
     def reset_timing_window(self, epoch: int) -> None:
-        """Start the window of the ``time/<section>_s`` averages at ``epoch`` (the run's start or resume)."""
+        """Start the window of the ``time/*`` averages at ``epoch`` (the run's start or resume)."""
         self._section_start = _section_totals()
         self._window_start = epoch
+        self._window_clock = time.monotonic()
 
     @staticmethod
     def tag(name: str) -> str:
@@ -87,17 +87,17 @@ class LossLogger:
         if self.statistics.sweep_unlogged:  # once per sweep, at the flush after it
             values.update(self.statistics.last_sweep)
             self.statistics.sweep_unlogged = False
-        times = counter.epoch_times[-self.every :]
-        if times:
-            values["time/epoch_s"] = float(np.mean(times))
-            steps = counter.epoch_steps[-len(times) :]
-            values["time/steps_per_s"] = float(sum(steps) / sum(times))
         epochs = epoch - self._window_start
-        if epochs > 0:
-            now = _section_totals()
+        if epochs > 0:  # every time/* over the same window: the epochs since the last flush (they add up)
+            clock, now = time.monotonic(), _section_totals()
+            elapsed = clock - self._window_clock
+            values["time/epoch_s"] = elapsed / epochs
+            steps = counter.epoch_steps[-epochs:]
+            if steps and elapsed > 0:
+                values["time/steps_per_s"] = sum(steps) / elapsed * (epochs / len(steps))
             for section, total in now.items():
                 values[f"time/{section}_s"] = (total - self._section_start[section]) / epochs
-            self._section_start, self._window_start = now, epoch
+            self._section_start, self._window_start, self._window_clock = now, epoch, clock
         self.results.scalars(epoch, values)
         if self.logger is not None:
             for tag, v in values.items():
