@@ -77,11 +77,11 @@ def main() -> None:
     equal = all(torch.equal(restored[:].get(k), replay[:].get(k)) for k in replay[:].keys(True, True))
     steps = int(replay[:].get(("collector", "mask")).sum())
     print(f"replay: {len(replay)} episodes, {steps} steps (capacity {replay.storage.max_size} x 30)")
-    print(f"stock replay state:   {stock:8.1f} MB")
-    print(f"compact replay state: {compact:8.1f} MB  ({compact / stock:.2f} of stock)")
-    print(f"models + optimisers:  {models:8.1f} MB")
+    print(f"stock replay state:   {stock:8.1f} MiB")
+    print(f"compact replay state: {compact:8.1f} MiB  ({compact / stock:.2f} of stock)")
+    print(f"models + optimisers:  {models:8.1f} MiB")
     print(
-        f"checkpoint (replay + models + optimisers): {stock + models:.1f} MB stock, {compact + models:.1f} MB compact "
+        f"checkpoint (replay + models + optimisers): {stock + models:.1f} MiB stock, {compact + models:.1f} MiB compact "
         f"({(compact + models) / (stock + models):.2f})"
     )
     print(f"compact state restores an equal buffer: {equal}")

@@ -250,7 +250,7 @@ def main() -> None:
     print(f"sample   median {med(sample):.4f} s/epoch")
     print(f"update   median {med(update):.3f} s/epoch")
     print(f"epoch    median {med(total):.3f} s  mean {statistics.mean(total):.3f} s")
-    print(f"peak RSS {peak_gb:.2f} GB")
+    print(f"peak RSS {peak_gb:.2f} GiB")
     print(f"60,000 epochs at this speed: {60_000 * med(total) / 3600:.1f} h")
 
 

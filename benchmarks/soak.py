@@ -8,7 +8,7 @@ for 244 epochs. Not a test (the machines are noisy, and it takes about an hour):
 
     python benchmarks/soak.py --epochs 5000 --threads 1 --out soak_run
 
-It prints one line per sample, then the summary, and writes ``rss.csv`` (epoch, RSS in MB, peak RSS in MB, seconds
+It prints one line per sample, then the summary, and writes ``rss.csv`` (epoch, RSS in MiB, peak RSS in MiB, seconds
 since the start) and ``rss.png`` (with matplotlib) in the run folder. Linux only (it reads ``/proc/self/statm``).
 ``--replot FOLDER`` redraws ``rss.png`` from a finished soak's ``rss.csv``.
 """
@@ -34,7 +34,7 @@ BASE_EPOCH = 500
 
 
 def rss_mb() -> float:
-    """The current resident set size of this process, in MB (the second field of ``/proc/self/statm``)."""
+    """The current resident set size of this process, in MiB (the second field of ``/proc/self/statm``)."""
     try:
         with open("/proc/self/statm") as f:
             pages = int(f.read().split()[1])
@@ -44,7 +44,7 @@ def rss_mb() -> float:
 
 
 def peak_mb() -> float:
-    """The peak resident set size so far, in MB (``ru_maxrss`` is in kB on Linux)."""
+    """The peak resident set size so far, in MiB (``ru_maxrss`` is in kB on Linux)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
@@ -65,7 +65,7 @@ def plot(run_dir: Path) -> Path:
     if base is not None:
         ax.axhspan(base, base * (1 + GROWTH_TARGET), color="green", alpha=0.12, label=f"epoch {BASE_EPOCH} + 10%")
     ax.set_xlabel("epoch")
-    ax.set_ylabel("MB")
+    ax.set_ylabel("MiB")
     ax.set_title("Memory at the paper's defaults (benchmarks/soak.py)")
     ax.legend(loc="lower right")
     fig.tight_layout()
@@ -102,7 +102,7 @@ def main() -> None:
         if epoch % args.every == 0 or epoch == BASE_EPOCH:
             row = (epoch, rss_mb(), peak_mb(), time.perf_counter() - start)
             samples.append(row)
-            print(f"epoch {row[0]:>6}  rss {row[1]:8.1f} MB  peak {row[2]:8.1f} MB  {row[3]:8.0f} s", flush=True)
+            print(f"epoch {row[0]:>6}  rss {row[1]:8.1f} MiB  peak {row[2]:8.1f} MiB  {row[3]:8.0f} s", flush=True)
 
     run.trainer.register_op("post_steps", sample)
     run.train()
@@ -122,8 +122,8 @@ def main() -> None:
     growth = end_rss / by_epoch[BASE_EPOCH] - 1
     verdict = "meets" if growth <= GROWTH_TARGET else "misses"
     print(
-        f"RSS at epoch {BASE_EPOCH}: {by_epoch[BASE_EPOCH]:.1f} MB; at epoch {end_epoch}: {end_rss:.1f} MB; "
-        f"growth {growth:+.1%} ({verdict} the target of +{GROWTH_TARGET:.0%}); peak {samples[-1][2]:.1f} MB; "
+        f"RSS at epoch {BASE_EPOCH}: {by_epoch[BASE_EPOCH]:.1f} MiB; at epoch {end_epoch}: {end_rss:.1f} MiB; "
+        f"growth {growth:+.1%} ({verdict} the target of +{GROWTH_TARGET:.0%}); peak {samples[-1][2]:.1f} MiB; "
         f"{(samples[-1][3]) / max(end_epoch, 1):.3f} s per epoch"
     )
 
