@@ -36,3 +36,23 @@ def test_bench_refuses_an_unknown_preset(capsys) -> None:
 
 def test_matmul_rate_is_a_positive_rate() -> None:
     assert bench.matmul_gflops(size=64, repeats=2) > 0
+
+
+def test_every_timed_update_works_on_a_full_batch(tmp_path) -> None:
+    """The bench fills the replay with a batch's worth of episodes before it times anything, so no timed update is
+    undersized (timed from the start, a run's first 32 updates see fewer episodes)."""
+    run, _ = bench._build_run("smoke", tmp_path)
+    try:
+        batch = run.config.replay.batch_size
+        sizes: list[int] = []
+        update = run.stepper.update
+
+        def recording(sample):
+            sizes.append(sample.shape[0])
+            return update(sample)
+
+        run.stepper.update = recording
+        bench.time_epochs(run, 2, {"once": lambda: None}, warmup=0)
+        assert sizes == [batch, batch] and len(run.replay) == batch + 2
+    finally:
+        run.close()

@@ -11,7 +11,9 @@ It prints, for the machine it runs on:
 * which ``threads`` value measured faster here, now, under this machine's present load.
 
 An epoch is what a training run does between its evaluations: the TorchRL Collector's episode, storing it in the
-replay, sampling the batch and the preset's update. It is timed on a real :class:`~torchrl_cdd.trainers.CDDTrainingRun`
+replay, sampling the batch and the preset's update. The replay is first filled with a batch's worth of episodes
+(32, collected without updates), so that every timed update works on a full batch, as nearly all of a run's do;
+timed before that, the updates were undersized and the epochs took about half as long as a run's. It is timed on a real :class:`~torchrl_cdd.trainers.CDDTrainingRun`
 (built from the packaged Hydra configs, in a temporary folder, with evaluation, logging and checkpoints off), so the
 figures are the preset's own. A run's evaluation (one episode every 50 epochs, a full sweep every 5,000) and its
 logging add a few percent that these figures leave out.
@@ -116,9 +118,12 @@ def time_epochs(
     run, epochs: int, settings: dict[str, Callable[[], None]], warmup: int
 ) -> dict[str, list[tuple[float, float]]]:
     """Wall and CPU seconds (the process's, summed over its threads) of ``epochs`` epochs of ``run`` under each
-    setting, taken in turn (A B A B ...), after ``warmup`` untimed epochs; an epoch is the collector's episode,
-    storing it, sampling the batch and the update."""
+    setting, taken in turn (A B A B ...), after the replay holds a full batch of episodes (collected untimed,
+    without updates) and ``warmup`` untimed epochs; an epoch is the collector's episode, storing it, sampling the
+    batch and the update."""
     episodes = iter(run.collector)
+    while len(run.replay) < run.config.replay.batch_size:  # every timed update on a full batch, as in a run
+        run.replay.extend(run.recipe.batch_process(next(episodes)))
 
     def epoch() -> tuple[float, float]:
         t0, c0 = time.perf_counter(), time.process_time()
