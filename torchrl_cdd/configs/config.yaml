@@ -27,7 +27,8 @@ seed: 0
 fidelity: reference
 device: cpu
 # torch intra-op threads. 1 measured fastest wherever anything else shares the cores (python -m torchrl_cdd.bench
-# prints both here), suits runs in parallel, and gives the same numbers on any machine's core count; null: torch's
+# prints both here), suits runs in parallel, and gives numbers that do not depend on the core count (the CPU model
+# still changes their last bits: docs/training.rst, "Threads and machines"); null: torch's
 # default (every core), which can be faster for a single run on an idle machine.
 threads: 1
 # Names the run folder: outputs/<experiment>/seed<seed>.
