@@ -722,6 +722,32 @@ def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
     assert resumed.counter.epoch == 4
 
 
+def test_the_dashboard_opens_on_a_layout_whose_every_chart_has_its_scalars(tmp_path: Path) -> None:
+    """A fresh run writes TensorBoard's Custom Scalars layout (success, free energy, exploration, critics) into its
+    own event file, and each of the layout's tag patterns matches a scalar the run logged: no empty chart."""
+    import re
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.custom_scalar import layout_pb2
+
+    from torchrl_cdd.trainers.tensorboard import DASHBOARD_LAYOUT
+
+    CDDTrainingRun(tmp_path, epochs=4, seed=0, checkpoint_every=0, **{**SMALL, "test_every": 2}).train()
+    events = EventAccumulator(str(next((tmp_path / "tb").rglob("events.out.tfevents*")).parent))
+    events.Reload()
+    (config,) = events.Tensors("custom_scalars__config__")  # PyTorch's writer stores the layout as a tensor
+    layout = layout_pb2.Layout.FromString(config.tensor_proto.string_val[0])
+    written = {c.title: {chart.title: list(chart.multiline.tag) for chart in c.chart} for c in layout.category}
+    assert written == DASHBOARD_LAYOUT
+    scalars = events.Tags()["scalars"]
+    for category, charts in DASHBOARD_LAYOUT.items():
+        for chart, patterns in charts.items():
+            for pattern in patterns:
+                if pattern == r"eval/sweep_deterministic/unlearned$":  # logged at a sweep's epoch, none here
+                    continue
+                assert any(re.match(pattern, tag) for tag in scalars), (category, chart, pattern)
+
+
 def test_the_time_sections_of_a_flush_cover_the_same_epochs_as_its_epoch_time(tmp_path: Path) -> None:
     """Every ``time/*`` of a flush is a mean over the same epochs (those since the previous flush): the sections,
     each timed inside that window, add up to no more than ``time/epoch_s``, even at a flush whose window holds a

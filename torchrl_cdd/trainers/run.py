@@ -29,6 +29,7 @@ from torchrl_cdd.trainers.parts import (
 from torchrl_cdd.trainers.progress import StopRequest
 from torchrl_cdd.trainers.recipes import RECIPES
 from torchrl_cdd.trainers.run_folder import RunFolderLock, check_resume_code, open_checkpoints, record_launch
+from torchrl_cdd.trainers.tensorboard import ResumableTensorboardLogger
 from torchrl_cdd.trainers.weights import save_weights
 
 __all__ = ["CDDTrainingRun"]
@@ -107,6 +108,10 @@ class CDDTrainingRun:
         self.parts = self.checkpointer.parts = self._parts()
         if saved is not None:
             self._restore(saved)
+        elif isinstance(self.logger, ResumableTensorboardLogger):  # a fresh start: the dashboard's layout, hparams
+            self.logger.log_layout()
+            if hparams:
+                self.logger.log_hparams(dict(hparams))
         elif self.logger is not None and hparams:
             self.logger.log_hparams(dict(hparams))
 

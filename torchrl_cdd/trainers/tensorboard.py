@@ -11,10 +11,40 @@ from torch.utils.tensorboard import SummaryWriter
 from torch.utils.tensorboard.summary import hparams as hparams_summaries
 from torchrl.record.loggers import TensorboardLogger
 
-__all__ = ["ResumableTensorboardLogger", "HPARAM_METRICS", "hparam_value"]
+__all__ = ["ResumableTensorboardLogger", "HPARAM_METRICS", "DASHBOARD_LAYOUT", "hparam_value"]
 
 #: the scalar tags that TensorBoard's HParams tab shows as each run's metrics (their latest values)
 HPARAM_METRICS: tuple[str, ...] = ("train/success", "train/learned", "eval/unlearned")
+
+#: The dashboard's first tab (TensorBoard's Custom Scalars): what a run is judged by, one chart each, as
+#: ``{category: {chart: [tag regexes]}}`` over the tags of docs/training.rst, "Dashboards".
+DASHBOARD_LAYOUT: dict[str, dict[str, list[str]]] = {
+    "1 success": {
+        "learned goals (rolling, training episodes)": [r"train/learned$", r"train/success$"],
+        "unlearned goals (generalisation test; deterministic sweep)": [
+            r"eval/unlearned$",
+            r"eval/sweep_deterministic/unlearned$",
+        ],
+        "learned goals per verb": [r"train/learned/.*"],
+    },
+    "2 free energy": {
+        "accuracy per modality (negative log-likelihood, lower is better)": [r"loss/accuracy_.*"],
+        "complexity per modality (KL of posterior to prior)": [r"loss/complexity_.*", r"train/kl_.*"],
+    },
+    "3 exploration": {
+        "alpha (entropy weight)": [r"train/alpha$"],
+        "policy entropy": [r"train/entropy$"],
+        "curiosity per modality and the rewards per step": [
+            r"curiosity/.*",
+            r"train/intrinsic_reward$",
+            r"train/extrinsic_reward$",
+        ],
+    },
+    "4 critics": {
+        "Q of the policy's actions; the critics' spread over actions": [r"train/q_value$", r"train/q_action_spread$"],
+        "critic loss": [r"loss/qvalue$"],
+    },
+}
 
 
 def hparam_value(value: object) -> bool | int | float | str:
@@ -40,6 +70,16 @@ class ResumableTensorboardLogger(TensorboardLogger):
 
     def _create_experiment(self) -> SummaryWriter:
         return SummaryWriter(log_dir=str(os.path.join(self.log_dir, self.exp_name)), purge_step=self.purge_step)
+
+    def log_layout(self, layout: Mapping[str, Mapping[str, Sequence[str]]] = DASHBOARD_LAYOUT) -> None:
+        """The dashboard's Custom Scalars tab: ``layout`` (:data:`DASHBOARD_LAYOUT` by default), one multi-line
+        chart per entry, written once, into the run's own event file, when a run starts."""
+        self.experiment.add_custom_scalars(
+            {
+                category: {chart: ["Multiline", list(tags)] for chart, tags in charts.items()}
+                for category, charts in layout.items()
+            }
+        )
 
     def log_hparams(self, cfg: Mapping[str, Any], metrics: Sequence[str] = HPARAM_METRICS) -> None:
         """Write ``cfg`` (a flat mapping) as the run's hyperparameters, with ``metrics`` (scalar tags this run logs)
