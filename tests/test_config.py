@@ -128,3 +128,15 @@ def test_the_checkpointer_keeps_the_previous_checkpoint_and_verifies_settings(tm
     # checkpoints that predate an entry take its default
     with pytest.raises(CheckpointError, match="architecture: checkpoint has 'cdd', this run has 'sac_gru'"):
         Checkpointer(tmp_path, {"seed": 0, "architecture": "sac_gru"}, defaults={"architecture": "cdd"}).find("auto")
+
+
+def test_the_hyperparameters_hold_the_fidelity_flags_in_one_entry() -> None:
+    """TensorBoard's HParams tab gets one fidelity column: the mode, then each flag set otherwise than the mode."""
+    plain = TrainConfig().hparams()
+    assert plain["fidelity_flags"] == "reference"
+    assert not [k for k in plain if k.startswith("fidelity_flags.")]
+    changed = TrainConfig.from_mapping({"fidelity": "improved", "fidelity_flags": {"zbuffer_depth": True}}).hparams()
+    assert changed["fidelity_flags"] == "improved; zbuffer_depth=true"
+    # setting a flag to the mode's own value changes nothing
+    same = TrainConfig.from_mapping({"fidelity_flags": {"zbuffer_depth": True}}).hparams()
+    assert same["fidelity_flags"] == "reference"

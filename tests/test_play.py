@@ -248,6 +248,9 @@ def test_a_run_logs_a_video_numeric_hparams_and_split_timings(tmp_path: Path) ->
     assert hparams["agent.hidden_size"].number_value == 32
     assert hparams["loss.gamma"].number_value == pytest.approx(0.9)
     assert hparams["fidelity"].string_value == "reference"
+    # a boolean stays a boolean (torch's writer makes it the number 0 or 1)
+    assert hparams["logger.progress_bar"].WhichOneof("kind") == "bool_value"
+    assert hparams["logger.progress_bar"].bool_value is False
     assert metrics == ["train/success", "train/learned", "eval/unlearned"]
     scalars = set(ea.Tags()["scalars"])
     assert {"train/success", "train/learned"} <= scalars  # the metrics have values in the same run

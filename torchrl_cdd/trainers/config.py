@@ -364,9 +364,16 @@ class TrainConfig:
         return {".".join(path): self.get(path) for path in self.short_names().values()}
 
     def hparams(self) -> dict[str, Any]:
-        """:meth:`flat` with each ``fidelity_flags`` entry as resolved (the run's hyperparameters)."""
-        resolved = {f"fidelity_flags.{name}": value for name, value in self.flags().as_dict().items()}
-        return {**self.flat(), **resolved}
+        """The run's hyperparameters: :meth:`flat`, with the fidelity flags in one entry, ``fidelity_flags``: the
+        mode's name, and after it each flag set otherwise than the mode sets it (``"reference;
+        done_at_time_limit=false"``), so that TensorBoard's HParams tab has one column for them, not fifteen."""
+        flat = {k: v for k, v in self.flat().items() if not k.startswith("fidelity_flags.")}
+        mode = fidelity_flags(self.fidelity).as_dict()
+        changed = [f"{k}={str(v).lower()}" for k, v in self.flags().as_dict().items() if v != mode[k]]
+        return {
+            **flat,
+            "fidelity_flags": "; ".join([self.fidelity, ", ".join(changed)] if changed else [self.fidelity]),
+        }
 
     def get(self, path: tuple[str, ...]) -> object:
         return getattr(self if len(path) == 1 else getattr(self, path[0]), path[-1])

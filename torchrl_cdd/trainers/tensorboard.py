@@ -7,6 +7,7 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
 from torch.utils.tensorboard import SummaryWriter
 from torch.utils.tensorboard.summary import hparams as hparams_summaries
 from torchrl.record.loggers import TensorboardLogger
@@ -94,5 +95,26 @@ class ResumableTensorboardLogger(TensorboardLogger):
         writer = self.experiment.file_writer  # the SummaryWriter's public FileWriter (None once it is closed)
         if writer is None:
             raise RuntimeError("the TensorBoard writer is closed: log_hparams needs the run's logger open")
-        for summary in hparams_summaries(values, {tag: 0.0 for tag in metrics}):
+        for summary in _with_booleans(hparams_summaries(values, {tag: 0.0 for tag in metrics}), values):
             writer.add_summary(summary)
+
+
+def _with_booleans(summaries: Sequence[Any], values: Mapping[str, object]) -> list[Any]:
+    """torch's ``hparams`` tests ``isinstance(v, (int, float))`` first, so a bool becomes the number 0 or 1: here
+    each bool's value and type are set back to a boolean in the experiment and session summaries (TensorBoard then
+    shows true/false and filters by them)."""
+    booleans = {k for k, v in values.items() if isinstance(v, bool)}
+    out = []
+    for summary in summaries:
+        metadata = summary.value[0].metadata.plugin_data
+        data = plugin_data_pb2.HParamsPluginData.FromString(metadata.content)
+        if data.HasField("experiment"):
+            for info in data.experiment.hparam_infos:
+                if info.name in booleans:
+                    info.type = api_pb2.DATA_TYPE_BOOL
+        if data.HasField("session_start_info"):
+            for name in booleans:
+                data.session_start_info.hparams[name].bool_value = bool(values[name])
+        metadata.content = data.SerializeToString()
+        out.append(summary)
+    return out
