@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
@@ -266,17 +267,21 @@ def test_a_run_logs_a_video_numeric_hparams_and_split_timings(tmp_path: Path) ->
     assert "curiosity/vision" in scalars
 
 
-def test_the_dashboard_falls_back_to_a_strip_without_video_support(tmp_path: Path, monkeypatch) -> None:
+def test_the_dashboard_video_is_a_looping_gif_with_its_frame_time(tmp_path: Path) -> None:
+    """The behaviour film reaches TensorBoard as a GIF that shows each frame 1 / BEHAVIOUR_FPS s and loops (torch's
+    add_video, through moviepy, wrote none: browsers played it at their own speed)."""
     from test_training import SMALL
 
-    monkeypatch.setattr("torchrl_cdd.trainers.assembly.tensorboard_video_supported", lambda: False)
+    from torchrl_cdd.trainers.assembly import BEHAVIOUR_FPS
+
     CDDTrainingRun(
         tmp_path, epochs=2, seed=0, checkpoint_every=0, hidden_size=32, **{**SMALL, "strip_every": 2}
     ).train()
     ea = _event_accumulator(tmp_path)
-    assert ea.Tags()["images"] == ["behaviour/strip"]
-    image = ea.Images("behaviour/strip")[0]
-    assert image.width > image.height  # ten frames to a row
+    assert ea.Tags()["images"] == ["behaviour/video"]
+    gif = Image.open(io.BytesIO(ea.Images("behaviour/video")[0].encoded_image_string))
+    assert gif.format == "GIF" and gif.n_frames >= 2
+    assert gif.info["duration"] == 1000 / BEHAVIOUR_FPS and gif.info["loop"] == 0
 
 
 def test_the_csv_logger_backend(tmp_path: Path) -> None:

@@ -4,14 +4,13 @@ part of the ``train`` extra), and tell whether TensorBoard can show videos (its 
 
 from __future__ import annotations
 
-import importlib.util
 import tempfile
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-__all__ = ["VIDEO_SUFFIXES", "write_video", "check_video_path", "tensorboard_video_supported", "VideoError"]
+__all__ = ["VIDEO_SUFFIXES", "write_video", "check_video_path", "VideoError"]
 
 #: the file types :func:`write_video` writes
 VIDEO_SUFFIXES = (".gif", ".mp4")
@@ -70,14 +69,3 @@ def write_video(frames: np.ndarray, path: str | Path, *, fps: float = 5.0) -> Pa
     except (ImportError, RuntimeError, OSError) as err:
         raise VideoError(f"could not write {str(p)!r} (is imageio-ffmpeg installed?): {err}") from err
     return p
-
-
-def tensorboard_video_supported() -> bool:
-    """Whether ``SummaryWriter.add_video`` (behind TorchRL's ``TensorboardLogger.log_video``) can encode: it
-    imports ``moviepy.editor``, which moviepy 2 removed."""
-    try:
-        return (
-            importlib.util.find_spec("moviepy") is not None and importlib.util.find_spec("moviepy.editor") is not None
-        )
-    except (ImportError, ValueError):
-        return False

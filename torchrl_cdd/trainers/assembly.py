@@ -17,8 +17,7 @@ from torchrl_cdd.devices import parse_device
 from torchrl_cdd.envs import CDDEnv
 from torchrl_cdd.language import ExceptionMap, Task, Vocabulary
 from torchrl_cdd.optimization import DelayedActorStepper
-from torchrl_cdd.playback.film import film_episode, film_strip
-from torchrl_cdd.playback.video_file import tensorboard_video_supported
+from torchrl_cdd.playback.film import film_episode
 from torchrl_cdd.trainers.builders import make_collector, make_env, make_trainer
 from torchrl_cdd.trainers.checkpoint import Checkpointer
 from torchrl_cdd.trainers.clocks import EpochClocks, EpochCounter
@@ -201,12 +200,12 @@ def _periodic_evaluation(
 
 
 def _write_behaviour(evaluator: Evaluator, policy: nn.Module, logger: Logger, max_steps: int, epoch: int) -> None:
-    """One filmed episode on a learned goal (:func:`~torchrl_cdd.playback.film.film_episode`): a TensorBoard video,
-    ``behaviour/video``, through TorchRL's ``log_video`` where TensorBoard can encode one (moviepy 1.x,
-    :func:`~torchrl_cdd.playback.video_file.tensorboard_video_supported`), else the same frames as an image strip,
-    ``behaviour/strip``."""
+    """One filmed episode on a learned goal (:func:`~torchrl_cdd.playback.film.film_episode`), ``behaviour/video``:
+    in TensorBoard a looping GIF that shows each frame 1 / :data:`BEHAVIOUR_FPS` s
+    (:meth:`~torchrl_cdd.trainers.tensorboard.ResumableTensorboardLogger.log_gif`); with TorchRL's CSV logger, its
+    ``log_video``."""
     film = film_episode(evaluator.envs["train"], policy, max_steps=max_steps)
-    if isinstance(logger, CSVLogger) or tensorboard_video_supported():
-        logger.log_video("behaviour/video", film.video, step=epoch, fps=BEHAVIOUR_FPS)
+    if isinstance(logger, ResumableTensorboardLogger):
+        logger.log_gif("behaviour/video", film.frames, step=epoch, fps=BEHAVIOUR_FPS)
     else:
-        logger.experiment.add_image("behaviour/strip", film_strip(film), global_step=epoch, dataformats="HWC")
+        logger.log_video("behaviour/video", film.video, step=epoch, fps=BEHAVIOUR_FPS)

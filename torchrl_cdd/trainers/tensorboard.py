@@ -3,10 +3,14 @@ and whose hyperparameters live in the run's own event file, with the run's succe
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+from PIL import Image
+from tensorboard.compat.proto.summary_pb2 import Summary
 from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
 from torch.utils.tensorboard import SummaryWriter
 from torch.utils.tensorboard.summary import hparams as hparams_summaries
@@ -81,6 +85,24 @@ class ResumableTensorboardLogger(TensorboardLogger):
                 for category, charts in layout.items()
             }
         )
+
+    def log_gif(self, tag: str, frames: np.ndarray, *, step: int, fps: float) -> None:
+        """``frames`` (``(F, H, W, 3)`` uint8) as a looping animated GIF, each frame shown ``1000 / fps`` ms, in
+        TensorBoard's Images tab as ``add_video``'s would be. ``SummaryWriter.add_video`` encodes through moviepy,
+        whose GIF carries no frame time (browsers then play it at their own speed); Pillow writes it here."""
+        if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or not len(frames):
+            raise ValueError(f"log_gif needs (F, H, W, 3) uint8 frames, got {frames.shape} {frames.dtype}")
+        images = [Image.fromarray(frame) for frame in frames]
+        buffer = io.BytesIO()
+        images[0].save(
+            buffer, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0
+        )
+        height, width = frames.shape[1:3]
+        image = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=buffer.getvalue())
+        writer = self.experiment.file_writer
+        if writer is None:
+            raise RuntimeError("the TensorBoard writer is closed: log_gif needs the run's logger open")
+        writer.add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), global_step=step)
 
     def log_hparams(self, cfg: Mapping[str, Any], metrics: Sequence[str] = HPARAM_METRICS) -> None:
         """Write ``cfg`` (a flat mapping) as the run's hyperparameters, with ``metrics`` (scalar tags this run logs)
