@@ -722,6 +722,17 @@ def test_a_run_trains_evaluates_and_resumes_on_cuda(tmp_path: Path) -> None:
     assert resumed.counter.epoch == 4
 
 
+def test_a_relaunch_of_a_complete_run_leaves_no_second_event_file(tmp_path: Path) -> None:
+    """Relaunching a finished run does nothing, and writes nothing: no new TensorBoard event file holding only its
+    session marker beside the run's own."""
+    CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=0, **SMALL).train()
+    before = sorted(p.name for p in (tmp_path / "tb").rglob("events.out.tfevents*"))
+    again = CDDTrainingRun(tmp_path, epochs=2, seed=0, checkpoint_every=0, **SMALL)
+    assert again.complete and again.logger is None
+    again.train()
+    assert sorted(p.name for p in (tmp_path / "tb").rglob("events.out.tfevents*")) == before and len(before) == 1
+
+
 def test_the_dashboard_opens_on_a_layout_whose_every_chart_has_its_scalars(tmp_path: Path) -> None:
     """A fresh run writes TensorBoard's Custom Scalars layout (success, free energy, exploration, critics) into its
     own event file, and each of the layout's tag patterns matches a scalar the run logged: no empty chart."""

@@ -86,12 +86,14 @@ class CDDTrainingRun:
         self.train_env = self.training_envs.env
         # TensorBoard drops the events a stopped launch logged after the checkpoint: those of the epochs after it,
         # and of the checkpoint's own epoch where its evaluation (and so its log) was still pending
-        purge_step = None
+        purge_step, logged = None, config
         if saved is not None:
-            epoch = int(saved["epoch"])
-            purge_step = epoch if saved.get("evaluation", {}).get("pending") == epoch else epoch + 1
+            epoch, pending = int(saved["epoch"]), saved.get("evaluation", {}).get("pending")
+            purge_step = epoch if pending == epoch else epoch + 1
+            if epoch >= config.epochs and pending is None:  # complete: no logger, so no empty TensorBoard file
+                logged = config.replace(logger=None)
         self.epoch, self.logger, self.results = build_epoch(
-            config,
+            logged,
             self.run_dir,
             collector=self.collector,
             agent=self.agent,
