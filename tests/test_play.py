@@ -17,7 +17,7 @@ from torchrl_cdd import keys
 from torchrl_cdd.envs.scripted import OracleController
 from torchrl_cdd.language import Goal
 from torchrl_cdd.play import heard_words, main
-from torchrl_cdd.playback.film import film_episode, film_strip
+from torchrl_cdd.playback.film import PANEL_GAP, film_episode, film_strip
 from torchrl_cdd.playback.video_file import VideoError, check_video_path, write_video
 from torchrl_cdd.trainers import CDDTrainingRun, make_agent, make_env
 
@@ -70,8 +70,10 @@ def test_a_successful_episode_is_filmed_with_its_success_marked(env) -> None:
 def test_the_prediction_panel_is_the_world_models_prediction(env, agent) -> None:
     plain = film_episode(env, agent.policy, size=48, max_steps=3)
     with_prediction = film_episode(env, agent.policy, size=48, max_steps=3, world_model=agent.world_model.eval())
-    # one more 48-pixel panel to the right
-    assert with_prediction.frames.shape[2] == plain.frames.shape[2] + 48
+    # one more 48-pixel panel to the right, PANEL_GAP white pixels after the one before it
+    assert with_prediction.frames.shape[2] == plain.frames.shape[2] + PANEL_GAP + 48
+    gap = with_prediction.frames[:, 30:60, -52 - PANEL_GAP : -52]
+    assert (gap == 255).all()  # the panels do not touch
     panel = with_prediction.frames[:, :, -52:-4]
     # frame 0 has no prediction yet (a grey box), the later frames have one that differs from frame to frame
     assert not np.array_equal(panel[1], panel[0])

@@ -30,12 +30,14 @@ from torchrl_cdd import keys
 from torchrl_cdd.language import Goal, tokens_to_text
 from torchrl_cdd.playback.episode import run_episode
 
-__all__ = ["EpisodeFilm", "film_episode", "film_strip", "behaviour_strip", "FONT_SIZE"]
+__all__ = ["EpisodeFilm", "film_episode", "film_strip", "behaviour_strip", "FONT_SIZE", "PANEL_GAP"]
 
 #: caption font size in pixels: legible at TensorBoard's default image size
 FONT_SIZE = 14
 _SUCCESS_GREEN = (20, 150, 40)
 _BORDER = 4
+#: white pixels between two panels, so that the shoulder view, the agent's view and the prediction read apart
+PANEL_GAP = 8
 
 
 @lru_cache(maxsize=4)
@@ -66,10 +68,11 @@ def _vision_rgb(vision: torch.Tensor) -> np.ndarray:
 def _compose(
     panels: list[tuple[str, np.ndarray | None]], caption: list[str], *, size: int, success: bool
 ) -> np.ndarray:
-    """Panels side by side, each titled above, the caption below; a green border when ``success``."""
+    """Panels side by side, :data:`PANEL_GAP` pixels apart, each titled above, the caption below; a green border
+    when ``success``."""
     font = _font(FONT_SIZE)
     line = FONT_SIZE + 4
-    width = size * len(panels)
+    width = size * len(panels) + PANEL_GAP * (len(panels) - 1)
     probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
     lines = [wrapped for text in caption for wrapped in _wrap(probe, text, font, width - 2 * _BORDER - 4)]
     height = line + size + len(lines) * line + 2 * _BORDER
@@ -78,7 +81,7 @@ def _compose(
     if success:
         draw.rectangle([0, 0, frame.width - 1, frame.height - 1], outline=_SUCCESS_GREEN, width=_BORDER)
     for i, (title, picture) in enumerate(panels):
-        x = _BORDER + i * size
+        x = _BORDER + i * (size + PANEL_GAP)
         draw.text((x + 2, _BORDER), title, fill=(60, 60, 60), font=font)
         if picture is None:
             draw.rectangle([x + 1, _BORDER + line, x + size - 2, _BORDER + line + size - 1], fill=(225, 225, 225))
