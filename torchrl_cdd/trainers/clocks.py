@@ -8,7 +8,6 @@ the count as an argument; only the epoch counts, and only the checkpoint's ``epo
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 __all__ = ["EpochClocks", "Clock", "EpochCounter", "TIMING_HISTORY"]
@@ -46,7 +45,6 @@ class EpochCounter:
 
     epochs: int
     epoch: int = 0
-    started: float = field(default_factory=time.monotonic)
     #: environment steps of each epoch's training episodes (the last ``TIMING_HISTORY`` epochs)
     epoch_steps: list[int] = field(default_factory=list)
 
