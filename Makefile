@@ -12,7 +12,7 @@ ARGS ?=
 TORCH_INDEX ?=
 INSTALL_TORCH = $(if $(TORCH_INDEX),$(PIP_INSTALL) torch==2.13.0 --index-url $(TORCH_INDEX),@true)
 
-.PHONY: train smoke test test-all lint docs bench venv
+.PHONY: train smoke robot test test-all lint docs bench venv
 
 $(PYTHON):
 	@$(PYTHON_BASE) -m venv $(VENV) || { echo "error: '$(PYTHON_BASE) -m venv' failed; on Debian/Ubuntu install python3-venv (apt-get install python3-venv), or set PYTHON_BASE to another Python >= 3.10" >&2; exit 1; }
@@ -31,6 +31,14 @@ smoke: $(PYTHON)
 	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
 	$(PYTHON) examples/train_cdd.py preset=smoke $(ARGS)
+
+# Watch the robot shipped in the package (torchrl_cdd/pretrained) carry out a command, with no training: the video
+# goes to the repository folder. ARGS replaces the default play arguments, e.g. ARGS='--split all --deterministic'.
+ROBOT_ARGS = --command "push left red cone" --deterministic --seed 3
+robot: $(PYTHON)
+	$(INSTALL_TORCH)
+	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
+	$(PYTHON) -m torchrl_cdd.play --pretrained $(or $(ARGS),$(ROBOT_ARGS))
 
 # Run the default test suite (slow tests deselected) and the linters.
 test: $(PYTHON)

@@ -167,8 +167,9 @@ def test_play_a_split_prints_a_success_table(smoke_run: Path, capsys) -> None:
     assert main(["--checkpoint", str(smoke_run / "checkpoints" / "last.pt"), "--split", "train"]) == 0
     lines = capsys.readouterr().out.splitlines()
     goals = vocabulary(1).goals("train")
-    assert lines[0].split() == ["goal", "split", "success", "steps"]
-    assert [line.split("  ")[0].strip() for line in lines[1 : 1 + len(goals)]] == [g.text for g in goals]
+    assert lines[0] == "the stochastic sweep of run seed 0 at epoch 2"  # the run's own sweep at its epoch
+    assert lines[1].split() == ["goal", "split", "success", "steps"]
+    assert [line.split("  ")[0].strip() for line in lines[2 : 2 + len(goals)]] == [g.text for g in goals]
     assert lines[-1].startswith("train: ") and lines[-1].endswith("%)") and f"/{len(goals)} goals" in lines[-1]
 
 

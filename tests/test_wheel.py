@@ -1,5 +1,6 @@
 """Installed, it trains: the wheel, installed in a fresh virtual environment, trains from an empty folder, resumes and
-plays its checkpoint, with the configs inside the package (no repository on the path).
+plays its checkpoint and the shipped robot, with the configs and weights inside the package (no repository on the
+path).
 
 The fresh environment borrows the test environment's dependencies (torch, TorchRL, PyBullet, Hydra, ...) through a
 path entry, which adds that environment's site-packages folder without processing its ``.pth`` files, so the
@@ -81,3 +82,13 @@ def test_the_installed_wheel_trains_resumes_and_plays(tmp_path: Path) -> None:
     )
     assert played.returncode == 0, played.stderr[-3000:]
     assert (run / "videos" / "play_push_left_red_pillar.mp4").stat().st_size > 0
+
+    # the shipped robot is package data: it plays from the wheel, into the current folder
+    pretrained = _run(
+        [str(python), "-m", "torchrl_cdd.play", "--pretrained", "--command", "push left red cone", "--size", "32"],
+        empty,
+        env,
+    )
+    assert pretrained.returncode == 0, pretrained.stderr[-3000:]
+    assert pretrained.stdout.startswith("push left red cone (train goal): ")
+    assert (empty / "play_push_left_red_cone.mp4").stat().st_size > 0

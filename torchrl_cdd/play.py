@@ -2,19 +2,29 @@
 
 ::
 
+    python -m torchrl_cdd.play --pretrained --command "push left red cone"
+    python -m torchrl_cdd.play --pretrained --split test --deterministic
     python -m torchrl_cdd.play --checkpoint outputs/smoke/seed0 --command "push left red cone"
-    python -m torchrl_cdd.play --checkpoint outputs/smoke/seed0 --split test
+
+``--pretrained`` plays the robot shipped in the package (:mod:`torchrl_cdd.pretrained`: a measured development
+run's final weights), with no training; ``--checkpoint`` takes a checkpoint or weights file, or a run folder (its
+``checkpoints/last.pt``, else its ``weights.pt``).
 
 With ``--command``, one episode of the commanded goal is played and filmed (shoulder view, the agent's 16 × 16
-view and its world model's one-step prediction side by side; :func:`~torchrl_cdd.playback.film.film_episode`), written to
-``--out`` (MP4 or GIF; default ``<run>/videos/play_<verb>_<colour>_<shape>.mp4``, beside the run it came from), and
-the command prints whether it succeeded,
-in how many steps, and what the robot heard. With ``--split train|test|all``, every goal of that split of the
-checkpoint's vocabulary is played once and a success table is printed; ``--video-dir`` also films each episode.
+view and its world model's one-step prediction side by side; :func:`~torchrl_cdd.playback.film.film_episode`),
+written to ``--out`` (MP4 or GIF; default ``<run>/videos/play_<verb>_<colour>_<shape>.mp4`` beside the run it came
+from, and ``play_<verb>_<colour>_<shape>.mp4`` in the current folder for ``--pretrained``), and the command prints
+whether it succeeded, in how many steps, and what the robot heard.
 
-``--checkpoint`` takes a checkpoint file or a run folder (its ``checkpoints/last.pt``). Errors (an unknown word, a
-command outside the checkpoint's vocabulary, a missing or foreign checkpoint, an output that cannot be written)
-print one line naming the problem and exit with status 2.
+With ``--split train|test|all``, every goal of that split of the checkpoint's vocabulary is played once and a
+success table is printed. The episodes are the run's own sweep at the checkpoint's epoch
+(:meth:`~torchrl_cdd.trainers.evaluation.Evaluator.seed_sweep`: the same arenas, seeded from the run's seed and
+the epoch), so on the machine that trained it ``--split test --deterministic`` prints the unlearned sweep its
+``episodes.csv`` recorded at that epoch (the shipped robot's card quotes it). ``--video-dir`` also films each
+episode (filming changes no outcome).
+
+Errors (an unknown word, a command outside the checkpoint's vocabulary, a missing or foreign checkpoint, an output
+that cannot be written) print one line naming the problem and exit with status 2.
 """
 
 from __future__ import annotations
@@ -29,13 +39,14 @@ from torchrl.envs import TransformedEnv
 from torchrl.modules.utils import get_env_transforms_from_module
 
 from torchrl_cdd.devices import device_argument
-from torchrl_cdd.language import Goal, LanguageError
+from torchrl_cdd.language import Goal, LanguageError, Split
 from torchrl_cdd.playback.film import EpisodeFilm, film_episode
 from torchrl_cdd.playback.video_file import VideoError, check_video_path, write_video
+from torchrl_cdd.pretrained import robot_weights
 from torchrl_cdd.trainers.checkpoint import CheckpointError
 from torchrl_cdd.trainers.trained_agent import LoadedAgent, load_agent
 
-__all__ = ["main", "play_goal", "heard_words"]
+__all__ = ["main", "play_goal", "heard_words", "replay_split", "split_table"]
 
 
 def heard_words(film: EpisodeFilm) -> list[str]:
@@ -106,7 +117,13 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m torchrl_cdd.play",
         description="Watch a trained robot carry out a typed command (or every goal of a split).",
     )
-    parser.add_argument("--checkpoint", required=True, help="a checkpoint file or a run folder (checkpoints/last.pt)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--checkpoint", help="a checkpoint or weights file, or a run folder (checkpoints/last.pt or weights.pt)"
+    )
+    source.add_argument(
+        "--pretrained", action="store_true", help="the robot shipped in the package (torchrl_cdd.pretrained)"
+    )
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--command", help='a three-word command, e.g. "push left red cone"')
     what.add_argument("--split", choices=("train", "test", "all"), help="play every goal of this split once")
@@ -115,7 +132,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--video-dir", type=Path, help="with --split: film every episode into this folder")
     parser.add_argument("--deterministic", action="store_true", help="tanh of the actor's mean instead of a sample")
-    parser.add_argument("--seed", type=int, default=0, help="the arena's and the policy's random seed")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        help="--command: the arena's and the policy's random seed (default 0); --split: the run seed whose sweep "
+        "is replayed (default the checkpoint's run's)",
+    )
     parser.add_argument("--size", type=int, default=160, help="each panel's side in pixels")
     parser.add_argument("--fps", type=float, default=5.0, help="video frames per second")
     parser.add_argument("--no-prediction", action="store_true", help="leave the world model's prediction out")
@@ -125,7 +147,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
     goal, split = _goal_in_vocabulary(loaded, args.command)
-    if args.out is None:
+    if args.out is None and args.pretrained:
+        out = check_video_path(_default_out(goal))  # the shipped robot has no run folder: the current one
+    elif args.out is None:
         videos = run_folder_of(args.checkpoint) / "videos"
         try:
             videos.mkdir(exist_ok=True)
@@ -134,7 +158,7 @@ def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
         out = check_video_path(videos / _default_out(goal))
     else:
         out = check_video_path(args.out)
-    env = make_play_env(loaded, seed=args.seed)
+    env = make_play_env(loaded, seed=0 if args.seed is None else args.seed)
     try:
         result = play_goal(
             loaded, env, goal, deterministic=args.deterministic, size=args.size, prediction=not args.no_prediction
@@ -149,40 +173,75 @@ def _play_command(args: argparse.Namespace, loaded: LoadedAgent) -> int:
     return 0
 
 
+def replay_split(
+    loaded: LoadedAgent,
+    split: Split,
+    *,
+    deterministic: bool = False,
+    seed: int | None = None,
+    video_dir: Path | None = None,
+    size: int = 160,
+    prediction: bool = True,
+    fps: float = 5.0,
+) -> list[tuple[str, EpisodeFilm]]:
+    """Every goal of ``split`` (``"all"``: the learned, then the unlearned) played once, in the run's sweep order
+    and arenas at the checkpoint's epoch (module docstring), each with its split; with ``video_dir``, each
+    episode is also filmed there (with the world model's prediction unless ``prediction`` is false)."""
+    splits = ("train", "test") if split == "all" else (split,)
+    evaluator = loaded.evaluator(seed=seed)
+    rows: list[tuple[str, EpisodeFilm]] = []
+    try:
+        evaluator.seed_sweep(loaded.epoch)
+        for name in splits:
+            for goal in loaded.vocabulary.goals(name):
+                film = play_goal(
+                    loaded,
+                    evaluator.envs[name],
+                    goal,
+                    deterministic=deterministic,
+                    size=size,
+                    prediction=video_dir is not None and prediction,
+                )
+                rows.append((name, film))
+                if video_dir is not None:
+                    write_video(film.frames, video_dir / _default_out(goal).name, fps=fps)
+    finally:
+        evaluator.close()
+    return rows
+
+
 def _play_split(args: argparse.Namespace, loaded: LoadedAgent) -> int:
     if args.out is not None:
         raise VideoError("--out names the video of --command; with --split, use --video-dir")
     if args.video_dir is not None and not args.video_dir.is_dir():
         raise VideoError(f"--video-dir {str(args.video_dir)!r} is not an existing folder")
-    goals = loaded.vocabulary.goals(args.split)
-    env = make_play_env(loaded, seed=args.seed)
-    rows: list[EpisodeFilm] = []
-    try:
-        for goal in goals:
-            result = play_goal(
-                loaded,
-                env,
-                goal,
-                deterministic=args.deterministic,
-                size=args.size,
-                prediction=args.video_dir is not None and not args.no_prediction,
-            )
-            rows.append(result)
-            if args.video_dir is not None:
-                write_video(result.frames, args.video_dir / _default_out(goal).name, fps=args.fps)
-    finally:
-        env.close()
-    width = max(len(r.goal.text) for r in rows)
-    print(f"{'goal':<{width}}  split  success  steps")
-    splits = [loaded.vocabulary.split_of(r.goal) for r in rows]
-    for r, split in zip(rows, splits, strict=True):
-        print(f"{r.goal.text:<{width}}  {split:<5}  {'yes' if r.success else 'no':<7}  {r.steps:>5}")
+    rows = replay_split(
+        loaded,
+        args.split,
+        deterministic=args.deterministic,
+        seed=args.seed,
+        video_dir=args.video_dir,
+        size=args.size,
+        prediction=not args.no_prediction,
+        fps=args.fps,
+    )
+    seed = loaded.seed if args.seed is None else args.seed
+    print(split_table(rows, seed=seed, epoch=loaded.epoch, deterministic=args.deterministic))
+    return 0
+
+
+def split_table(rows: Sequence[tuple[str, EpisodeFilm]], *, seed: int, epoch: int, deterministic: bool) -> str:
+    """The success table of a played split: one line per goal, then each split's rate."""
+    width = max(len(r.goal.text) for _, r in rows)
+    mode = "deterministic" if deterministic else "stochastic"
+    lines = [f"the {mode} sweep of run seed {seed} at epoch {epoch:,}", f"{'goal':<{width}}  split  success  steps"]
+    lines += [f"{r.goal.text:<{width}}  {s:<5}  {'yes' if r.success else 'no':<7}  {r.steps:>5}" for s, r in rows]
     for split in ("train", "test"):
-        part = [r for r, s in zip(rows, splits, strict=True) if s == split]
+        part = [r for s, r in rows if s == split]
         if part:
             wins = sum(r.success for r in part)
-            print(f"{split}: {wins}/{len(part)} goals succeeded ({wins / len(part):.0%})")
-    return 0
+            lines.append(f"{split}: {wins}/{len(part)} goals succeeded ({wins / len(part):.1%})")
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -197,8 +256,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: --video-dir goes with --split; --command writes --out", file=sys.stderr)
         return 2
     try:
-        torch.manual_seed(args.seed)
-        loaded = load_agent(args.checkpoint, device=args.device)
+        torch.manual_seed(0 if args.seed is None else args.seed)
+        path = robot_weights() if args.pretrained else args.checkpoint
+        loaded = load_agent(path, device=args.device)
         return _play_command(args, loaded) if args.command is not None else _play_split(args, loaded)
     except (CheckpointError, LanguageError, VideoError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -124,10 +124,12 @@ class EpisodeFilm:
 
 def _predicted_vision(world_model: TensorDictModuleBase, rollout: TensorDictBase) -> torch.Tensor:
     """The world model's vision prediction of each next frame, ``[steps, 4, 16, 16]``, from one pass over the
-    episode (its ``[1, steps]`` batch; the world model draws its latents from the global torch generator)."""
+    episode (its ``[1, steps]`` batch). The world model draws its latents from a fork of the global torch
+    generator, so filming an episode leaves the stream the next episode's actions draw from as playing it would."""
     batch = rollout.unsqueeze(0).clone()
     batch.set(keys.MASK, torch.ones(batch.batch_size, dtype=torch.bool, device=batch.device))
-    with torch.no_grad():
+    devices = [batch.device] if batch.device is not None and batch.device.type == "cuda" else []
+    with torch.no_grad(), torch.random.fork_rng(devices=devices):
         return world_model(batch).get(keys.prediction(keys.VISION))[0]
 
 

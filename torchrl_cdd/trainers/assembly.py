@@ -24,7 +24,7 @@ from torchrl_cdd.trainers.clocks import EpochClocks, EpochCounter
 from torchrl_cdd.trainers.collection import TrainingEnvs
 from torchrl_cdd.trainers.config import TrainConfig
 from torchrl_cdd.trainers.epoch import TrainingEpoch
-from torchrl_cdd.trainers.evaluation import Evaluator, PeriodicEvaluation
+from torchrl_cdd.trainers.evaluation import Evaluator, PeriodicEvaluation, split_env_seed
 from torchrl_cdd.trainers.hindsight import FeedbackHindsight
 from torchrl_cdd.trainers.metrics import LossLogger
 from torchrl_cdd.trainers.progress import Progress, StopRequest
@@ -87,11 +87,11 @@ def make_evaluator(
     config: TrainConfig, policy: nn.Module, *, vocabulary: Vocabulary, exceptions: ExceptionMap
 ) -> Evaluator:
     """The run's :class:`~torchrl_cdd.trainers.evaluation.Evaluator`: one environment per split, seeded apart from
-    the training environment (``seed + 1000`` for the learned goals, ``seed + 2000`` for the unlearned)."""
+    the training environment (:func:`~torchrl_cdd.trainers.evaluation.split_env_seed`)."""
     kwargs, seed, device = config.env_kwargs(), config.seed, parse_device(config.device)
 
     def make_split_env(split: str) -> CDDEnv:
-        return make_env(split=split, seed=seed + (1000 if split == "train" else 2000), device=device, **kwargs)
+        return make_env(split=split, seed=split_env_seed(seed, split), device=device, **kwargs)
 
     return Evaluator(
         make_split_env,

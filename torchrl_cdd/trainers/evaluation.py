@@ -34,8 +34,15 @@ __all__ = [
     "Evaluator",
     "EvaluationInterrupted",
     "PeriodicEvaluation",
+    "split_env_seed",
     "sweep_seed",
 ]
+
+
+def split_env_seed(seed: int, split: str) -> int:
+    """The seed an evaluation environment of ``split`` is built with, in a run of ``seed``: ``seed + 1000`` for
+    the learned goals, ``seed + 2000`` for the unlearned (apart from the training environment's ``seed``)."""
+    return seed + (1000 if split == "train" else 2000)
 
 
 def sweep_seed(seed: int, epoch: int) -> int:
@@ -128,6 +135,14 @@ class Evaluator:
             restore_rng_state(rng)
             self.load_state_dict(generators)
 
+    def seed_sweep(self, epoch: int) -> None:
+        """Seed torch and each split's environment as the sweep at ``epoch`` does before its first episode
+        (:func:`sweep_seed`); what follows, played goal by goal in the sweep's order, is that sweep."""
+        base = sweep_seed(self.seed, epoch)
+        torch.manual_seed(base)
+        for k, split in enumerate(("train", "test")):
+            self.envs[split].set_seed(base + 1 + k)
+
     def _sweep(
         self,
         epoch: int,
@@ -136,10 +151,7 @@ class Evaluator:
         max_goals: int | None,
         should_stop: Callable[[], bool] | None,
     ) -> list[EpisodeRecord]:
-        base = sweep_seed(self.seed, epoch)
-        torch.manual_seed(base)
-        for k, split in enumerate(("train", "test")):
-            self.envs[split].set_seed(base + 1 + k)
+        self.seed_sweep(epoch)
         records = []
         for deterministic in modes:
             phase = "sweep_deterministic" if deterministic else "sweep_stochastic"

@@ -2,7 +2,8 @@
 for watching it (``python -m torchrl_cdd.play``).
 
 A checkpoint of :class:`~torchrl_cdd.trainers.CDDTrainingRun` (``run_dir/checkpoints/last.pt`` or
-``epoch_<N>.pt``, see :mod:`torchrl_cdd.trainers.checkpoint`) holds:
+``epoch_<N>.pt``, see :mod:`torchrl_cdd.trainers.checkpoint`), and the compact ``run_dir/weights.pt`` a complete run
+writes (:mod:`~torchrl_cdd.trainers.weights`, the shipped robot's form: :mod:`torchrl_cdd.pretrained`), hold:
 
 * ``fingerprint``: the run's settings; :func:`load_agent` reads ``hidden_size``, ``agent_voice`` and the fidelity
   (``fidelity`` and the ``fidelity_flags`` set over it) to rebuild the agent with
@@ -35,7 +36,9 @@ from torchrl_cdd.fidelity import FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Task, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel
 from torchrl_cdd.trainers.builders import make_agent, make_env
-from torchrl_cdd.trainers.checkpoint import CheckpointError, load_checkpoint
+from torchrl_cdd.trainers.checkpoint import FORMAT, CheckpointError, load_checkpoint
+from torchrl_cdd.trainers.evaluation import Evaluator, split_env_seed
+from torchrl_cdd.trainers.weights import WEIGHTS_FORMAT
 
 __all__ = ["LoadedAgent", "load_agent", "resolve_checkpoint", "actor_state_dict", "ACTOR_PREFIX"]
 
@@ -44,13 +47,14 @@ ACTOR_PREFIX = "actor_network_params."
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint file, or a run directory (its ``checkpoints/last.pt``)."""
+    """A checkpoint or weights file, or a run directory: its ``checkpoints/last.pt``, or its ``weights.pt`` where
+    the training checkpoints were removed."""
     p = Path(path)
     if p.is_dir():
-        candidate = p / "checkpoints" / "last.pt"
-        if not candidate.is_file():
-            raise CheckpointError(f"{str(p)!r} is a directory without checkpoints/last.pt")
-        return candidate
+        for candidate in (p / "checkpoints" / "last.pt", p / "weights.pt"):
+            if candidate.is_file():
+                return candidate
+        raise CheckpointError(f"{str(p)!r} is a directory without checkpoints/last.pt or weights.pt")
     return p
 
 
@@ -126,6 +130,25 @@ class LoadedAgent:
             device=self.device,
         )
 
+    @property
+    def seed(self) -> int:
+        """The seed of the run the weights came from (its fingerprint's; 0 where it records none)."""
+        return int(self.fingerprint.get("seed", 0))
+
+    def evaluator(self, *, seed: int | None = None) -> Evaluator:
+        """The run's own evaluation (:func:`~torchrl_cdd.trainers.assembly.make_evaluator`'s environments and
+        seeds, for ``seed``, by default the run's): its ``sweep(self.epoch, ...)`` plays the goals the run swept at
+        the checkpoint's epoch, in the same arenas, and gives the same outcomes on the same machine."""
+        seed = self.seed if seed is None else seed
+        return Evaluator(
+            lambda split: self.make_env(split=split, seed=split_env_seed(seed, split)),
+            self.policy,
+            vocabulary=self.vocabulary,
+            is_exception=self.exceptions.is_exception,
+            max_steps=self.max_steps,
+            seed=seed,
+        )
+
 
 def load_agent(
     path: str | Path,
@@ -136,7 +159,8 @@ def load_agent(
     """Rebuild the agent of a training run and load its trained weights (world model and actor).
 
     Args:
-        path: a checkpoint file, or a run directory (then ``checkpoints/last.pt``).
+        path: a training checkpoint, a compact weights file (:mod:`~torchrl_cdd.trainers.weights`, e.g. the
+            shipped robot's, :mod:`torchrl_cdd.pretrained`), or a run directory (:func:`resolve_checkpoint`).
         device: where the agent lives.
         vocabulary_override: the run's vocabulary, needed only for a custom vocabulary (the fingerprint holds the
             vocabulary's name, which rebuilds the paper's sets 1-3).
@@ -148,7 +172,7 @@ def load_agent(
     """
     device = parse_device(device)
     ckpt = resolve_checkpoint(path)
-    payload = load_checkpoint(ckpt)
+    payload = load_checkpoint(ckpt, formats=(FORMAT, WEIGHTS_FORMAT))
     fingerprint = dict(payload["fingerprint"])
     state = payload["state"]
     if not isinstance(state, Mapping):

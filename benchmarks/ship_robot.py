@@ -1,0 +1,164 @@
+"""Ship a measured development run's final weights as the package's robot (:mod:`torchrl_cdd.pretrained`).
+
+Copies ``<run>/weights.pt`` (the compact weights a complete run writes) to ``torchrl_cdd/pretrained/robot.pt``
+unchanged, and writes its card ``robot.json``: the run's preset, seed, epochs and commits (read from the weights'
+provenance), the folder of its committed rows, the weights' SHA-256, and the success rates measured in the run,
+recounted from those committed rows (``episodes.csv``, as ``development_report.py`` counts them):
+
+* ``learned_training``: the training episodes on learned goals over the last ``--block`` epochs;
+* ``learned_sweep_deterministic``, ``learned_sweep_stochastic``, ``unlearned_sweep_deterministic`` and
+  ``unlearned_sweep_stochastic``: the sweep of every goal of each split once at the last epoch;
+* ``per_verb``: the first and the third of these by verb.
+
+Each is ``{"wins": W, "n": N, "rate": W / N}``. The run must have completed its epochs (a ``weights.pt``) and its
+committed rows must end at the weights' epoch.
+
+It then plays the shipped weights as ``python -m torchrl_cdd.play --pretrained --split all --deterministic`` and
+``--split test --deterministic`` do (:func:`torchrl_cdd.play.replay_split`) and records what they print, with the
+machine they ran on, under ``replay``: the first replays the run's full sweep at its last epoch (it must equal the
+two deterministic sweeps above on the machine that trained it, or the script stops), the second the unlearned goals
+alone (the latents' noise is drawn in another order, so its figure differs from the full sweep's).
+
+    python benchmarks/ship_robot.py <run folder> --rows docs/_static/development/fast/seed4
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import torch
+from _cli import positive_int
+from development_report import read_run
+
+from torchrl_cdd.language import VERBS
+from torchrl_cdd.play import replay_split
+from torchrl_cdd.pretrained import ROBOT_CARD, ROBOT_WEIGHTS, file_sha256
+from torchrl_cdd.trainers.trained_agent import load_agent
+from torchrl_cdd.trainers.weights import load_weights
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE_DATA = ROOT / "torchrl_cdd" / "pretrained"
+
+
+def _rate(wins_n: tuple[int, int]) -> dict[str, Any]:
+    wins, n = wins_n
+    return {"wins": wins, "n": n, "rate": round(wins / n, 4)}
+
+
+def measured_rates(rows: Path, *, preset: str, seed: int, epochs: int, block: int) -> dict[str, dict[str, Any]]:
+    """The success rates of the card (module docstring), recounted from a run's committed rows."""
+    run = read_run(rows, preset, seed, block, epochs)
+    if run.epochs != epochs:
+        raise ValueError(f"the rows in {str(rows)!r} end at epoch {run.epochs:,}, the weights at {epochs:,}")
+    sweep = run.sweeps.get(epochs, {})
+    missing = [k for k in ("learned_deterministic", "unlearned_deterministic") if k not in sweep]
+    if missing:
+        raise ValueError(f"the rows in {str(rows)!r} hold no {', '.join(missing)} sweep at epoch {epochs:,}")
+    last = run.blocks[-1]
+    training = f"learned_training_{last['start']}_{last['end']}"
+    out: dict[str, Any] = {training: _rate(last["learned"])}
+    out.update({f"{key.split('_')[0]}_sweep_{key.split('_')[1]}": _rate(value) for key, value in sorted(sweep.items())})
+    last_block = [r for r in run.rows if r["phase"] == "train" and r["is_exception"] == "0"]
+    last_block = [r for r in last_block if last["start"] <= int(r["epoch"]) <= last["end"]]
+    final = [r for r in run.rows if r["phase"] == "sweep_deterministic" and int(r["epoch"]) == epochs]
+    out["per_verb"] = {
+        training: _per_verb(last_block),
+        "unlearned_sweep_deterministic": _per_verb([r for r in final if r["split"] == "test"]),
+    }
+    return out
+
+
+def _per_verb(rows: list[dict[str, str]]) -> dict[str, dict[str, Any]]:
+    """The rate of each verb (by name, in the vocabulary's order) among ``rows``."""
+    counts: dict[int, list[int]] = {}
+    for r in rows:
+        entry = counts.setdefault(int(r["verb"]), [0, 0])
+        entry[0] += int(r["success"])
+        entry[1] += 1
+    return {VERBS[verb]: _rate((wins, n)) for verb, (wins, n) in sorted(counts.items())}
+
+
+def robot_card(weights: Path, rows: Path, *, block: int = 1000) -> dict[str, Any]:
+    """The card of the weights file ``weights`` whose run's rows are committed in ``rows`` (relative to the
+    repository's root)."""
+    if rows.is_absolute():
+        raise ValueError(f"--rows {str(rows)!r}: give the committed rows' folder relative to the repository")
+    provenance = load_weights(weights)["provenance"]
+    preset, seed, epochs = provenance["preset"], int(provenance["seed"]), int(provenance["epochs"])
+    commits = list(dict.fromkeys(launch["commit"] for launch in provenance["launches"] if launch.get("commit")))
+    return {
+        "preset": preset,
+        "seed": seed,
+        "epochs": epochs,
+        "fidelity": provenance["fidelity"],
+        "commits": commits,
+        "rows": rows.as_posix(),
+        "weights_sha256": file_sha256(weights),
+        "measured": measured_rates(ROOT / rows, preset=preset, seed=seed, epochs=epochs, block=block),
+    }
+
+
+def machine() -> str:
+    """This machine in words: its CPU model and core count."""
+    try:
+        cpuinfo = Path("/proc/cpuinfo").read_text()
+        model = next(line.split(":", 1)[1].strip() for line in cpuinfo.splitlines() if line.startswith("model name"))
+    except (OSError, StopIteration):
+        model = platform.processor() or platform.machine()
+    return f"{model}, {os.cpu_count()} cores, one thread"
+
+
+def replay_rates(weights: Path) -> dict[str, Any]:
+    """What ``play --split all|test --deterministic`` gives for ``weights``, per split (module docstring)."""
+    torch.set_num_threads(1)
+    loaded = load_agent(weights)
+    out: dict[str, Any] = {"machine": machine()}
+    for split in ("all", "test"):
+        rows = replay_split(loaded, split, deterministic=True)
+        for name in ("train", "test"):
+            part = [film.success for s, film in rows if s == name]
+            if part:
+                out[f"{split}/{'learned' if name == 'train' else 'unlearned'}"] = _rate((sum(part), len(part)))
+    return out
+
+
+def check_replay(card: dict[str, Any]) -> None:
+    """Stop where the full sweep's replay differs from the run's recorded sweep (module docstring)."""
+    measured, replay = card["measured"], card["replay"]
+    for which in ("learned", "unlearned"):
+        if replay[f"all/{which}"]["wins"] != measured[f"{which}_sweep_deterministic"]["wins"]:
+            raise SystemExit(
+                f"error: the replay of the full sweep gives {replay[f'all/{which}']} on {which} goals, the run "
+                f"recorded {measured[f'{which}_sweep_deterministic']}: another machine or code that changed a number"
+            )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path, help="a complete run's folder (its weights.pt)")
+    parser.add_argument("--rows", type=Path, required=True, help="the run's committed rows, relative to the repo")
+    parser.add_argument("--block", type=positive_int, default=1000, help="the last block's length in epochs")
+    parser.add_argument("--out", type=Path, default=PACKAGE_DATA, help="where robot.pt and robot.json go")
+    args = parser.parse_args()
+    weights = args.run / "weights.pt"
+    if not weights.is_file():
+        print(f"error: {str(args.run)!r} holds no weights.pt (the run did not complete)", file=sys.stderr)
+        return 2
+    card = robot_card(weights, args.rows, block=args.block)
+    card["replay"] = replay_rates(weights)
+    check_replay(card)
+    shutil.copyfile(weights, args.out / ROBOT_WEIGHTS)
+    (args.out / ROBOT_CARD).write_text(json.dumps(card, indent=2) + "\n")
+    print(json.dumps(card, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
