@@ -552,3 +552,87 @@ def test_without_the_analysis_extra_the_tool_says_what_to_install_in_one_line(tm
     )
     assert imported.returncode == 1
     assert "ModuleNotFoundError: torchrl_cdd.analysis needs the 'analysis' extra" in imported.stderr
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Committed runs (gzip-compressed episodes), the per-verb table, the paper's marks
+
+
+def test_a_gzip_compressed_run_reads_as_its_plain_file(tmp_path):
+    import gzip
+    import shutil
+
+    from torchrl_cdd.analysis.curves import load_run
+
+    plain = _fake_run(tmp_path / "plain" / "seed0", seed=3, epochs=80)
+    packed = tmp_path / "packed" / "seed0"
+    packed.mkdir(parents=True)
+    with (plain / "episodes.csv").open("rb") as src, gzip.open(packed / "episodes.csv.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    a, b = load_run(plain).episodes, load_run(packed).episodes
+    assert len(a) == len(b) and all(np.array_equal(getattr(a, c), getattr(b, c)) for c in EPISODE_COLUMNS)
+    assert list(load_conditions(tmp_path)) == ["packed", "plain"]
+
+
+def test_verb_rates_count_the_last_block_and_the_last_sweep():
+    from torchrl_cdd.analysis.curves import Run
+    from torchrl_cdd.analysis.verbs import verb_rates, verb_table
+
+    rows = [
+        {"epoch": 1, "phase": "train", "verb": 0, "success": 1},  # before the last block: left out
+        {"epoch": 8, "phase": "train", "verb": 0, "success": 1},
+        {"epoch": 9, "phase": "train", "verb": 0, "success": 0},
+        {"epoch": 9, "phase": "train", "verb": 0, "success": 1, "is_exception": 1},  # an exception goal: left out
+        {"epoch": 10, "phase": "train", "verb": 5, "success": 1},
+        {"epoch": 5, "phase": "sweep_deterministic", "verb": 5, "split": "test", "success": 1},  # an older sweep
+        {"epoch": 10, "phase": "sweep_deterministic", "verb": 5, "split": "test", "success": 0},
+        {"epoch": 10, "phase": "sweep_deterministic", "verb": 5, "split": "test", "success": 1},
+        {"epoch": 10, "phase": "sweep_deterministic", "verb": 0, "split": "train", "success": 1},  # learned: no
+        {"epoch": 10, "phase": "sweep_stochastic", "verb": 0, "split": "test", "success": 1},  # stochastic: no
+    ]
+    run = Run(path=Path("run"), name="run", episodes=_episodes(rows))
+    rates = verb_rates(run, block=3)
+    assert rates.last_epoch == 10 and rates.sweep_epoch == 10
+    assert rates.learned == {VERBS[0]: (1, 2), VERBS[5]: (1, 1)}
+    assert rates.unlearned == {VERBS[5]: (1, 2)}
+    table = verb_table({"fast": [run, run]}, block=3)
+    assert f"| fast | 2 (epochs 10; sweeps at 10) | {VERBS[0]} | 50 % (50-50) | – |" in table
+    assert f"| fast |  | {VERBS[5]} | 100 % (100-100) | 50 % (50-50) |" in table
+    assert "| fast |  | all | 67 % (67-67) | 50 % (50-50) |" in table
+    assert "| one |  | all | 67 % | 50 % |" in verb_table({"one": [run]}, block=3)  # one robot: no range
+    with pytest.raises(ValueError, match="block"):
+        verb_rates(run, block=0)
+
+
+def test_the_paper_marks_are_drawn_where_asked():
+    from torchrl_cdd.analysis.curves import Band
+    from torchrl_cdd.analysis.figures import PAPER_UNLEARNED, plot_success_curves
+
+    band = Band(np.arange(3), np.zeros(3), np.zeros(3), np.ones(3) * 0.1, 0.99, 2)
+    fig = plot_success_curves({"fast": {"watch": band, "all": band}}, marks={"all": PAPER_UNLEARNED})
+    watch, everything = fig.axes[:2]
+    levels = sorted(line.get_ydata()[0] for line in everything.lines if line.get_linestyle() == ":")
+    assert levels == sorted(PAPER_UNLEARNED.values()) and 85.1 in levels
+    assert not [line for line in watch.lines if line.get_linestyle() == ":"]
+    assert "85.1 %" in " ".join(t.get_text() for t in everything.texts)
+
+
+def test_cli_figures_draws_only_the_named_conditions(tmp_path, capsys):
+    for name in ("fast", "probes"):
+        _fake_run(tmp_path / "runs" / name / "seed0", seed=0, epochs=120)
+    out = tmp_path / "out"
+    assert main(["figures", "--runs", str(tmp_path / "runs"), "--out", str(out), "--conditions", "fast",
+                 "--paper-marks", "--formats", "png"]) == 0  # fmt: skip
+    assert (out / "success_fast.png").is_file() and not (out / "success_probes.png").exists()
+    assert "| fast |" in (out / "per_verb.md").read_text()
+    capsys.readouterr()
+    assert main(["figures", "--runs", str(tmp_path / "runs"), "--out", str(out), "--conditions", "nosuch"]) == 2
+    assert "no condition 'nosuch'" in capsys.readouterr().err
+
+
+def test_plan_takes_the_shipped_robot(tmp_path, capsys):
+    assert main(["plan", "--pretrained", "--goal", "push right yellow cone", "--deterministic", "--max-steps", "2",
+                 "--out", str(tmp_path), "--formats", "png"]) == 0  # fmt: skip
+    printed = capsys.readouterr().out
+    assert printed.startswith('"push right yellow cone", epoch 10000: mental plan')
+    assert (tmp_path / "mental_planning.png").is_file()

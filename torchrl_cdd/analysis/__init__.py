@@ -6,6 +6,7 @@
 * :mod:`~torchrl_cdd.analysis.pca` - PCA of the command latents and the TensorBoard embedding. reference_code.rst §5.2.
 * :mod:`~torchrl_cdd.analysis.paired` - two presets compared over seeds, the seed as the unit (paired t and exact
   sign-flip tests; H1, curiosity against none).
+* :mod:`~torchrl_cdd.analysis.verbs` - success by verb at the end of each run (the per-verb table).
 * :mod:`~torchrl_cdd.analysis.figures` - the paper's figures, headless (PNG / SVG).
 * :mod:`~torchrl_cdd.analysis.cli` - ``python -m torchrl_cdd.analysis figures | u-shape | pca | planning``.
 

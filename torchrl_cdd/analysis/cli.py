@@ -32,6 +32,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -44,6 +45,7 @@ from torchrl_cdd.analysis.curves import (
     load_runs,
 )
 from torchrl_cdd.analysis.figures import (
+    PAPER_UNLEARNED,
     imagined_vision_error,
     load_planning_arrays,
     plot_command_pca,
@@ -56,7 +58,11 @@ from torchrl_cdd.analysis.figures import (
 )
 from torchrl_cdd.analysis.pca import CommandLatents, command_latent_pca, write_embedding
 from torchrl_cdd.analysis.u_shape import UShapeResult, WelchResult, u_shape_score, welch_test
+from torchrl_cdd.analysis.verbs import verb_table
 from torchrl_cdd.language import Goal, paper_exceptions
+
+if TYPE_CHECKING:  # the trainers are imported only by the commands that run an agent
+    from torchrl_cdd.trainers.trained_agent import LoadedAgent
 
 __all__ = ["main", "build_parser", "score_runs"]
 
@@ -165,7 +171,13 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     runs_by_condition = {}
-    for name, runs in load_conditions(root).items():
+    found = load_conditions(root)
+    unknown = sorted(set(args.conditions or ()) - set(found))
+    if unknown:
+        raise ValueError(f"no condition {', '.join(map(repr, unknown))} under {root} (its conditions: {sorted(found)})")
+    for name, runs in found.items():
+        if args.conditions and name not in args.conditions:
+            continue
         kept = [r for r in runs if len(r.episodes)]
         for r in runs:
             if not len(r.episodes):
@@ -183,8 +195,13 @@ def _cmd_figures(args: argparse.Namespace) -> int:
         fig = plot_learned_vs_unlearned(cond, level=args.level, combine=args.combine)
         written += save_figure(fig, out / f"success_{_slug(name)}", formats=args.formats)
     for group in ("unlearned", "learned", "combined"):
-        fig = plot_condition_comparison(list(conditions.values()), group=group, level=args.level, combine=args.combine)
+        marks = {"all": PAPER_UNLEARNED} if args.paper_marks and group == "unlearned" else None
+        fig = plot_condition_comparison(
+            list(conditions.values()), group=group, level=args.level, combine=args.combine, marks=marks
+        )
         written += save_figure(fig, out / f"{group}_by_condition", formats=args.formats)
+    (out / "per_verb.md").write_text(verb_table(runs_by_condition, block=args.block))
+    written.append(out / "per_verb.md")
 
     exc_name, ctrl_name, note = _pair_exception_conditions(conditions, args.exceptions, args.control)
     if note:
@@ -288,17 +305,31 @@ def _with_threads(command):
     return run
 
 
-def _cmd_collect_latents(args: argparse.Namespace) -> int:
-    import time
-
-    from torchrl_cdd.analysis.composition import collect_command_latents
+def _load_agent(args: argparse.Namespace) -> LoadedAgent:
+    """The agent of ``--checkpoint``, or the shipped robot for ``--pretrained`` (:mod:`torchrl_cdd.pretrained`)."""
+    from torchrl_cdd.pretrained import robot_weights
     from torchrl_cdd.trainers.checkpoint import CheckpointError
     from torchrl_cdd.trainers.trained_agent import load_agent
 
     try:
-        loaded = load_agent(args.checkpoint)
+        return load_agent(robot_weights() if args.pretrained else args.checkpoint)
     except CheckpointError as err:
         raise ValueError(str(err)) from err
+
+
+def _agent_source(p: argparse.ArgumentParser) -> None:
+    """``--checkpoint PATH`` or ``--pretrained``, one of them."""
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="a run's checkpoint or weights file, or its run directory")
+    source.add_argument("--pretrained", action="store_true", help="the robot shipped in the package")
+
+
+def _cmd_collect_latents(args: argparse.Namespace) -> int:
+    import time
+
+    from torchrl_cdd.analysis.composition import collect_command_latents
+
+    loaded = _load_agent(args)
     goals = loaded.vocabulary.goals("all")
     print(
         f"checkpoint {loaded.path} (epoch {loaded.epoch}, vocabulary {loaded.vocabulary.name}): "
@@ -331,13 +362,8 @@ def _cmd_collect_latents(args: argparse.Namespace) -> int:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from torchrl_cdd.analysis.planning import mental_plan
-    from torchrl_cdd.trainers.checkpoint import CheckpointError
-    from torchrl_cdd.trainers.trained_agent import load_agent
 
-    try:
-        loaded = load_agent(args.checkpoint)
-    except CheckpointError as err:
-        raise ValueError(str(err)) from err
+    loaded = _load_agent(args)
     plan = mental_plan(
         loaded,
         Goal.parse(args.goal),
@@ -383,6 +409,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--exceptions", help="the condition with the exception swap")
     p.add_argument("--control", help="the pseudo-exception control condition")
+    p.add_argument("--conditions", nargs="+", help="draw only these conditions (subfolder names; default: all)")
+    p.add_argument(
+        "--paper-marks", action="store_true", help="mark the paper's unlearned-goal success on the comparison's 'all'"
+    )
+    p.add_argument("--block", type=int, default=1000, help="per_verb.md: the learned goals' last epochs (1000)")
     formats(p)
     p.set_defaults(func=_cmd_figures)
 
@@ -412,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_planning)
 
     p = sub.add_parser("collect-latents", help="command latents of a trained agent over every goal (for pca)")
-    p.add_argument("--checkpoint", required=True, help="a run's checkpoint (or the run directory: checkpoints/last.pt)")
+    _agent_source(p)
     p.add_argument("--out", required=True, help="the .npz to write")
     p.add_argument("--episodes-per-goal", type=int, default=5, help="episodes per goal (5)")
     p.add_argument("--seed", type=int, default=0)
@@ -424,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_with_threads(_cmd_collect_latents))
 
     p = sub.add_parser("plan", help="mental planning from a checkpoint (Fig. 6)")
-    p.add_argument("--checkpoint", required=True, help="a run's checkpoint (or the run directory: checkpoints/last.pt)")
+    _agent_source(p)
     p.add_argument("--goal", required=True, help='the command, e.g. "touch the top yellow pillar"')
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--seed", type=int, default=0, help="seeds the scene and the agent's draws")

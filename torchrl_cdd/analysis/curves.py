@@ -30,6 +30,7 @@ share one axis.
 from __future__ import annotations
 
 import csv
+import gzip
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -191,7 +192,8 @@ def _parse_flag(value: str) -> int:
 
 
 def read_episodes(path: str | Path) -> Episodes:
-    """Read an ``episodes.csv`` (docs/training.rst). Column order is free; every column must be there.
+    """Read an ``episodes.csv`` (docs/training.rst), plain or gzip-compressed (``episodes.csv.gz``, as the
+    committed runs under ``docs/_static/development/`` are). Column order is free; every column must be there.
 
     Raises:
         FileNotFoundError: if the file does not exist.
@@ -200,7 +202,7 @@ def read_episodes(path: str | Path) -> Episodes:
             checkpoint): such a file is refused rather than averaged.
     """
     path = Path(path)
-    with path.open(newline="") as f:
+    with gzip.open(path, "rt", newline="") if path.suffix == ".gz" else path.open(newline="") as f:
         reader = csv.reader(f)
         try:
             header = [h.strip() for h in next(reader)]
@@ -270,24 +272,34 @@ class Run:
     episodes: Episodes
 
 
+#: The names of a run's episodes file, in the order a folder is searched: a live run's, then a committed one's.
+EPISODE_FILES: tuple[str, ...] = ("episodes.csv", "episodes.csv.gz")
+
+
+def episodes_file(run_dir: str | Path) -> Path | None:
+    """A run directory's episodes file (:data:`EPISODE_FILES`), or None."""
+    return next((Path(run_dir) / n for n in EPISODE_FILES if (Path(run_dir) / n).is_file()), None)
+
+
 def load_run(run_dir: str | Path) -> Run:
-    """Load a run directory (it must hold ``episodes.csv``)."""
+    """Load a run directory (it must hold ``episodes.csv`` or ``episodes.csv.gz``)."""
     run_dir = Path(run_dir)
-    csv_path = run_dir / "episodes.csv"
-    if not csv_path.is_file():
+    csv_path = episodes_file(run_dir)
+    if csv_path is None:
         raise FileNotFoundError(f"{run_dir} is not a run directory: it has no episodes.csv")
     return Run(path=run_dir, name=run_dir.name, episodes=read_episodes(csv_path))
 
 
 def find_runs(folder: str | Path) -> list[Path]:
-    """Every run directory under ``folder`` (any directory holding ``episodes.csv``, ``folder`` included), sorted.
+    """Every run directory under ``folder`` (any directory holding an episodes file, :data:`EPISODE_FILES`,
+    ``folder`` included), sorted.
 
     This finds the runs of a Hydra multirun (``<sweep_dir>/<job>/episodes.csv``) as well as hand-made layouts.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder} is not a directory")
-    return sorted({p.parent for p in folder.rglob("episodes.csv") if p.is_file()})
+    return sorted({p.parent for name in EPISODE_FILES for p in folder.rglob(name) if p.is_file()})
 
 
 def load_runs(folder: str | Path) -> list[Run]:
@@ -309,10 +321,10 @@ def load_conditions(folder: str | Path) -> dict[str, list[Run]]:
         raise FileNotFoundError(f"{folder} is not a directory")
     conditions: dict[str, list[Run]] = {}
     direct: list[Run] = []
-    if (folder / "episodes.csv").is_file():
+    if episodes_file(folder) is not None:
         direct.append(load_run(folder))
     for child in sorted(p for p in folder.iterdir() if p.is_dir()):
-        if (child / "episodes.csv").is_file():
+        if episodes_file(child) is not None:
             direct.append(load_run(child))
             continue
         paths = find_runs(child)

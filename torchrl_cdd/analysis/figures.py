@@ -30,6 +30,7 @@ from torchrl_cdd.analysis.u_shape import UShapeResult, WelchResult
 from torchrl_cdd.language import COLOURS, SHAPES, VERBS, Goal
 
 __all__ = [
+    "PAPER_UNLEARNED",
     "save_figure",
     "plot_success_curves",
     "plot_learned_vs_unlearned",
@@ -49,6 +50,15 @@ VERB_LETTERS: tuple[str, ...] = ("W", "N", "T", "F", "L", "R")
 _COLOUR_HEX: tuple[str, ...] = ("#FF0000", "#00CC00", "#0000FF", "#00CCCC", "#FF00FF", "#CCCC00")
 _SHAPE_MARKERS: tuple[str, ...] = ("s", "d", "8", "^", "X")
 _GROUP_STYLE = {"learned": ("#1f77b4", "-"), "unlearned": ("#d62728", "-"), "combined": ("#333333", "--")}
+
+
+#: The paper's success on the unlearned goals, all actions (paper, "Effects of curiosity: Experiment 1", and the
+#: 120,000-epoch figure of its supplement): label -> percent, for the "all" panel of paper Fig. 3's comparison.
+PAPER_UNLEARNED: dict[str, float] = {
+    "paper, all curiosity at 60,000 epochs": 85.1,
+    "paper, no curiosity at 120,000": 80.8,
+    "paper, no curiosity at 60,000": 41.0,
+}
 
 
 def save_figure(
@@ -109,6 +119,7 @@ def plot_success_curves(
     linestyles: Mapping[str, str] | None = None,
     max_points: int | None = 2000,
     ylabel: str = "Rolling success rate",
+    marks: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Figure:
     """Rolling success curves, one panel per verb (and "all"), one median line and band per series.
 
@@ -121,6 +132,8 @@ def plot_success_curves(
         colors, linestyles: per series label (defaults: a fixed palette).
         max_points: draw at most this many points per line (None: all).
         ylabel: the y-axis label.
+        marks: panel key -> (label -> success in percent), drawn as labelled dotted horizontal lines, e.g. the
+            paper's values (:data:`PAPER_UNLEARNED`).
     """
     if not series:
         raise ValueError("nothing to plot: no series")
@@ -143,6 +156,22 @@ def plot_success_curves(
         ax.set_ylabel(ylabel)
         _percent_axis(ax)
         ax.grid(alpha=0.3)
+    for ax, key in zip(axes, panels, strict=False):
+        above: float | None = None  # the last label drawn above its line: a close one below goes under its line
+        for label, value in sorted((marks or {}).get(key, {}).items(), key=lambda kv: -kv[1]):
+            under = above is not None and above - value < 8
+            ax.axhline(value, color="0.35", linestyle=":", linewidth=1.0)
+            ax.annotate(
+                f"{label}: {value:g} %",
+                (0.02, value),
+                xycoords=("axes fraction", "data"),
+                xytext=(0, -2 if under else 2),
+                textcoords="offset points",
+                fontsize=7,
+                color="0.25",
+                va="top" if under else "bottom",
+            )
+            above = None if under else value
     for ax in axes[len(panels) :]:
         ax.set_visible(False)
     axes[0].legend(fontsize=8, loc="upper left")
