@@ -299,11 +299,19 @@ def test_bf16_precision_runs_the_world_model_under_autocast_and_keeps_the_rest_f
 
 
 @pytest.mark.parametrize("fidelity", FIDELITIES)
-def test_the_complexity_chart_that_would_repeat_the_kl_chart_is_not_logged(fidelity: str) -> None:
+def test_no_chart_is_a_scaled_copy_of_another(fidelity: str) -> None:
     _, stepper = _stepper(fidelity)
-    metrics = stepper.update(padded_episodes())
-    assert "kl_proprioception" in metrics
-    # β_proprioception = 1: over valid frames only ("improved") the complexity term is the KL itself; the reference
-    # divides by the padded frames too, so there it differs and stays
-    assert ("loss_complexity_proprioception" in metrics) == (fidelity == "reference")
-    assert "loss_complexity_vision" in metrics
+    batch = padded_episodes()
+    metrics = stepper.update(batch)
+    modalities = stepper.losses.free_energy.modalities
+    assert all(f"kl_{m}" in metrics and f"nll_{m}" in metrics for m in modalities)
+    weighted = {f"loss_{t}_{m}" for m in modalities for t in ("complexity", "accuracy")}
+    if fidelity == "improved":  # over valid frames only, β_m·KL_m and υ_m·NLL_m are constant multiples: not logged
+        assert not weighted & set(metrics.keys())
+        return
+    assert weighted <= set(metrics.keys())
+    # the reference divides by the padded frames too: the ratio to the raw measure is the batch's valid fraction,
+    # not a constant of the loss
+    fe = stepper.losses.free_energy
+    ratio = float(metrics["loss_accuracy_vision"]) / (float(fe.upsilon_vision) * float(metrics["nll_vision"]))
+    assert ratio < 1.0

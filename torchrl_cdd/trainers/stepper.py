@@ -122,12 +122,14 @@ class CDDOptimizationStepper(DelayedActorStepper):
         self.losses = losses
         self.fidelity = fidelity
         free_energy = losses.free_energy
-        # β = 1 over valid frames only: the complexity term is the KL itself, logged as train/kl_<m> (read once
-        # here, not on every update: β is a constant of the loss)
-        self._complexity_is_kl = tuple(
-            f"loss_complexity_{m}"
-            for m in free_energy.modalities
-            if float(getattr(free_energy, f"beta_{m}")) == 1.0 and not free_energy.reference_padding_dilution
+        # averaged over valid frames only, the weighted terms β_m·KL_m and υ_m·NLL_m are the logged train/kl_<m>
+        # and train/nll_<m> times a constant (docs/training.rst, "Dashboards"): a chart of each would be a scaled
+        # copy, so they are not logged; the reference's padding dilution divides them by the batch's padded frames
+        # too, which differ from batch to batch, so there they are what the optimiser saw and stay
+        self._scaled_copies = (
+            ()
+            if free_energy.reference_padding_dilution
+            else tuple(f"loss_{term}_{m}" for m in free_energy.modalities for term in ("complexity", "accuracy"))
         )
 
     def update(self, batch: TensorDictBase) -> TensorDictBase:
@@ -177,7 +179,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
                 else:
                     sac = self._joint_sac_steps(batch, actor_step)
 
-        metrics = self.scalar_metrics(fe, sac).exclude(*self._complexity_is_kl)
+        metrics = self.scalar_metrics(fe, sac).exclude(*self._scaled_copies)
         curiosity, mask = losses.curiosity, batch.get(keys.MASK, None)
         for name in curiosity.terms:  # whichever curiosity it is (losses.Curiosity): its own terms
             metrics.set(f"curiosity_{name}", masked_mean(batch.get(curiosity.term_key(name)).detach(), mask))

@@ -33,8 +33,11 @@ DASHBOARD_LAYOUT: dict[str, dict[str, list[str]]] = {
         "learned goals per verb": [r"train/learned/.*"],
     },
     "2 free energy": {
-        "accuracy per modality (negative log-likelihood, lower is better)": [r"loss/accuracy_.*"],
-        "complexity per modality (KL of posterior to prior)": [r"loss/complexity_.*", r"train/kl_.*"],
+        "prediction error per modality (negative log-likelihood, the accuracy term before υ; lower is better)": [
+            r"train/nll_.*",
+            r"loss/accuracy_.*",
+        ],
+        "complexity per modality (KL of posterior to prior, before β)": [r"train/kl_.*", r"loss/complexity_.*"],
     },
     "3 exploration": {
         "alpha (entropy weight)": [r"train/alpha$"],
