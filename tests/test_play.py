@@ -255,6 +255,9 @@ def test_a_run_logs_a_video_numeric_hparams_and_split_timings(tmp_path: Path) ->
     # a boolean stays a boolean (torch's writer makes it the number 0 or 1)
     assert hparams["logger.progress_bar"].WhichOneof("kind") == "bool_value"
     assert hparams["logger.progress_bar"].bool_value is False
+    # a setting left to its default (None) has an empty cell, not the text "None" in a column of numbers
+    assert config.flat()["loss.td_lambda"] is None and "loss.td_lambda" not in hparams
+    assert all(v.WhichOneof("kind") != "string_value" or v.string_value != "None" for v in hparams.values())
     assert metrics == ["train/success", "train/learned", "eval/unlearned"]
     scalars = set(ea.Tags()["scalars"])
     assert {"train/success", "train/learned"} <= scalars  # the metrics have values in the same run

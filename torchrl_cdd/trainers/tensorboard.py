@@ -57,10 +57,11 @@ DASHBOARD_LAYOUT: dict[str, dict[str, list[str]]] = {
 
 def hparam_value(value: object) -> bool | int | float | str:
     """A hyperparameter as TensorBoard's HParams plugin stores it: numbers and booleans as they are (so they sort
-    and filter as numbers), anything else as its text (``None`` as ``"none"``)."""
+    and filter as numbers), anything else as its text. (``None``, a setting left to its default, is not logged at
+    all: :meth:`ResumableTensorboardLogger.log_hparams`.)"""
     if isinstance(value, (bool, int, float, str)):
         return value
-    return "none" if value is None else str(value)
+    return str(value)
 
 
 class ResumableTensorboardLogger(TensorboardLogger):
@@ -114,9 +115,11 @@ class ResumableTensorboardLogger(TensorboardLogger):
         TorchRL's ``log_hparams`` calls ``SummaryWriter.add_hparams``, which opens a timestamped sub-run beside the
         run (each run then appears twice, the copy without scalars) and logs no metric. Here the three HParams
         summaries go into the run's own event file, and TensorBoard reads each metric's value from the run's
-        scalars of that tag.
+        scalars of that tag. A setting whose value is ``None`` (left to its preset's or fidelity's default) is left
+        out, so that its cell is empty rather than the text "None" in a column of numbers (which would make
+        TensorBoard sort and filter the column as text).
         """
-        values = {str(k): hparam_value(v) for k, v in cfg.items()}
+        values = {str(k): hparam_value(v) for k, v in cfg.items() if v is not None}
         writer = self.experiment.file_writer  # the SummaryWriter's public FileWriter (None once it is closed)
         if writer is None:
             raise RuntimeError("the TensorBoard writer is closed: log_hparams needs the run's logger open")
