@@ -38,3 +38,25 @@ napoleon_google_docstring = True
 exclude_patterns = ["_build"]
 html_theme = "alabaster"
 html_static_path = ["_static"]
+
+
+def _write_tag_table(app: object) -> None:
+    """docs/_generated/tag_table.inc: the tag table of training.rst, "Dashboards", from the package's own list
+    (:data:`torchrl_cdd.trainers.tags.TAGS`, whose descriptions the dashboard's charts carry too)."""
+    import re
+    from pathlib import Path
+
+    from torchrl_cdd.trainers.tags import TAGS
+
+    lines = [".. list-table::", "   :header-rows: 1", "   :widths: 40 60", "", "   * - Tag", "     - What"]
+    for tag, text in TAGS:
+        lines += [f"   * - ``{tag}``", "     - " + re.sub(r"`([^`]+)`", r"``\1``", text)]
+    out = Path(__file__).parent / "_generated" / "tag_table.inc"
+    out.parent.mkdir(exist_ok=True)
+    text = "\n".join(lines) + "\n"
+    if not out.exists() or out.read_text() != text:
+        out.write_text(text)
+
+
+def setup(app: object) -> None:
+    app.connect("builder-inited", _write_tag_table)

@@ -26,16 +26,13 @@ def test_the_docs_build_without_warnings(tmp_path: Path) -> None:
 
 
 def _documented_tag_patterns() -> dict[str, re.Pattern[str]]:
-    """The first column of the tag table in docs/training.rst, each ``<name>`` a placeholder for one path part."""
+    """The tags of the package's list (:data:`~torchrl_cdd.trainers.tags.TAGS`), which docs/training.rst includes
+    as its tag table; each ``<name>`` a placeholder for one path part."""
+    from torchrl_cdd.trainers.tags import TAGS, tag_pattern
+
     text = (ROOT / "docs" / "training.rst").read_text()
-    table = text[text.index(".. list-table::", text.index("Dashboards")) :]
-    table = table[: table.index("Besides the scalars")]
-    names = re.findall(r"^   \* - ``([^`]+)``", table, flags=re.MULTILINE)
-    assert names, "no tag table found in docs/training.rst"
-    return {
-        n: re.compile("^" + re.sub(r"<[a-z]+>", "[^/]+", re.escape(n).replace(r"\<", "<").replace(r"\>", ">")) + "$")
-        for n in names
-    }
+    assert ".. include:: _generated/tag_table.inc" in text[text.index("Dashboards") :]
+    return {name: tag_pattern(name) for name, _ in TAGS}
 
 
 def test_the_documented_tags_are_the_tags_a_run_writes(tmp_path: Path) -> None:
@@ -57,3 +54,13 @@ def test_the_documented_tags_are_the_tags_a_run_writes(tmp_path: Path) -> None:
     assert not undocumented, f"tags written but not in docs/training.rst: {undocumented}"
     unwritten = sorted(n for n, p in patterns.items() if not any(p.match(t) for t in written))
     assert unwritten == ["train/exception"], f"documented tags no run wrote: {unwritten}"
+    # each chart carries its tag's description (TensorBoard keeps a tag's first metadata)
+    from tensorboard.backend.event_processing.plugin_event_accumulator import EventAccumulator
+
+    from torchrl_cdd.trainers.tags import tag_description
+
+    events = EventAccumulator(str(tmp_path / "tb"))
+    events.Reload()
+    described = {tag: events.SummaryMetadata(tag).summary_description for tag in written}
+    assert all(described[tag] == tag_description(tag) for tag in written), described
+    assert described["train/alpha"].startswith("α, the entropy temperature")

@@ -14,7 +14,10 @@ from tensorboard.compat.proto.summary_pb2 import Summary
 from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
 from torch.utils.tensorboard import SummaryWriter
 from torch.utils.tensorboard.summary import hparams as hparams_summaries
+from torch.utils.tensorboard.summary import scalar as scalar_summary
 from torchrl.record.loggers import TensorboardLogger
+
+from torchrl_cdd.trainers.tags import tag_description
 
 __all__ = ["ResumableTensorboardLogger", "HPARAM_METRICS", "DASHBOARD_LAYOUT", "hparam_value"]
 
@@ -75,7 +78,22 @@ class ResumableTensorboardLogger(TensorboardLogger):
 
     def __init__(self, exp_name: str, log_dir: str = "tb_logs", *, purge_step: int | None = None) -> None:
         self.purge_step = purge_step
+        self._described: set[str] = set()
         super().__init__(exp_name=exp_name, log_dir=log_dir)
+
+    def log_scalar(self, name: str, value: float, step: int | None = None) -> None:
+        """TorchRL's ``log_scalar``; the first value of a tag carries its chart's description
+        (:func:`~torchrl_cdd.trainers.tags.tag_description`, the docs' tag table), which TensorBoard shows on the
+        chart (it keeps the first metadata of a tag). ``SummaryWriter.add_scalar`` takes no description."""
+        description = None if name in self._described else tag_description(name)
+        self._described.add(name)
+        writer = self.experiment.file_writer
+        if description is None or writer is None:
+            super().log_scalar(name, value, step)
+            return
+        summary = scalar_summary(name, float(value))
+        summary.value[0].metadata.summary_description = description
+        writer.add_summary(summary, step)
 
     def _create_experiment(self) -> SummaryWriter:
         return SummaryWriter(log_dir=str(os.path.join(self.log_dir, self.exp_name)), purge_step=self.purge_step)
