@@ -1,11 +1,13 @@
-"""Draw docs/_static/dashboard.png: a screenshot of TensorBoard's scalar dashboard for one training run.
+"""Draw a screenshot of TensorBoard's dashboard for one training run (docs/_static/dashboard*.png).
 
 It starts ``tensorboard --logdir <run>/tb`` on a free local port, waits until the server answers, points headless
-Chromium at the time-series page filtered by ``--tags`` (a regular expression over tag names), saves the
-screenshot and stops the server. It needs the ``tensorboard`` package and a ``chromium`` (or ``google-chrome``)
-binary on the PATH.
+Chromium at ``--page`` (``scalars``: the scalar page filtered by ``--tags``, a regular expression over tag names;
+``custom_scalars``: the run's Custom Scalars layout, the dashboard's first tab), saves the screenshot and stops the
+server. It needs the ``tensorboard`` package and a ``chromium`` (or ``google-chrome``) binary on the PATH.
 
     python docs/render_dashboard.py outputs/learning_check --out docs/_static/dashboard.png
+    python docs/render_dashboard.py outputs/smoke/seed0 --page custom_scalars --size 1600,1750 \
+        --out docs/_static/dashboard_custom_scalars.png
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/_static/dashboard.png"))
     parser.add_argument("--tags", default="train/|curiosity/|eval/unlearned$", help="regex over the tags shown")
     parser.add_argument("--size", default="1600,1100", help="window size W,H in pixels")
-    parser.add_argument("--wait-ms", type=int, default=20000, help="virtual time Chromium gives the page to draw")
+    parser.add_argument("--page", choices=("scalars", "custom_scalars"), default="scalars", help="which tab")
+    parser.add_argument("--wait-ms", type=int, default=60000, help="virtual time Chromium gives the page to draw")
     args = parser.parse_args()
     logdir = args.run / "tb" if (args.run / "tb").is_dir() else args.run
     if not any(logdir.rglob("events.out.tfevents*")):
@@ -61,7 +64,9 @@ def main() -> None:
 
     port = free_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "tensorboard.main", "--logdir", str(logdir), "--port", str(port), "--host", "127.0.0.1"],
+        # a relative logdir from its parent folder: TensorBoard shows the logdir's path, which would otherwise be local
+        [sys.executable, "-m", "tensorboard.main", "--logdir", logdir.name, "--port", str(port), "--host", "127.0.0.1"],
+        cwd=logdir.resolve().parent,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -69,6 +74,8 @@ def main() -> None:
         base = f"http://127.0.0.1:{port}"
         wait_for(base + "/data/logdir", timeout=60)
         url = f"{base}/#scalars&" + urllib.parse.urlencode({"tagFilter": args.tags, "_smoothingWeight": 0.6})
+        if args.page == "custom_scalars":
+            url = f"{base}/#custom_scalars"
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory() as profile:
             subprocess.run(
@@ -77,6 +84,13 @@ def main() -> None:
                     "--headless=new",
                     "--no-sandbox",
                     "--disable-gpu",
+                    # this closed network refuses Chromium's background connections, many at a time
+                    "--disable-quic",
+                    "--no-first-run",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--disable-sync",
+                    "--run-all-compositor-stages-before-draw",
                     "--hide-scrollbars",
                     f"--user-data-dir={profile}",
                     f"--window-size={args.size}",
