@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections import Counter
 
 import numpy as np
@@ -493,8 +494,13 @@ def test_gymnasium_env_passes_check_env():
     # gymnasium's render check makes the env in every declared mode; headless, "human" (a window) is not declared
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         assert env.unwrapped.metadata["render_modes"] == ["rgb_array"]
-    check_env(env.unwrapped)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning either: proprioception's bounds are finite (float32's range)
+        check_env(env.unwrapped)
     env_render_passive_checker(env.unwrapped)
+    proprioception = env.observation_space[keys.PROPRIOCEPTION]
+    assert proprioception.contains(np.array([1.7, -0.2, 3.0, 0.5], dtype=np.float32))  # past a limit: not clipped
+    assert not proprioception.contains(np.array([np.nan, 0.0, 0.0, 0.0], dtype=np.float32))
     obs, info = env.reset(seed=0, options={"goal": "push left red cone"})
     assert env.unwrapped.goal == Goal.parse("push left red cone") and info["command_text"] == "push left red cone"
     assert obs[keys.FEEDBACK].tolist() == [0, 0, 0] and info[keys.SUCCESS] is False

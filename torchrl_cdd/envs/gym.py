@@ -39,6 +39,9 @@ if TYPE_CHECKING:
 __all__ = ["CDDGymEnv", "GYM_ID", "register_gym_env"]
 
 
+#: float32's finite range, proprioception's bounds in the gymnasium space (the class docstring says why).
+FLOAT32_RANGE: tuple[float, float] = (float(np.finfo(np.float32).min), float(np.finfo(np.float32).max))
+
 _OBSERVATION_KEYS = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.COMMAND, keys.FEEDBACK)
 
 
@@ -51,10 +54,12 @@ class CDDGymEnv(gymnasium.Env):
     """Curiosity-driven development task as a ``gymnasium.Env`` with a ``Dict`` observation space.
 
     Observation keys: ``vision`` (4, 16, 16) float32 in [0, 1], ``touch`` (16,) float32 in [0, 1],
-    ``proprioception`` (4,) float32, ``command`` and ``feedback`` (3,) int64 token ids in [0, 18). Proprioception is
-    declared unbounded (gymnasium's checker warns about that): the joint angles and speeds are normalised to
-    [0, 1] by their software limits, but, as in the reference, not clipped, and a joint pushed past its limit (or
-    a speed past 8 rad/s by a collision) reads outside [0, 1] (reference_code.rst §1.9).
+    ``proprioception`` (4,) float32, ``command`` and ``feedback`` (3,) int64 token ids in [0, 18). Proprioception's
+    bounds are float32's finite range (:data:`FLOAT32_RANGE`: any finite value, not NaN or ±inf, which the
+    checker's ``contains`` then refuses): the joint angles and speeds are normalised to [0, 1] by their software
+    limits, but, as in the reference, not clipped, and a joint pushed past its limit (or a speed past 8 rad/s by a
+    collision) reads outside [0, 1] (reference_code.rst §1.9), so no tighter bound holds. (The TorchRL env's spec
+    is ``Unbounded``, TorchRL's name for the same.)
     ``info`` holds ``success`` (bool), ``goal`` (the real goal's indices), ``goal_is_train``, ``command_text``,
     ``feedback_text`` and ``is_exception``.
 
@@ -97,7 +102,9 @@ class CDDGymEnv(gymnasium.Env):
             {
                 keys.VISION: spaces.Box(0.0, 1.0, shape=(4, size, size), dtype=np.float32),
                 keys.TOUCH: spaces.Box(0.0, 1.0, shape=(TOUCH_SIZE,), dtype=np.float32),
-                keys.PROPRIOCEPTION: spaces.Box(-np.inf, np.inf, shape=(PROPRIOCEPTION_SIZE,), dtype=np.float32),
+                keys.PROPRIOCEPTION: spaces.Box(
+                    FLOAT32_RANGE[0], FLOAT32_RANGE[1], shape=(PROPRIOCEPTION_SIZE,), dtype=np.float32
+                ),
                 keys.COMMAND: spaces.MultiDiscrete([NUM_TOKENS] * VOICE_LENGTH, dtype=np.int64),
                 keys.FEEDBACK: spaces.MultiDiscrete([NUM_TOKENS] * VOICE_LENGTH, dtype=np.int64),
             }
