@@ -166,26 +166,95 @@ def _pair_exception_conditions(
     return exceptions, control, ""
 
 
-def _cmd_figures(args: argparse.Namespace) -> int:
-    root, out = Path(args.runs), Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    runs_by_condition = {}
+def _conditions_to_draw(root: Path, names: Sequence[str] | None) -> dict[str, list[Run]]:
+    """The runs of each condition under ``root`` (only ``names``, if given) that have episodes."""
     found = load_conditions(root)
-    unknown = sorted(set(args.conditions or ()) - set(found))
+    unknown = sorted(set(names or ()) - set(found))
     if unknown:
         raise ValueError(f"no condition {', '.join(map(repr, unknown))} under {root} (its conditions: {sorted(found)})")
+    runs_by_condition = {}
     for name, runs in found.items():
-        if args.conditions and name not in args.conditions:
+        if names and name not in names:
             continue
-        kept = [r for r in runs if len(r.episodes)]
         for r in runs:
             if not len(r.episodes):
                 print(f"skipping {r.path}: episodes.csv has no rows yet")
+        kept = [r for r in runs if len(r.episodes)]
         if kept:
             runs_by_condition[name] = kept
     if not runs_by_condition:
         raise ValueError(f"no run under {root} has any episode yet")
+    return runs_by_condition
+
+
+def _exception_figures(
+    args: argparse.Namespace,
+    conditions: dict[str, ConditionCurves],
+    runs_by_condition: dict[str, list[Run]],
+    out: Path,
+) -> list[Path]:
+    """Paper Fig. 7 and the U-shape statistics, where a condition has the exception swap."""
+    exc_name, ctrl_name, note = _pair_exception_conditions(conditions, args.exceptions, args.control)
+    if note:
+        print(note)
+    if exc_name is None:
+        return []
+    labels = (exc_name, ctrl_name or "control")
+    ctrl_runs = runs_by_condition[ctrl_name] if ctrl_name else []
+    report, exc_curves, exc_results, ctrl_curves, ctrl_results, welch = _u_shape_report(
+        runs_by_condition[exc_name], ctrl_runs, args.u_window, labels
+    )
+    print(_score_table(f"U-shape scores, {exc_name}", runs_by_condition[exc_name], exc_results))
+    if ctrl_name:
+        print(_score_table(f"U-shape scores, {ctrl_name}", ctrl_runs, ctrl_results))
+    if welch is not None:
+        print(welch.summary(exc_name, ctrl_name or "control"))
+    (out / "u_shape.json").write_text(json.dumps(report, indent=2))
+    written = [out / "u_shape.json"]
+    fig = plot_exception_curves(
+        exc_curves,
+        ctrl_curves,
+        exception_results=exc_results,
+        control_results=ctrl_results if ctrl_name else None,
+        labels=labels,
+        names=([r.name for r in runs_by_condition[exc_name]], [r.name for r in ctrl_runs]),
+    )
+    written += save_figure(fig, out / "exception_curves", formats=args.formats)
+    if ctrl_name:
+        fig = plot_u_scores([r.score for r in exc_results], [r.score for r in ctrl_results], welch, labels=labels)
+        written += save_figure(fig, out / "u_shape_scores", formats=args.formats)
+    return written
+
+
+def _saved_array_figures(root: Path, out: Path, formats: Sequence[str]) -> list[Path]:
+    """Paper Figs. 5, 6 and 8 from the command latents and mental plans saved under ``root``."""
+    written: list[Path] = []
+    exception_goals = tuple(paper_exceptions().goals)
+    for path in sorted(root.rglob("command_latents*.npz")):
+        latents = CommandLatents.load(path)
+        rel = path.relative_to(root).with_suffix("")
+        lowered = str(rel).lower()
+        is_swap = "exception" in lowered and not any(w in lowered for w in ("pseudo", "control"))
+        highlight = exception_goals if is_swap else ()
+        fig = plot_command_pca(command_latent_pca(latents), title=f"{rel}", highlight=highlight)
+        written += save_figure(fig, out / f"pca_{_slug(str(rel))}", formats=formats)
+    for path in sorted(root.rglob("mental_planning*.npz")):
+        arrays = load_planning_arrays(path)
+        rel = path.relative_to(root).with_suffix("")
+        error = imagined_vision_error(arrays["imagined"], arrays["truth"])
+        print(f"{rel}: imagined-vs-real vision MSE per step {np.array2string(error, precision=4)}")
+        fig = plot_mental_planning(
+            arrays["truth"], arrays["imagined"], arrays["real_views"], title=arrays["title"] or str(rel)
+        )
+        written += save_figure(fig, out / f"planning_{_slug(str(rel))}", formats=formats)
+    return written
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    root, out = Path(args.runs), Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    runs_by_condition = _conditions_to_draw(root, args.conditions)
     conditions = {
         name: condition_curves(runs, name=name, window=args.window, exception_window=args.exception_window)
         for name, runs in runs_by_condition.items()
@@ -202,54 +271,8 @@ def _cmd_figures(args: argparse.Namespace) -> int:
         written += save_figure(fig, out / f"{group}_by_condition", formats=args.formats)
     (out / "per_verb.md").write_text(verb_table(runs_by_condition, block=args.block))
     written.append(out / "per_verb.md")
-
-    exc_name, ctrl_name, note = _pair_exception_conditions(conditions, args.exceptions, args.control)
-    if note:
-        print(note)
-    if exc_name is not None:
-        labels = (exc_name, ctrl_name or "control")
-        ctrl_runs = runs_by_condition[ctrl_name] if ctrl_name else []
-        report, exc_curves, exc_results, ctrl_curves, ctrl_results, welch = _u_shape_report(
-            runs_by_condition[exc_name], ctrl_runs, args.u_window, labels
-        )
-        print(_score_table(f"U-shape scores, {exc_name}", runs_by_condition[exc_name], exc_results))
-        if ctrl_name:
-            print(_score_table(f"U-shape scores, {ctrl_name}", ctrl_runs, ctrl_results))
-        if welch is not None:
-            print(welch.summary(exc_name, ctrl_name or "control"))
-        (out / "u_shape.json").write_text(json.dumps(report, indent=2))
-        written.append(out / "u_shape.json")
-        fig = plot_exception_curves(
-            exc_curves,
-            ctrl_curves,
-            exception_results=exc_results,
-            control_results=ctrl_results if ctrl_name else None,
-            labels=labels,
-            names=([r.name for r in runs_by_condition[exc_name]], [r.name for r in ctrl_runs]),
-        )
-        written += save_figure(fig, out / "exception_curves", formats=args.formats)
-        if ctrl_name:
-            fig = plot_u_scores([r.score for r in exc_results], [r.score for r in ctrl_results], welch, labels=labels)
-            written += save_figure(fig, out / "u_shape_scores", formats=args.formats)
-
-    exception_goals = tuple(paper_exceptions().goals)
-    for path in sorted(root.rglob("command_latents*.npz")):
-        latents = CommandLatents.load(path)
-        rel = path.relative_to(root).with_suffix("")
-        lowered = str(rel).lower()
-        is_swap = "exception" in lowered and not any(w in lowered for w in ("pseudo", "control"))
-        highlight = exception_goals if is_swap else ()
-        fig = plot_command_pca(command_latent_pca(latents), title=f"{rel}", highlight=highlight)
-        written += save_figure(fig, out / f"pca_{_slug(str(rel))}", formats=args.formats)
-    for path in sorted(root.rglob("mental_planning*.npz")):
-        arrays = load_planning_arrays(path)
-        rel = path.relative_to(root).with_suffix("")
-        error = imagined_vision_error(arrays["imagined"], arrays["truth"])
-        print(f"{rel}: imagined-vs-real vision MSE per step {np.array2string(error, precision=4)}")
-        fig = plot_mental_planning(
-            arrays["truth"], arrays["imagined"], arrays["real_views"], title=arrays["title"] or str(rel)
-        )
-        written += save_figure(fig, out / f"planning_{_slug(str(rel))}", formats=args.formats)
+    written += _exception_figures(args, conditions, runs_by_condition, out)
+    written += _saved_array_figures(root, out, args.formats)
     print(f"wrote {len(written)} files to {out}")
     for p in written:
         print(f"  {p}")
@@ -385,15 +408,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m torchrl_cdd.analysis", description="Figures and statistics of torchrl-cdd training runs."
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+def _formats(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--formats", nargs="+", default=["png", "svg"], choices=["png", "svg", "pdf"])
 
-    def formats(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--formats", nargs="+", default=["png", "svg"], choices=["png", "svg", "pdf"])
 
+def _add_figures_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="draw every figure a folder of runs allows")
     p.add_argument("--runs", required=True, help="folder of conditions (subfolders) holding runs")
     p.add_argument("--out", required=True, help="output directory")
@@ -414,34 +433,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--paper-marks", action="store_true", help="mark the paper's unlearned-goal success on the comparison's 'all'"
     )
     p.add_argument("--block", type=int, default=1000, help="per_verb.md: the learned goals' last epochs (1000)")
-    formats(p)
+    _formats(p)
     p.set_defaults(func=_cmd_figures)
 
-    p = sub.add_parser("u-shape", help="U-shape scores and the one-tailed Welch t-test")
-    p.add_argument("--exceptions", required=True, help="folder of the exception runs")
-    p.add_argument("--control", required=True, help="folder of the pseudo-exception control runs")
-    p.add_argument("--window", type=int, default=10_000, help="rolling window of the exception curves (10000)")
-    p.add_argument("--out", help="also write u_shape.json and the figures here")
-    formats(p)
-    p.set_defaults(func=_cmd_u_shape)
 
-    p = sub.add_parser("pca", help="PCA panels of saved command latents")
-    p.add_argument("--latents", required=True, help=".npz with points, verb, colour, shape")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--title", default="")
-    p.add_argument("--highlight", nargs="*", default=[], help='goals to circle, e.g. "watch magenta pillar"')
-    p.add_argument("--random-state", type=int, default=42)
-    p.add_argument("--tensorboard", help="also write the embedding projector files to this log dir")
-    formats(p)
-    p.set_defaults(func=_cmd_pca)
-
-    p = sub.add_parser("planning", help="mental-planning strip and per-step vision error")
-    p.add_argument("--arrays", required=True, help=".npz with truth, imagined (and real_views, title)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--depth", action="store_true", help="add the depth rows")
-    formats(p)
-    p.set_defaults(func=_cmd_planning)
-
+def _add_agent_commands(sub: argparse._SubParsersAction) -> None:
+    """The two commands that run a trained agent: ``collect-latents`` and ``plan``."""
     p = sub.add_parser("collect-latents", help="command latents of a trained agent over every goal (for pca)")
     _agent_source(p)
     p.add_argument("--out", required=True, help="the .npz to write")
@@ -467,8 +464,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--threads", type=int, default=1, help="torch CPU threads (1: the one-step model calls are fastest on one)"
     )
-    formats(p)
+    _formats(p)
     p.set_defaults(func=_with_threads(_cmd_plan))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m torchrl_cdd.analysis", description="Figures and statistics of torchrl-cdd training runs."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_figures_command(sub)
+    p = sub.add_parser("u-shape", help="U-shape scores and the one-tailed Welch t-test")
+    p.add_argument("--exceptions", required=True, help="folder of the exception runs")
+    p.add_argument("--control", required=True, help="folder of the pseudo-exception control runs")
+    p.add_argument("--window", type=int, default=10_000, help="rolling window of the exception curves (10000)")
+    p.add_argument("--out", help="also write u_shape.json and the figures here")
+    _formats(p)
+    p.set_defaults(func=_cmd_u_shape)
+
+    p = sub.add_parser("pca", help="PCA panels of saved command latents")
+    p.add_argument("--latents", required=True, help=".npz with points, verb, colour, shape")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--title", default="")
+    p.add_argument("--highlight", nargs="*", default=[], help='goals to circle, e.g. "watch magenta pillar"')
+    p.add_argument("--random-state", type=int, default=42)
+    p.add_argument("--tensorboard", help="also write the embedding projector files to this log dir")
+    _formats(p)
+    p.set_defaults(func=_cmd_pca)
+
+    p = sub.add_parser("planning", help="mental-planning strip and per-step vision error")
+    p.add_argument("--arrays", required=True, help=".npz with truth, imagined (and real_views, title)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--depth", action="store_true", help="add the depth rows")
+    _formats(p)
+    p.set_defaults(func=_cmd_planning)
+
+    _add_agent_commands(sub)
     return parser
 
 

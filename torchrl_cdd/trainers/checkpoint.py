@@ -64,7 +64,9 @@ class SettingsMismatchError(CheckpointError):
     """The checkpoint was written by a run whose fixed settings (the fingerprint) differ from this run's."""
 
 
-def _payload(epoch: int, state: Mapping[str, Any], fingerprint: Mapping[str, Any], format: str, extra: Any) -> dict:
+def _payload(
+    epoch: int, state: Mapping[str, Any], fingerprint: Mapping[str, Any], format: str, extra: Mapping[str, Any] | None
+) -> dict:
     return {
         **dict(extra or {}),
         "format": format,

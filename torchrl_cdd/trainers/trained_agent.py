@@ -177,24 +177,10 @@ def load_agent(
     state = payload["state"]
     if not isinstance(state, Mapping):
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: its state is a {type(state).__name__}, not a dict")
-    architecture = fingerprint.get("architecture", "cdd")
-    if architecture != "cdd":
-        raise CheckpointError(
-            f"checkpoint {str(ckpt)!r} is of a {architecture!r} agent; loading it needs the paper's agent ('cdd'), "
-            "whose world model has command latents and decoders"
-        )
-    missing = [k for k in ("hidden_size", "agent_voice") if k not in fingerprint]
-    if missing:
-        raise CheckpointError(f"checkpoint {str(ckpt)!r}: the fingerprint lacks {missing}, needed to rebuild the agent")
-    for k in ("world_model", "sac"):
-        if k not in state:
-            raise CheckpointError(f"checkpoint {str(ckpt)!r} holds no {k!r} state")
-    hidden_size, agent_voice = fingerprint["hidden_size"], fingerprint["agent_voice"]
-    if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
-        raise CheckpointError(f"checkpoint {str(ckpt)!r}: bad hidden_size {hidden_size!r} in the fingerprint")
+    hidden_size, agent_voice = _agent_settings(fingerprint, state, ckpt)
     task = _task(fingerprint, ckpt, vocabulary_override)
     fidelity = _fidelity(fingerprint, ckpt)
-    agent = make_agent(hidden_size=hidden_size, agent_voice=bool(agent_voice), fidelity=fidelity, device="cpu")
+    agent = make_agent(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity, device="cpu")
     _load_weights(agent.world_model, state["world_model"], "world model", ckpt)
     _load_weights(agent.actor, actor_state_dict(state["sac"]), "actor", ckpt)
     agent.to(device)
@@ -211,6 +197,27 @@ def load_agent(
         device=device,
         fidelity=fidelity,
     )
+
+
+def _agent_settings(fingerprint: Mapping[str, Any], state: Mapping[str, Any], ckpt: Path) -> tuple[int, bool]:
+    """The agent's ``hidden_size`` and ``agent_voice`` from the fingerprint, once the checkpoint is known to be of
+    the paper's agent and to hold its world model's and SAC loss's states."""
+    architecture = fingerprint.get("architecture", "cdd")
+    if architecture != "cdd":
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r} is of a {architecture!r} agent; loading it needs the paper's agent ('cdd'), "
+            "whose world model has command latents and decoders"
+        )
+    missing = [k for k in ("hidden_size", "agent_voice") if k not in fingerprint]
+    if missing:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: the fingerprint lacks {missing}, needed to rebuild the agent")
+    for k in ("world_model", "sac"):
+        if k not in state:
+            raise CheckpointError(f"checkpoint {str(ckpt)!r} holds no {k!r} state")
+    hidden_size = fingerprint["hidden_size"]
+    if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: bad hidden_size {hidden_size!r} in the fingerprint")
+    return hidden_size, bool(fingerprint["agent_voice"])
 
 
 def _task(fingerprint: Mapping[str, Any], ckpt: Path, vocabulary_override: Vocabulary | None) -> Task:
