@@ -72,12 +72,18 @@ def test_the_cards_rates_are_the_committed_rows(card: dict) -> None:
 
 
 def test_the_robot_replays_the_first_goals_of_its_runs_sweep(robot, card: dict) -> None:
+    """On the machine that trained it the replay is the recorded sweep episode for episode (the slow test below
+    checks the whole sweep there); another CPU model rounds the last bits otherwise, and an episode may end a step
+    or an outcome apart, so here one of the eight may differ."""
     assert robot.epoch == card["epochs"] and robot.seed == card["seed"]
-    played = robot.evaluator().sweep(robot.epoch, modes=(True,), splits=("train",), max_goals=6)
-    recorded = [r for r in _sweep_rows(card) if r["split"] == "train"][:6]
-    assert [(r.verb, r.colour, r.shape, r.success, r.steps) for r in played] == [
-        (int(r["verb"]), int(r["colour"]), int(r["shape"]), int(r["success"]), int(r["steps"])) for r in recorded
+    played = robot.evaluator().sweep(robot.epoch, modes=(True,), splits=("train",), max_goals=8)
+    recorded = [r for r in _sweep_rows(card) if r["split"] == "train"][:8]
+    assert [(r.verb, r.colour, r.shape) for r in played] == [
+        (int(r["verb"]), int(r["colour"]), int(r["shape"])) for r in recorded
     ]
+    same = [(p.success, p.steps) == (int(r["success"]), int(r["steps"])) for p, r in zip(played, recorded, strict=True)]
+    assert sum(same) >= 7, same
+    assert 0 < sum(int(r["success"]) for r in recorded) < 8  # the goals tell a trained robot from a random one
 
 
 def test_play_pretrained_films_a_command_in_the_current_folder(tmp_path: Path, monkeypatch, capsys) -> None:
@@ -109,6 +115,7 @@ def test_a_run_folder_with_only_its_weights_loads(tmp_path: Path, robot) -> None
 
 @pytest.mark.slow
 def test_play_pretrained_split_all_prints_the_cards_replay(card: dict, capsys) -> None:
+    """The full sweep's replay, exactly as the card records it (on the machine that trained the robot)."""
     assert main(["--pretrained", "--split", "all", "--deterministic"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == f"the deterministic sweep of run seed {card['seed']} at epoch {card['epochs']:,}"
