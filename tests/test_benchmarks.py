@@ -73,6 +73,7 @@ def test_prediction_interval_of_one_more_seed() -> None:
     assert all(math.isnan(v) for v in fidelity.prediction_interval([1.0]))
 
 
+@pytest.mark.slow  # about a minute of training and timing on a busy 2-core machine
 def test_vmap_update_speed_prints_its_table() -> None:
     script = str(ROOT / "benchmarks" / "vmap_update_speed.py")
     proc = subprocess.run(
@@ -187,6 +188,7 @@ def test_pack_strips_the_machines_folders_from_the_time_record() -> None:
     assert development_report.strip_local_paths("1/2 of it, and a ratio 3/4") == "1/2 of it, and a ratio 3/4"
 
 
+@pytest.mark.slow  # about a minute of training and timing on a busy 2-core machine
 def test_probe_report_tables_a_real_run(tmp_path: Path) -> None:
     """A short real run packed as a probe: its blocks, its unlearned curve, the diagnostics and the cost."""
     import probe_report
