@@ -5,7 +5,8 @@ unchanged, and writes its card ``robot.json``: the run's preset, seed, epochs an
 provenance), the folder of its committed rows, the weights' SHA-256, and the success rates measured in the run,
 recounted from those committed rows (``episodes.csv``, as ``development_report.py`` counts them):
 
-* ``learned_training``: the training episodes on learned goals over the last ``--block`` epochs;
+* ``learned_training_<first>_<last>``: the training episodes on learned goals over the last ``--block`` epochs
+  (``learned_training_9001_10000``);
 * ``learned_sweep_deterministic``, ``learned_sweep_stochastic``, ``unlearned_sweep_deterministic`` and
   ``unlearned_sweep_stochastic``: the sweep of every goal of each split once at the last epoch;
 * ``per_verb``: the first and the third of these by verb.
@@ -15,9 +16,9 @@ committed rows must end at the weights' epoch.
 
 It then plays the shipped weights as ``python -m torchrl_cdd.play --pretrained --split all --deterministic`` and
 ``--split test --deterministic`` do (:func:`torchrl_cdd.play.replay_split`) and records what they print, with the
-machine they ran on, under ``replay``: the first replays the run's full sweep at its last epoch (it must equal the
-two deterministic sweeps above on the machine that trained it, or the script stops), the second the unlearned goals
-alone (the latents' noise is drawn in another order, so its figure differs from the full sweep's).
+machine they ran on, under ``replay``. Both replay the run's full sweep at its last epoch (the second plays the
+learned goals first without reporting them), so on the machine that trained it both must equal the deterministic
+sweeps above, or the script stops.
 
     python benchmarks/ship_robot.py <run folder> --rows docs/_static/development/fast/seed4
 """
@@ -130,13 +131,14 @@ def replay_rates(weights: Path) -> dict[str, Any]:
 
 
 def check_replay(card: dict[str, Any]) -> None:
-    """Stop where the full sweep's replay differs from the run's recorded sweep (module docstring)."""
+    """Stop where a replay differs from the run's recorded sweep (module docstring)."""
     measured, replay = card["measured"], card["replay"]
-    for which in ("learned", "unlearned"):
-        if replay[f"all/{which}"]["wins"] != measured[f"{which}_sweep_deterministic"]["wins"]:
+    for key in ("all/learned", "all/unlearned", "test/unlearned"):
+        recorded = measured[f"{key.split('/')[1]}_sweep_deterministic"]
+        if replay[key]["wins"] != recorded["wins"]:
             raise SystemExit(
-                f"error: the replay of the full sweep gives {replay[f'all/{which}']} on {which} goals, the run "
-                f"recorded {measured[f'{which}_sweep_deterministic']}: another machine or code that changed a number"
+                f"error: the replay {key} gives {replay[key]}, the run recorded {recorded}: another machine or code "
+                "that changed a number"
             )
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import sys
 
+from sphinx.application import Sphinx
+
 sys.path.insert(0, os.path.abspath(".."))
 
 project = "torchrl-cdd"
@@ -40,7 +42,7 @@ html_theme = "alabaster"
 html_static_path = ["_static"]
 
 
-def _write_tag_table(app: object) -> None:
+def _write_tag_table(app: Sphinx) -> None:
     """docs/_generated/tag_table.inc: the tag table of training.rst, "Dashboards", from the package's own list
     (:data:`torchrl_cdd.trainers.tags.TAGS`, whose descriptions the dashboard's charts carry too)."""
     import re
@@ -58,5 +60,5 @@ def _write_tag_table(app: object) -> None:
         out.write_text(text)
 
 
-def setup(app: object) -> None:
+def setup(app: Sphinx) -> None:
     app.connect("builder-inited", _write_tag_table)

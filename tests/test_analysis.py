@@ -628,6 +628,15 @@ def test_cli_figures_draws_only_the_named_conditions(tmp_path, capsys):
     capsys.readouterr()
     assert main(["figures", "--runs", str(tmp_path / "runs"), "--out", str(out), "--conditions", "nosuch"]) == 2
     assert "no condition 'nosuch'" in capsys.readouterr().err
+    # an exception condition left out by --conditions is refused before anything is drawn or created
+    fresh = tmp_path / "fresh"
+    argv = ["figures", "--runs", str(tmp_path / "runs"), "--out", str(fresh), "--conditions", "fast"]
+    assert main([*argv, "--exceptions", "probes"]) == 2
+    assert "--exceptions 'probes' is not among the conditions drawn" in capsys.readouterr().err
+    assert not fresh.exists()
+    with pytest.raises(SystemExit):
+        main(["plan", "--pretrained", "--goal", "watch red pole", "--out", str(fresh), "--threads", "0"])
+    assert "argument --threads" in capsys.readouterr().err
 
 
 def test_plan_takes_the_shipped_robot(tmp_path, capsys):

@@ -73,7 +73,7 @@ def test_the_cards_rates_are_the_committed_rows(card: dict) -> None:
 
 def test_the_robot_replays_the_first_goals_of_its_runs_sweep(robot, card: dict) -> None:
     """On the machine that trained it the replay is the recorded sweep episode for episode (the slow test below
-    checks the whole sweep there); another CPU model rounds the last bits otherwise, and an episode may end a step
+    checks every episode there); another CPU model rounds the last bits otherwise, and an episode may end a step
     or an outcome apart, so here one of the eight may differ."""
     assert robot.epoch == card["epochs"] and robot.seed == card["seed"]
     played = robot.evaluator().sweep(robot.epoch, modes=(True,), splits=("train",), max_goals=8)
@@ -114,11 +114,25 @@ def test_a_run_folder_with_only_its_weights_loads(tmp_path: Path, robot) -> None
 
 
 @pytest.mark.slow
-def test_play_pretrained_split_all_prints_the_cards_replay(card: dict, capsys) -> None:
-    """The full sweep's replay, exactly as the card records it (on the machine that trained the robot)."""
+def test_play_pretrained_split_all_prints_the_runs_sweep(card: dict, capsys) -> None:
+    """The full sweep's replay, episode for episode as the run recorded it (on the machine that trained the robot):
+    each goal's success and steps, and the card's totals."""
     assert main(["--pretrained", "--split", "all", "--deterministic"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == f"the deterministic sweep of run seed {card['seed']} at epoch {card['epochs']:,}"
+    recorded = _sweep_rows(card)
+    table = lines[2 : 2 + len(recorded)]
+    assert [line.split()[-2:] for line in table] == [
+        ["yes" if r["success"] == "1" else "no", r["steps"]] for r in recorded
+    ]
     for split, which in (("train", "learned"), ("test", "unlearned")):
         rate = card["replay"][f"all/{which}"]
         assert any(line.startswith(f"{split}: {rate['wins']}/{rate['n']} goals") for line in lines[-2:])
+
+
+@pytest.mark.parametrize("seed", ["-1", str(2**32), "x"])
+def test_a_bad_seed_is_one_line_naming_the_option(seed: str, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["--pretrained", "--split", "test", "--seed", seed])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "argument --seed" in err and "Traceback" not in err

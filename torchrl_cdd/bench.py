@@ -38,6 +38,8 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
 import torch  # noqa: E402
 
+from torchrl_cdd.arguments import positive_int  # noqa: E402
+
 __all__ = ["matmul_gflops", "machine_summary", "time_epochs", "main"]
 
 
@@ -141,13 +143,6 @@ def time_epochs(
             apply()
             seconds[name].append(epoch())
     return seconds
-
-
-def positive_int(value: str) -> int:
-    n = int(value)
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return n
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -17,11 +17,13 @@ from, and ``play_<verb>_<colour>_<shape>.mp4`` in the current folder for ``--pre
 whether it succeeded, in how many steps, and what the robot heard.
 
 With ``--split train|test|all``, every goal of that split of the checkpoint's vocabulary is played once and a
-success table is printed. The episodes are the run's own sweep at the checkpoint's epoch
-(:meth:`~torchrl_cdd.trainers.evaluation.Evaluator.seed_sweep`: the same arenas, seeded from the run's seed and
-the epoch), so on the machine that trained it ``--split test --deterministic`` prints the unlearned sweep its
-``episodes.csv`` recorded at that epoch (the shipped robot's card quotes it). ``--video-dir`` also films each
-episode (filming changes no outcome).
+success table is printed. The episodes are the run's own full sweep at the checkpoint's epoch
+(:func:`replay_split`: the evaluation's arenas and seeds, :meth:`~torchrl_cdd.trainers.evaluation.Evaluator.seed_sweep`,
+and the sweep's order, the episodes before the asked ones played unreported), so where the run swept every goal at
+that epoch (``eval.sweep_every``; 5,000 and 10,000 in the development runs), the table is the one its
+``episodes.csv`` recorded, episode for episode, on the machine that trained it (another CPU model rounds the last
+bits otherwise, and a few episodes may end otherwise). ``--video-dir`` also films each episode (filming changes
+no outcome).
 
 Errors (an unknown word, a command outside the checkpoint's vocabulary, a missing or foreign checkpoint, an output
 that cannot be written) print one line naming the problem and exit with status 2.
@@ -38,8 +40,10 @@ import torch
 from torchrl.envs import TransformedEnv
 from torchrl.modules.utils import get_env_transforms_from_module
 
+from torchrl_cdd.arguments import seed_int
 from torchrl_cdd.devices import device_argument
 from torchrl_cdd.language import Goal, LanguageError, Split
+from torchrl_cdd.playback.episode import run_episode
 from torchrl_cdd.playback.film import EpisodeFilm, film_episode
 from torchrl_cdd.playback.video_file import VideoError, check_video_path, write_video
 from torchrl_cdd.pretrained import robot_weights
@@ -134,7 +138,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--deterministic", action="store_true", help="tanh of the actor's mean instead of a sample")
     parser.add_argument(
         "--seed",
-        type=int,
+        type=seed_int,
         help="--command: the arena's and the policy's random seed (default 0); --split: the run seed whose sweep "
         "is replayed (default the checkpoint's run's)",
     )
@@ -184,23 +188,28 @@ def replay_split(
     prediction: bool = True,
     fps: float = 5.0,
 ) -> list[tuple[str, EpisodeFilm]]:
-    """Every goal of ``split`` (``"all"``: the learned, then the unlearned) played once, in the run's sweep order
-    and arenas at the checkpoint's epoch (module docstring), each with its split; with ``video_dir``, each
-    episode is also filmed there (with the world model's prediction unless ``prediction`` is false)."""
-    splits = ("train", "test") if split == "all" else (split,)
+    """Every goal of ``split`` (``"all"``: the learned, then the unlearned) played once, as the run's full sweep at
+    the checkpoint's epoch plays them (module docstring), each with its split; with ``video_dir``, each episode is
+    also filmed there (with the world model's prediction unless ``prediction`` is false).
+
+    The full sweep plays every learned goal, then every unlearned one, deterministically, then both again
+    stochastically, each split's arena and the actions' noise drawn on from one seeding
+    (:meth:`~torchrl_cdd.trainers.evaluation.Evaluator.seed_sweep`). The episodes before the asked ones are
+    played too, unfilmed and unreported, so that the asked ones are the sweep's own."""
+    asked = [(deterministic, name) for name in (("train", "test") if split == "all" else (split,))]
+    order = [(mode, name) for mode in (True, False) for name in ("train", "test")]
     evaluator = loaded.evaluator(seed=seed)
     rows: list[tuple[str, EpisodeFilm]] = []
     try:
         evaluator.seed_sweep(loaded.epoch)
-        for name in splits:
+        for mode, name in order[: max(order.index(part) for part in asked) + 1]:
             for goal in loaded.vocabulary.goals(name):
+                env = evaluator.envs[name]
+                if (mode, name) not in asked:  # an earlier part of the sweep: played, not kept
+                    run_episode(env, loaded.policy, goal=goal, deterministic=mode, max_steps=loaded.max_steps)
+                    continue
                 film = play_goal(
-                    loaded,
-                    evaluator.envs[name],
-                    goal,
-                    deterministic=deterministic,
-                    size=size,
-                    prediction=video_dir is not None and prediction,
+                    loaded, env, goal, deterministic=mode, size=size, prediction=video_dir is not None and prediction
                 )
                 rows.append((name, film))
                 if video_dir is not None:

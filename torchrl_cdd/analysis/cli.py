@@ -59,6 +59,7 @@ from torchrl_cdd.analysis.figures import (
 from torchrl_cdd.analysis.pca import CommandLatents, command_latent_pca, write_embedding
 from torchrl_cdd.analysis.u_shape import UShapeResult, WelchResult, u_shape_score, welch_test
 from torchrl_cdd.analysis.verbs import verb_table
+from torchrl_cdd.arguments import positive_int, seed_int
 from torchrl_cdd.language import Goal, paper_exceptions
 
 if TYPE_CHECKING:  # the trainers are imported only by the commands that run an agent
@@ -152,7 +153,7 @@ def _pair_exception_conditions(
     with_exc = [n for n, c in conditions.items() if c.has_exceptions]
     for flag, name in (("--exceptions", exceptions), ("--control", control)):
         if name is not None and name not in conditions:
-            raise SystemExit(f"{flag} {name!r} is not a condition; conditions are {sorted(conditions)}")
+            raise ValueError(f"{flag} {name!r} is not among the conditions drawn: {sorted(conditions)}")
     if exceptions is None:
         cands = [n for n in with_exc if not any(w in n.lower() for w in ("pseudo", "control")) and n != control]
         exceptions = cands[0] if len(cands) == 1 else None
@@ -252,9 +253,12 @@ def _saved_array_figures(root: Path, out: Path, formats: Sequence[str]) -> list[
 
 def _cmd_figures(args: argparse.Namespace) -> int:
     root, out = Path(args.runs), Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     runs_by_condition = _conditions_to_draw(root, args.conditions)
+    for flag, name in (("--exceptions", args.exceptions), ("--control", args.control)):
+        if name is not None and name not in runs_by_condition:
+            raise ValueError(f"{flag} {name!r} is not among the conditions drawn: {sorted(runs_by_condition)}")
+    out.mkdir(parents=True, exist_ok=True)
     conditions = {
         name: condition_curves(runs, name=name, window=args.window, exception_window=args.exception_window)
         for name, runs in runs_by_condition.items()
@@ -416,9 +420,9 @@ def _add_figures_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="draw every figure a folder of runs allows")
     p.add_argument("--runs", required=True, help="folder of conditions (subfolders) holding runs")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--window", type=int, default=500, help="rolling window of the success curves (500)")
-    p.add_argument("--exception-window", type=int, default=3000, help="window of the exception curves (3000)")
-    p.add_argument("--u-window", type=int, default=10_000, help="window of the U-shape input (10000)")
+    p.add_argument("--window", type=positive_int, default=500, help="rolling window of the success curves (500)")
+    p.add_argument("--exception-window", type=positive_int, default=3000, help="window of the exception curves (3000)")
+    p.add_argument("--u-window", type=positive_int, default=10_000, help="window of the U-shape input (10000)")
     p.add_argument("--level", type=float, default=0.99, help="band level across robots (0.99)")
     p.add_argument(
         "--combine",
@@ -432,7 +436,9 @@ def _add_figures_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--paper-marks", action="store_true", help="mark the paper's unlearned-goal success on the comparison's 'all'"
     )
-    p.add_argument("--block", type=int, default=1000, help="per_verb.md: the learned goals' last epochs (1000)")
+    p.add_argument(
+        "--block", type=positive_int, default=1000, help="per_verb.md: the learned goals' last epochs (1000)"
+    )
     _formats(p)
     p.set_defaults(func=_cmd_figures)
 
@@ -442,12 +448,15 @@ def _add_agent_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect-latents", help="command latents of a trained agent over every goal (for pca)")
     _agent_source(p)
     p.add_argument("--out", required=True, help="the .npz to write")
-    p.add_argument("--episodes-per-goal", type=int, default=5, help="episodes per goal (5)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-steps", type=int, default=None, help="episode step limit (the run's, 30)")
+    p.add_argument("--episodes-per-goal", type=positive_int, default=5, help="episodes per goal (5)")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--max-steps", type=positive_int, default=None, help="episode step limit (the run's, 30)")
     p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
     p.add_argument(
-        "--threads", type=int, default=1, help="torch CPU threads (1: the one-step model calls are fastest on one)"
+        "--threads",
+        type=positive_int,
+        default=1,
+        help="torch CPU threads (1: the one-step model calls are fastest on one)",
     )
     p.set_defaults(func=_with_threads(_cmd_collect_latents))
 
@@ -455,14 +464,17 @@ def _add_agent_commands(sub: argparse._SubParsersAction) -> None:
     _agent_source(p)
     p.add_argument("--goal", required=True, help='the command, e.g. "touch the top yellow pillar"')
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--seed", type=int, default=0, help="seeds the scene and the agent's draws")
-    p.add_argument("--max-steps", type=int, default=None, help="step limit (the run's, 30)")
+    p.add_argument("--seed", type=seed_int, default=0, help="seeds the scene and the agent's draws")
+    p.add_argument("--max-steps", type=positive_int, default=None, help="step limit (the run's, 30)")
     p.add_argument("--feed", choices=["imagined", "real"], default="imagined", help="imagined (Fig. 6) or real inputs")
     p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
     p.add_argument("--view-size", type=int, default=128, help="side of the shoulder views (128)")
     p.add_argument("--depth", action="store_true", help="add the depth rows")
     p.add_argument(
-        "--threads", type=int, default=1, help="torch CPU threads (1: the one-step model calls are fastest on one)"
+        "--threads",
+        type=positive_int,
+        default=1,
+        help="torch CPU threads (1: the one-step model calls are fastest on one)",
     )
     _formats(p)
     p.set_defaults(func=_with_threads(_cmd_plan))
@@ -477,7 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("u-shape", help="U-shape scores and the one-tailed Welch t-test")
     p.add_argument("--exceptions", required=True, help="folder of the exception runs")
     p.add_argument("--control", required=True, help="folder of the pseudo-exception control runs")
-    p.add_argument("--window", type=int, default=10_000, help="rolling window of the exception curves (10000)")
+    p.add_argument("--window", type=positive_int, default=10_000, help="rolling window of the exception curves (10000)")
     p.add_argument("--out", help="also write u_shape.json and the figures here")
     _formats(p)
     p.set_defaults(func=_cmd_u_shape)

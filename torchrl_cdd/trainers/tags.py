@@ -27,13 +27,13 @@ TAGS: tuple[tuple[str, str], ...] = (
     ("eval/sweep_<mode>/<split>/<verb>", "success of the last full sweep on the goals of one verb"),
     (
         "curiosity/<modality>",
-        "the intrinsic reward's term η_m·clamp(KL_m) of each modality whose η_m is not 0, batch mean (the "
-        "command voice's η is 0 in every condition, paper Table S9, so it has no chart)",
+        "the intrinsic reward's term η_m·clamp(KL_m) (paper Eq. 3) of each modality whose η_m is not 0, batch "
+        "mean (the command voice's η is 0 in every condition, paper Table S9, so it has no chart)",
     ),
     ("train/intrinsic_reward", "the intrinsic reward per valid step: the sum of the `curiosity/<modality>` terms"),
     ("train/kl_<modality>", "the KL of each modality's latent, before the β weight"),
     ("train/nll_<modality>", "the negative log-likelihood of each modality, before the υ weight"),
-    ("train/free_energy", "the world model's loss, Σ_m β_m·KL_m + υ_m·NLL_m"),
+    ("train/free_energy", "the world model's loss, Σ_m β_m·KL_m + υ_m·NLL_m (paper Eq. 1)"),
     (
         "loss/complexity_<modality>",
         "β_m·KL_m, the free energy's complexity term per modality, as the optimiser saw it: logged only with "
