@@ -136,3 +136,18 @@ def test_a_bad_seed_is_one_line_naming_the_option(seed: str, capsys) -> None:
         main(["--pretrained", "--split", "test", "--seed", seed])
     err = capsys.readouterr().err
     assert stop.value.code == 2 and "argument --seed" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("split, deterministic", [("test", True), ("train", False)])
+def test_a_split_alone_replays_its_part_of_the_runs_sweep(robot, card: dict, split: str, deterministic: bool) -> None:
+    """``--split test`` (after the learned goals, played unreported) and a stochastic split (after the whole
+    deterministic sweep) are the run's own episodes, on the machine that trained the robot."""
+    from torchrl_cdd.play import replay_split
+
+    phase = "sweep_deterministic" if deterministic else "sweep_stochastic"
+    with gzip.open(ROOT / card["rows"] / "episodes.csv.gz", "rt") as file:
+        rows = [r for r in csv.DictReader(file) if r["phase"] == phase and int(r["epoch"]) == card["epochs"]]
+    recorded = [(r["success"] == "1", int(r["steps"])) for r in rows if r["split"] == split]
+    played = replay_split(robot, split, deterministic=deterministic, size=32)
+    assert [(film.success, film.steps) for _, film in played] == recorded
