@@ -38,7 +38,8 @@ import torch
 from _cli import positive_int
 from development_report import read_run
 
-from torchrl_cdd.language import VERBS
+from torchrl_cdd.analysis.curves import load_run
+from torchrl_cdd.analysis.verbs import verb_rates
 from torchrl_cdd.play import replay_split
 from torchrl_cdd.pretrained import ROBOT_CARD, ROBOT_WEIGHTS, file_sha256
 from torchrl_cdd.trainers.trained_agent import load_agent
@@ -66,24 +67,14 @@ def measured_rates(rows: Path, *, preset: str, seed: int, epochs: int, block: in
     training = f"learned_training_{last['start']}_{last['end']}"
     out: dict[str, Any] = {training: _rate(last["learned"])}
     out.update({f"{key.split('_')[0]}_sweep_{key.split('_')[1]}": _rate(value) for key, value in sorted(sweep.items())})
-    last_block = [r for r in run.rows if r["phase"] == "train" and r["is_exception"] == "0"]
-    last_block = [r for r in last_block if last["start"] <= int(r["epoch"]) <= last["end"]]
-    final = [r for r in run.rows if r["phase"] == "sweep_deterministic" and int(r["epoch"]) == epochs]
+    by_verb = verb_rates(load_run(rows), block=block)  # the per-verb table's own counts (analysis/verbs.py)
+    if by_verb.last_epoch != epochs or by_verb.sweep_epoch != epochs:
+        raise ValueError(f"the rows in {str(rows)!r} do not end with a sweep at epoch {epochs:,}")
     out["per_verb"] = {
-        training: _per_verb(last_block),
-        "unlearned_sweep_deterministic": _per_verb([r for r in final if r["split"] == "test"]),
+        training: {verb: _rate(counts) for verb, counts in by_verb.learned.items()},
+        "unlearned_sweep_deterministic": {verb: _rate(counts) for verb, counts in by_verb.unlearned.items()},
     }
     return out
-
-
-def _per_verb(rows: list[dict[str, str]]) -> dict[str, dict[str, Any]]:
-    """The rate of each verb (by name, in the vocabulary's order) among ``rows``."""
-    counts: dict[int, list[int]] = {}
-    for r in rows:
-        entry = counts.setdefault(int(r["verb"]), [0, 0])
-        entry[0] += int(r["success"])
-        entry[1] += 1
-    return {VERBS[verb]: _rate((wins, n)) for verb, (wins, n) in sorted(counts.items())}
 
 
 def robot_card(weights: Path, rows: Path, *, block: int = 1000) -> dict[str, Any]:
