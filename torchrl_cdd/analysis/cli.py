@@ -345,10 +345,18 @@ def _load_agent(args: argparse.Namespace) -> LoadedAgent:
 
 
 def _agent_source(p: argparse.ArgumentParser) -> None:
-    """``--checkpoint PATH`` or ``--pretrained``, one of them."""
+    """What both commands that run a trained agent take: ``--checkpoint PATH`` or ``--pretrained`` (one of them),
+    ``--deterministic`` and ``--threads``."""
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--checkpoint", help="a run's checkpoint or weights file, or its run directory")
     source.add_argument("--pretrained", action="store_true", help="the robot shipped in the package")
+    p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
+    p.add_argument(
+        "--threads",
+        type=positive_int,
+        default=1,
+        help="torch CPU threads (1: the one-step model calls are fastest on one)",
+    )
 
 
 def _cmd_collect_latents(args: argparse.Namespace) -> int:
@@ -451,13 +459,6 @@ def _add_agent_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes-per-goal", type=positive_int, default=5, help="episodes per goal (5)")
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--max-steps", type=positive_int, default=None, help="episode step limit (the run's, 30)")
-    p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
-    p.add_argument(
-        "--threads",
-        type=positive_int,
-        default=1,
-        help="torch CPU threads (1: the one-step model calls are fastest on one)",
-    )
     p.set_defaults(func=_with_threads(_cmd_collect_latents))
 
     p = sub.add_parser("plan", help="mental planning from a checkpoint (Fig. 6)")
@@ -467,15 +468,8 @@ def _add_agent_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed_int, default=0, help="seeds the scene and the agent's draws")
     p.add_argument("--max-steps", type=positive_int, default=None, help="step limit (the run's, 30)")
     p.add_argument("--feed", choices=["imagined", "real"], default="imagined", help="imagined (Fig. 6) or real inputs")
-    p.add_argument("--deterministic", action="store_true", help="act with tanh(mean) instead of sampling")
-    p.add_argument("--view-size", type=int, default=128, help="side of the shoulder views (128)")
+    p.add_argument("--view-size", type=positive_int, default=128, help="side of the shoulder views (128)")
     p.add_argument("--depth", action="store_true", help="add the depth rows")
-    p.add_argument(
-        "--threads",
-        type=positive_int,
-        default=1,
-        help="torch CPU threads (1: the one-step model calls are fastest on one)",
-    )
     _formats(p)
     p.set_defaults(func=_with_threads(_cmd_plan))
 
