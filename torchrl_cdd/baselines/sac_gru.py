@@ -73,7 +73,8 @@ from torchrl_cdd.modules import (
     make_critic,
 )
 from torchrl_cdd.modules._utils import DirectTensorDictModule, check_episode_batch
-from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
+from torchrl_cdd.modules.encoders import DROPOUT
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, make_observation_encoders
 from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.world_model import observation_shapes
 from torchrl_cdd.optimization import make_adam
@@ -133,7 +134,8 @@ class RecurrentEncoder(TensorDictModuleBase):
         self.action_encoder = ActionEncoder(
             in_features=sizes.action_size, out_features=sizes.action_embedding, name=keys.PREV_ACTION
         )
-        self.input_size = sizes.encoding_size
+        # every modality's encoding and the action's, concatenated
+        self.input_size = sum(m.embedding_size(sizes) for m in PAPER_MODALITIES) + sizes.action_embedding
         self.gru = GRUModule(
             input_size=self.input_size,
             hidden_size=sizes.hidden_size,

@@ -24,7 +24,9 @@ key                           spec                                             m
                                                                                ``terminated``)
 ============================  ===============================================  =====================================
 
-The observation spec holds the five modalities only, so a generic "every observation" pipeline (``CatTensors`` over
+The observation spec is built from the modality table (:mod:`~torchrl_cdd.modules.modalities`; ``modalities=``,
+the paper's five by default): a voice is ``Categorical``, a sense ``Bounded`` in its bounds or ``Unbounded``. It holds
+the modalities only, so a generic "every observation" pipeline (``CatTensors`` over
 ``env.observation_keys``) never sees the answer: the success flag is a done entry, and the real goal and its split
 are properties of the env (:attr:`CDDEnv.real_goal`, :attr:`CDDEnv.goal_is_train`, :attr:`CDDEnv.task`), not step
 outputs. A reset still takes a commanded goal from its input tensordict's ``"goal"`` (verb, colour, shape indices)
@@ -43,20 +45,30 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch.profiler import record_function
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_cdd import keys
 from torchrl_cdd.envs.arena import Arena
-from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
+from torchrl_cdd.envs.core import ACTION_SIZE, CDDCore, CoreOptions
 from torchrl_cdd.envs.rules import StepOutcome
 from torchrl_cdd.envs.task import EpisodeTask
-from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, ExceptionMap, Goal, Split, Vocabulary
+from torchrl_cdd.language import NUM_TOKENS, ExceptionMap, Goal, Split, Vocabulary
+from torchrl_cdd.modules.modalities import Modality
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack  # PEP 692 (typing.Unpack from Python 3.11)
 
 __all__ = ["CDDEnv"]
+
+
+def _observation_spec(modality: Modality, shape: tuple[int, ...]) -> TensorSpec:
+    """A modality's spec: token ids (a voice), a sense in its bounds, or an unbounded sense."""
+    if modality.kind == "voice":
+        return Categorical(NUM_TOKENS, shape=shape, dtype=torch.int64)
+    if modality.bounds is None:
+        return Unbounded(shape=shape, dtype=torch.float32)
+    return Bounded(*modality.bounds, shape=shape, dtype=torch.float32)
 
 
 class CDDEnv(EnvBase):
@@ -108,17 +120,10 @@ class CDDEnv(EnvBase):
 
     # ------------------------------------------------------------------------------------------------- specs
     def _make_specs(self) -> None:
-        size = self._core.image_size
         bool_flag = Categorical(2, shape=(1,), dtype=torch.bool)
+        shapes = self._core.observation_shapes()
         self.observation_spec = Composite(
-            {
-                keys.VISION: Bounded(0.0, 1.0, shape=(4, size, size), dtype=torch.float32),
-                keys.TOUCH: Bounded(0.0, 1.0, shape=(TOUCH_SIZE,), dtype=torch.float32),
-                keys.PROPRIOCEPTION: Unbounded(shape=(PROPRIOCEPTION_SIZE,), dtype=torch.float32),
-                keys.COMMAND: Categorical(NUM_TOKENS, shape=(VOICE_LENGTH,), dtype=torch.int64),
-                keys.FEEDBACK: Categorical(NUM_TOKENS, shape=(VOICE_LENGTH,), dtype=torch.int64),
-            },
-            shape=(),
+            {m.name: _observation_spec(m, shapes[m.name]) for m in self._core.modalities}, shape=()
         )
         self.action_spec = Bounded(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=torch.float32)
         self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32)
@@ -186,7 +191,8 @@ class CDDEnv(EnvBase):
 
     # -------------------------------------------------------------------------------------------- EnvBase API
     def _to_tensordict(self, obs: dict[str, np.ndarray], extra: dict[str, torch.Tensor] | None = None) -> TensorDict:
-        data = {k: torch.from_numpy(np.array(obs[k], copy=True)) for k in (*keys.MODALITIES, keys.SUCCESS)}
+        names = [m.name for m in self._core.modalities]
+        data = {k: torch.from_numpy(np.array(obs[k], copy=True)) for k in (*names, keys.SUCCESS)}
         if extra:
             data.update(extra)
         return TensorDict(data, batch_size=torch.Size([]), device=self.device)

@@ -33,6 +33,8 @@ from torchrl_cdd.language import (
     exception_map,
     vocabulary,
 )
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, ModalityTable, check_modalities
+from torchrl_cdd.modules.sizes import WorldModelSizes
 
 __all__ = [
     "CoreOptions",
@@ -68,6 +70,7 @@ class CoreOptions(TypedDict, total=False):
     min_object_distance: float
     max_object_distance: float
     arena_kwargs: Mapping[str, Any] | None
+    modalities: Sequence[Modality]
 
 
 def as_goal(value: Goal | str | Sequence[int] | np.ndarray) -> Goal:
@@ -115,6 +118,8 @@ class CDDCore:
         step_discount: per-step discount of the win reward (0.99).
         min_object_distance, max_object_distance: the objects' distance range from the robot (4, 8).
         arena_kwargs: keyword arguments of :class:`~torchrl_cdd.envs.arena.Arena`.
+        modalities: the modality table whose observations an episode emits, each read by its ``read``
+            (:data:`~torchrl_cdd.modules.modalities.PAPER_MODALITIES` by default).
     """
 
     def __init__(
@@ -132,6 +137,7 @@ class CDDCore:
         min_object_distance: float = 4.0,
         max_object_distance: float = 8.0,
         arena_kwargs: Mapping[str, Any] | None = None,
+        modalities: Sequence[Modality] = PAPER_MODALITIES,
     ) -> None:
         if split not in ("train", "test", "all"):
             raise ValueError(f"split must be 'train', 'test' or 'all', got {split!r}")
@@ -152,6 +158,7 @@ class CDDCore:
         self.step_discount = float(step_discount)
         self.min_object_distance = float(min_object_distance)
         self.max_object_distance = float(max_object_distance)
+        self.modalities: ModalityTable = check_modalities(modalities)
         self.arena = Arena(**dict(arena_kwargs or {}))
         self.task: EpisodeTask | None = None
         self.tracker: RuleTracker | None = None
@@ -174,6 +181,17 @@ class CDDCore:
     @property
     def image_size(self) -> int:
         return int(getattr(self.arena, "image_size", 16))
+
+    @property
+    def commanded_tokens(self) -> tuple[int, int, int]:
+        """The command voice of the episode: the commanded goal's token ids."""
+        return self._require_task().commanded.tokens
+
+    def observation_shapes(self) -> dict[str, tuple[int, ...]]:
+        """The shape of each modality's observation: the table's, with the arena camera's image (RGB-D)."""
+        size = self.image_size
+        sizes = WorldModelSizes(vision_shape=(4, size, size))
+        return {m.name: m.observation_shape(sizes) for m in self.modalities}
 
     def _require_task(self) -> EpisodeTask:
         if self.task is None:
@@ -227,14 +245,10 @@ class CDDCore:
         return StepResult(self.observation(), reward, terminated, truncated, outcome)
 
     def observation(self) -> dict[str, np.ndarray]:
-        """The current observation (the five modalities) plus the info entries, as NumPy arrays."""
+        """The current observation (each modality of the table) plus the info entries, as NumPy arrays."""
         task = self._require_task()
         return {
-            keys.VISION: np.asarray(self.arena.vision(), dtype=np.float32),
-            keys.TOUCH: np.asarray(self.arena.touch(), dtype=np.float32),
-            keys.PROPRIOCEPTION: np.asarray(self.arena.proprioception(), dtype=np.float32),
-            keys.COMMAND: np.asarray(task.commanded.tokens, dtype=np.int64),
-            keys.FEEDBACK: np.asarray(self.feedback, dtype=np.int64),
+            **{m.name: m.observe(self) for m in self.modalities},
             keys.SUCCESS: np.asarray([self.success], dtype=bool),
             keys.GOAL: np.asarray((task.real_goal.verb, task.real_goal.colour, task.real_goal.shape), dtype=np.int64),
             keys.GOAL_IS_TRAIN: np.asarray([task.split == "train"], dtype=bool),

@@ -29,8 +29,9 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike
 
 from torchrl_cdd import keys
-from torchrl_cdd.envs.core import ACTION_SIZE, PROPRIOCEPTION_SIZE, TOUCH_SIZE, CDDCore, CoreOptions
-from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH, Goal, tokens_to_text
+from torchrl_cdd.envs.core import ACTION_SIZE, CDDCore, CoreOptions
+from torchrl_cdd.language import NUM_TOKENS, Goal, tokens_to_text
+from torchrl_cdd.modules.modalities import Modality
 from torchrl_cdd.registration import GYM_ID, register_gym_env
 
 if TYPE_CHECKING:
@@ -42,7 +43,13 @@ __all__ = ["CDDGymEnv", "GYM_ID", "register_gym_env"]
 #: float32's finite range, proprioception's bounds in the gymnasium space (the class docstring says why).
 FLOAT32_RANGE: tuple[float, float] = (float(np.finfo(np.float32).min), float(np.finfo(np.float32).max))
 
-_OBSERVATION_KEYS = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.COMMAND, keys.FEEDBACK)
+
+def _observation_space(modality: Modality, shape: tuple[int, ...]) -> spaces.Space:
+    """A modality's space: token ids (a voice), a sense in its bounds, or a sense in float32's finite range."""
+    if modality.kind == "voice":
+        return spaces.MultiDiscrete([NUM_TOKENS] * shape[0], dtype=np.int64)
+    low, high = FLOAT32_RANGE if modality.bounds is None else modality.bounds
+    return spaces.Box(low, high, shape=shape, dtype=np.float32)
 
 
 def _display_available() -> bool:
@@ -97,17 +104,9 @@ class CDDGymEnv(gymnasium.Env):
         self.render_view = render_view
         self.render_size = int(render_size)
         self._core = CDDCore(**options)
-        size = self._core.image_size
+        shapes = self._core.observation_shapes()
         self.observation_space = spaces.Dict(
-            {
-                keys.VISION: spaces.Box(0.0, 1.0, shape=(4, size, size), dtype=np.float32),
-                keys.TOUCH: spaces.Box(0.0, 1.0, shape=(TOUCH_SIZE,), dtype=np.float32),
-                keys.PROPRIOCEPTION: spaces.Box(
-                    FLOAT32_RANGE[0], FLOAT32_RANGE[1], shape=(PROPRIOCEPTION_SIZE,), dtype=np.float32
-                ),
-                keys.COMMAND: spaces.MultiDiscrete([NUM_TOKENS] * VOICE_LENGTH, dtype=np.int64),
-                keys.FEEDBACK: spaces.MultiDiscrete([NUM_TOKENS] * VOICE_LENGTH, dtype=np.int64),
-            }
+            {m.name: _observation_space(m, shapes[m.name]) for m in self._core.modalities}
         )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_SIZE,), dtype=np.float32)
 
@@ -127,7 +126,7 @@ class CDDGymEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------------------------------ gymnasium API
     def _split(self, full: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        obs = {k: full[k].copy() for k in _OBSERVATION_KEYS}
+        obs = {m.name: full[m.name].copy() for m in self._core.modalities}
         task = self._core._require_task()
         info = {
             keys.SUCCESS: bool(full[keys.SUCCESS][0]),

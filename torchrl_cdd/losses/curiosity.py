@@ -34,6 +34,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.rnd import RunningMeanStd
 
 from torchrl_cdd import keys
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, eta_presets
 from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl, value_checks_on
 
 __all__ = [
@@ -49,19 +50,9 @@ __all__ = [
 #: The clamp on each modality's KL before weighting (reference_code.rst §4.3, ``dkl_max``).
 DKL_MAX: float = 1.0
 
-#: η per modality for the paper's three conditions (paper Table S9; reference_code.rst §4.3). The command voice's η is 0
-#: in every condition: its KL is a complexity term of the free energy only.
-ETA_PRESETS: dict[str, dict[str, float]] = {
-    "none": {keys.VISION: 0.0, keys.TOUCH: 0.0, keys.PROPRIOCEPTION: 0.0, keys.COMMAND: 0.0, keys.FEEDBACK: 0.0},
-    "sensory_motor": {
-        keys.VISION: 0.03,
-        keys.TOUCH: 1.0,
-        keys.PROPRIOCEPTION: 1.0,
-        keys.COMMAND: 0.0,
-        keys.FEEDBACK: 0.0,
-    },
-    "all": {keys.VISION: 0.03, keys.TOUCH: 1.0, keys.PROPRIOCEPTION: 1.0, keys.COMMAND: 0.0, keys.FEEDBACK: 0.3},
-}
+#: η per modality for the paper's three conditions (paper Table S9; reference_code.rst §4.3), from the modality table.
+#: The command voice's η is 0 in every condition: its KL is a complexity term of the free energy only.
+ETA_PRESETS: dict[str, dict[str, float]] = eta_presets(PAPER_MODALITIES)
 
 
 def resolve_eta(eta: str | Mapping[str, float]) -> dict[str, float]:

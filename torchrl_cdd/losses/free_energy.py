@@ -14,7 +14,7 @@ proprioception, categorical (cross-entropy over the 3 tokens) for the command an
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -27,35 +27,16 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.objectives import LossModule
 
 from torchrl_cdd import keys
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Likelihood, Modality
 
 __all__ = ["FreeEnergyLoss", "BETA", "UPSILON", "LIKELIHOODS", "Likelihood"]
 
-Likelihood = Literal["bernoulli", "mse", "categorical"]
-
-#: Complexity weights β_m (reference_code.rst §4.2).
-BETA: dict[str, float] = {
-    keys.VISION: 0.03,
-    keys.TOUCH: 0.1,
-    keys.PROPRIOCEPTION: 1.0,
-    keys.COMMAND: 0.1,
-    keys.FEEDBACK: 0.03,
-}
+#: Complexity weights β_m of the paper's modalities (reference_code.rst §4.2; the modality table).
+BETA: dict[str, float] = {m.name: m.beta for m in PAPER_MODALITIES}
 #: Accuracy weights υ_m (reference_code.rst §4.2: vision_scaler 5, touch_scaler 0.3, prop_scaler 0.01, voice_scaler 3).
-UPSILON: dict[str, float] = {
-    keys.VISION: 5.0,
-    keys.TOUCH: 0.3,
-    keys.PROPRIOCEPTION: 0.01,
-    keys.COMMAND: 3.0,
-    keys.FEEDBACK: 3.0,
-}
-#: The decoder likelihood of each modality (reference_code.rst §4.2).
-LIKELIHOODS: dict[str, Likelihood] = {
-    keys.VISION: "bernoulli",
-    keys.TOUCH: "mse",
-    keys.PROPRIOCEPTION: "mse",
-    keys.COMMAND: "categorical",
-    keys.FEEDBACK: "categorical",
-}
+UPSILON: dict[str, float] = {m.name: m.upsilon for m in PAPER_MODALITIES}
+#: The decoder likelihood of each of the paper's modalities (reference_code.rst §4.2).
+LIKELIHOODS: dict[str, Likelihood] = {m.name: m.likelihood for m in PAPER_MODALITIES}
 
 
 def _as_tuple(key: NestedKey) -> tuple[str, ...]:
@@ -194,6 +175,20 @@ class FreeEnergyLoss(LossModule):
             self.register_buffer(f"upsilon_{m}", torch.tensor(float(upsilon[m])))
         self.reduction = reduction
         self.reference_padding_dilution = reference_padding_dilution
+
+    @classmethod
+    def from_modalities(
+        cls, world_model: TensorDictModuleBase, modalities: Sequence[Modality], **kwargs: object
+    ) -> FreeEnergyLoss:
+        """The loss with each modality's β, υ and likelihood from a modality table
+        (:mod:`~torchrl_cdd.modules.modalities`); ``kwargs`` are the other keywords."""
+        return cls(
+            world_model,
+            beta={m.name: m.beta for m in modalities},
+            upsilon={m.name: m.upsilon for m in modalities},
+            likelihoods={m.name: m.likelihood for m in modalities},
+            **kwargs,
+        )
 
     # ------------------------------------------------------------------------------------------------ keys
     def _forward_value_estimator_keys(self, **kwargs) -> None:

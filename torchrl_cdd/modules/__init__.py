@@ -2,6 +2,8 @@
 
 See ``docs/agent.rst`` ("The agent") for the data flow of one step and the key names.
 
+* :mod:`~torchrl_cdd.modules.modalities`: the modality table, :class:`Modality` and :data:`PAPER_MODALITIES`
+  (each modality's observation, encoder, latent, decoder and weights, declared once).
 * :mod:`~torchrl_cdd.modules.encoders`: :class:`VisionEncoder`, :class:`TouchEncoder`,
   :class:`ProprioceptionEncoder`, :class:`VoiceEncoder`, :class:`ActionEncoder`.
 * :mod:`~torchrl_cdd.modules.decoders`: :class:`VisionDecoder`, :class:`TouchDecoder`,
@@ -29,6 +31,11 @@ from torchrl_cdd.modules.encoders import (
     TouchEncoder,
     VisionEncoder,
     VoiceEncoder,
+)
+from torchrl_cdd.modules.modalities import (
+    PAPER_MODALITIES,
+    Modality,
+    make_observation_decoders,
     make_observation_encoders,
 )
 from torchrl_cdd.modules.params import agent_parameter_counts, count_parameters
@@ -41,7 +48,10 @@ from torchrl_cdd.modules.world_model import CDDWorldModel
 
 __all__ = [
     "CDDAgent",
+    "Modality",
+    "PAPER_MODALITIES",
     "make_observation_encoders",
+    "make_observation_decoders",
     "VisionEncoder",
     "TouchEncoder",
     "ProprioceptionEncoder",

@@ -262,7 +262,8 @@ class DirectTensorDictModule(TensorDictModuleBase):
 def check_episode_batch(
     td: TensorDictBase, *, owner: str, observation_shapes: Mapping[str, tuple[tuple[int, ...], str]], action_size: int
 ) -> tuple[int, int]:
-    """Validate a ``[B, T]`` batch of episodes (the collector's padded layout): every modality at the root and under
+    """Validate a ``[B, T]`` batch of episodes (the collector's padded layout): every modality of
+    ``observation_shapes`` (the model's table) at the root and under
     ``"next"``, ``prev_action`` and ``action``, each with its shape and dtype. Returns ``(B, T)``."""
     if td.batch_dims != 2:
         raise ValueError(
@@ -271,11 +272,10 @@ def check_episode_batch(
         )
     b, t = td.batch_size
     for prefix in ((), ("next",)):
-        for m in keys.MODALITIES:
+        for m, (shape, kind) in observation_shapes.items():
             key = prefix + (m,)
             if key not in td:
                 raise KeyError(f"{owner}: the input lacks {key!r}")
-            shape, kind = observation_shapes[m]
             check_features(str(key), td.get(key), shape, kind=kind, batch_shape=(b, t))
     for key in (keys.PREV_ACTION, keys.ACTION):
         if key not in td:

@@ -6,7 +6,9 @@ so the step's time is mostly module calls, TensorDict reads and writes and input
 computes the same step as one function of tensors, on the same parameters (nothing is copied: an update of the
 world model or the actor is seen at the next step):
 
-1. the five encoders (eval mode: BatchNorm with its running statistics, no dropout; paper Tables S2-S7);
+1. the encoders of the model's modality table (eval mode: BatchNorm with its running statistics, no dropout; paper
+   Tables S2-S7): the paper's vision, vector and voice encoders as plain arithmetic, any other encoder called as
+   it is;
 2. the VRNN cell's posterior, sample and GRU step (paper Algorithm 1, part one), drawing its noise in the cell's
    order, so that a seed gives the same actions;
 3. the actor's tanh-normal sample and log-probability (its own distribution class, so both fidelity modes score
@@ -34,9 +36,8 @@ from torchrl.envs.utils import exploration_type
 
 from torchrl_cdd import keys
 from torchrl_cdd.modules.actor_critic import ACTOR_LOC, ACTOR_SCALE, ActorNetwork
-from torchrl_cdd.modules.encoders import VoiceEncoder
+from torchrl_cdd.modules.encoders import VectorEncoder, VisionEncoder, VoiceEncoder
 from torchrl_cdd.modules.policy import VRNNCell
-from torchrl_cdd.modules.vrnn import CORE_ORDER
 from torchrl_cdd.modules.world_model import CDDWorldModel
 
 __all__ = ["LeanActingStep", "ACTION_LOG_PROB"]
@@ -65,6 +66,19 @@ def _voice(encoder: VoiceEncoder, tokens: torch.Tensor) -> torch.Tensor:
         )
     head_prelu, head_linear = encoder.head
     return F.linear(F.prelu(h, head_prelu.weight), head_linear.weight, head_linear.bias)
+
+
+def _encode_one(encoder: nn.Module, observation: torch.Tensor) -> torch.Tensor:
+    """One modality's encoding of one observation (eval mode), ``[1, e_m]``: the paper's encoders as the functions
+    they compute, any other encoder (a modality added to the table) called on a batch of one."""
+    if isinstance(encoder, VisionEncoder):
+        return _linear_prelu(observation.reshape(1, -1) * 2.0 - 1.0, encoder.net[0], encoder.net[1])
+    if isinstance(encoder, VectorEncoder):
+        linear, bn, prelu = encoder.net
+        return F.prelu(_batch_norm(F.linear(observation.reshape(1, -1), linear.weight, linear.bias), bn), prelu.weight)
+    if isinstance(encoder, VoiceEncoder):
+        return _voice(encoder, observation.reshape(1, -1))
+    return encoder(observation.unsqueeze(0))
 
 
 class LeanActingStep(TensorDictModuleBase):
@@ -97,7 +111,7 @@ class LeanActingStep(TensorDictModuleBase):
         #: what the actor does outside an exploration context (the collector sets ``RANDOM``)
         self.default_interaction_type = dists[0].default_interaction_type
         self._cell = VRNNCell(world_model.vrnn)  # its primers
-        self.in_keys = list(keys.MODALITIES) + [keys.BELIEF, keys.PREV_ACTION, keys.IS_INIT]
+        self.in_keys = list(world_model.modalities) + [keys.BELIEF, keys.PREV_ACTION, keys.IS_INIT]
         self.out_keys = [
             keys.HIDDEN,
             ACTOR_LOC,
@@ -119,16 +133,10 @@ class LeanActingStep(TensorDictModuleBase):
 
     # ------------------------------------------------------------------------------------------------ the step
     def _encode(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        enc = self.world_model.encoders
-        vision = enc[keys.VISION]
-        x = obs[keys.VISION].reshape(1, -1) * 2.0 - 1.0
-        out = {keys.VISION: _linear_prelu(x, vision.net[0], vision.net[1])}
-        for m in (keys.TOUCH, keys.PROPRIOCEPTION):
-            linear, bn, prelu = enc[m].net
-            out[m] = F.prelu(_batch_norm(F.linear(obs[m].reshape(1, -1), linear.weight, linear.bias), bn), prelu.weight)
-        for m in (keys.COMMAND, keys.FEEDBACK):
-            out[m] = _voice(enc[m], obs[m].reshape(1, -1))
-        return {m: v.reshape(v.shape[-1]) for m, v in out.items()}
+        out = {}
+        for m, encoder in self.world_model.encoders.items():
+            out[m] = _encode_one(encoder, obs[m]).reshape(-1)
+        return out
 
     def _arithmetic(
         self,
@@ -147,13 +155,17 @@ class LeanActingStep(TensorDictModuleBase):
         d = vrnn.state_latent
         loc = torch.tanh(pre[..., :d])
         scale = F.softplus(pre[..., d:]).clamp(vrnn.scale_min, vrnn.scale_max)
-        cmd_loc, cmd_scale = vrnn.command_posterior_params(emb[keys.COMMAND])
-        noise = [torch.randn(vrnn.latent_sizes[m], dtype=belief.dtype, device=belief.device) for m in CORE_ORDER]
-        latent = loc + scale * torch.cat(noise[:-1], dim=-1)
-        cmd_z = cmd_loc + cmd_scale * noise[-1]
+        noise = {
+            m: torch.randn(vrnn.latent_sizes[m], dtype=belief.dtype, device=belief.device) for m in vrnn.core_order
+        }
+        latent = loc + scale * torch.cat([noise[m] for m in vrnn.state_modalities], dim=-1)
+        fixed_z = []
+        for m in vrnn.fixed_modalities:
+            fixed_loc, fixed_scale = vrnn.fixed_posterior_params(m, emb[m])
+            fixed_z.append(fixed_loc + fixed_scale * noise[m])
         core = vrnn.core
         hidden = torch.gru_cell(
-            torch.cat([latent, cmd_z], dim=-1).reshape(1, -1),
+            vrnn.core_input(latent, fixed_z).reshape(1, -1),
             belief.reshape(1, -1),
             core.weight_ih,
             core.weight_hh,
@@ -176,7 +188,7 @@ class LeanActingStep(TensorDictModuleBase):
                 "the acting policy must run in eval mode (BatchNorm uses running statistics while acting, "
                 "reference_code.rst §4.7); call world_model.eval() after the update"
             )
-        obs = {m: tensordict.get(m) for m in keys.MODALITIES}
+        obs = {m: tensordict.get(m) for m in self.world_model.modalities}
         for m, (shape, kind) in self.world_model.observation_shapes.items():
             value = obs[m]
             if tuple(value.shape) != tuple(shape) or value.is_floating_point() != (kind == "float"):
@@ -184,9 +196,10 @@ class LeanActingStep(TensorDictModuleBase):
                     f"LeanActingStep: {m!r} must be a {kind} tensor of shape {tuple(shape)}, got shape "
                     f"{tuple(value.shape)} and dtype {value.dtype}"
                 )
-        senses = torch.cat([obs[m].reshape(-1) for m in keys.SENSORY_MODALITIES])
+        sense_names = [m for m, (_, kind) in self.world_model.observation_shapes.items() if kind == "float"]
+        senses = torch.cat([obs[m].reshape(-1) for m in sense_names])
         if not bool(torch.isfinite(senses).all()):
-            bad = [m for m in keys.SENSORY_MODALITIES if not bool(torch.isfinite(obs[m]).all())]
+            bad = [m for m in sense_names if not bool(torch.isfinite(obs[m]).all())]
             raise ValueError(f"LeanActingStep: {', '.join(bad)} holds NaN or infinite values")
         belief = tensordict.get(keys.BELIEF)
         prev_action = tensordict.get(keys.PREV_ACTION)

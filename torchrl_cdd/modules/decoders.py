@@ -18,7 +18,7 @@ from torchrl_cdd.language import NUM_TOKENS, VOICE_LENGTH
 from torchrl_cdd.modules._utils import SparseDropout, flatten_batch, run_gru, xavier_init_
 from torchrl_cdd.modules.encoders import DROPOUT
 
-__all__ = ["VisionDecoder", "TouchDecoder", "ProprioceptionDecoder", "VoiceDecoder"]
+__all__ = ["VisionDecoder", "TouchDecoder", "ProprioceptionDecoder", "VectorDecoder", "VoiceDecoder"]
 
 _DECODER_INPUT = 256 + 8
 
@@ -79,8 +79,13 @@ class VisionDecoder(nn.Module):
         return _unit_interval(image).reshape(*batch, *self.image_shape)
 
 
-class _VectorDecoder(nn.Module):
-    """Linear → (tanh + 1) / 2 (touch and proprioception, Tables S4/S5; reference_code.rst §3.3)."""
+class VectorDecoder(nn.Module):
+    """Linear → (tanh + 1) / 2 (touch and proprioception, Tables S4/S5; reference_code.rst §3.3; any flat sense).
+
+    Args:
+        in_features: decoder input size (h_t + enc(a_t)).
+        out_features: the sense's size.
+    """
 
     def __init__(self, *, in_features: int, out_features: int) -> None:
         super().__init__()
@@ -91,14 +96,14 @@ class _VectorDecoder(nn.Module):
         return _unit_interval(self.linear(x))
 
 
-class TouchDecoder(_VectorDecoder):
+class TouchDecoder(VectorDecoder):
     """dec_ta: Linear 264 → 16, (tanh + 1) / 2 (Table S4; reference_code.rst §3.3)."""
 
     def __init__(self, *, in_features: int = _DECODER_INPUT, out_features: int = 16) -> None:
         super().__init__(in_features=in_features, out_features=out_features)
 
 
-class ProprioceptionDecoder(_VectorDecoder):
+class ProprioceptionDecoder(VectorDecoder):
     """dec_p: Linear 264 → 4, (tanh + 1) / 2 (Table S5; reference_code.rst §3.3)."""
 
     def __init__(self, *, in_features: int = _DECODER_INPUT, out_features: int = 4) -> None:

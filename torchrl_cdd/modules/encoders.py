@@ -27,14 +27,13 @@ from torchrl_cdd.modules._utils import (
     run_gru,
     xavier_init_,
 )
-from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.tensor_ops import can_read_values, value_checks_on
 
 __all__ = [
-    "make_observation_encoders",
     "VisionEncoder",
     "TouchEncoder",
     "ProprioceptionEncoder",
+    "VectorEncoder",
     "VoiceEncoder",
     "ActionEncoder",
     "DROPOUT",
@@ -82,8 +81,14 @@ class VisionEncoder(nn.Module):
         return self.net(x).reshape(*batch, self.out_features)
 
 
-class _VectorEncoder(nn.Module):
-    """Linear → BatchNorm1d → PReLU on a flat vector (touch and proprioception, Tables S4/S5)."""
+class VectorEncoder(nn.Module):
+    """Linear → BatchNorm1d → PReLU on a flat vector (touch and proprioception, Tables S4/S5; any flat sense).
+
+    Args:
+        in_features: the sense's size.
+        out_features: the embedding size e_m.
+        name: the input's name in error messages.
+    """
 
     def __init__(self, *, in_features: int, out_features: int, name: str) -> None:
         super().__init__()
@@ -100,14 +105,14 @@ class _VectorEncoder(nn.Module):
         return self.net(flat).reshape(*batch, self.out_features)
 
 
-class TouchEncoder(_VectorEncoder):
+class TouchEncoder(VectorEncoder):
     """enc_ta: Linear 16 → 20, BatchNorm1d, PReLU (Table S4; reference_code.rst §3.1)."""
 
     def __init__(self, *, in_features: int = 16, out_features: int = 20, name: str = keys.TOUCH) -> None:
         super().__init__(in_features=in_features, out_features=out_features, name=name)
 
 
-class ProprioceptionEncoder(_VectorEncoder):
+class ProprioceptionEncoder(VectorEncoder):
     """enc_p: Linear 4 → 4, BatchNorm1d, PReLU (Table S5; reference_code.rst §3.1)."""
 
     def __init__(self, *, in_features: int = 4, out_features: int = 4, name: str = keys.PROPRIOCEPTION) -> None:
@@ -196,31 +201,3 @@ class ActionEncoder(nn.Module):
     def forward(self, action: torch.Tensor) -> torch.Tensor:
         check_features(self.name, action, (self.in_features,), kind="float")
         return self.net(action)
-
-
-def make_observation_encoders(sizes: WorldModelSizes = WorldModelSizes(), *, dropout: float = DROPOUT) -> nn.ModuleDict:
-    """One encoder per observed modality, keyed by :data:`torchrl_cdd.keys.MODALITIES` (paper Tables S2-S6), with
-    the senses' and encoders' ``sizes``."""
-
-    def voice(name: str) -> VoiceEncoder:
-        return VoiceEncoder(
-            embedding_dim=sizes.token_embedding,
-            hidden_size=sizes.voice_hidden,
-            out_features=sizes.voice_embedding,
-            dropout=dropout,
-            name=name,
-        )
-
-    return nn.ModuleDict(
-        {
-            keys.VISION: VisionEncoder(
-                image_shape=sizes.vision_shape, out_features=sizes.vision_embedding, dropout=dropout
-            ),
-            keys.TOUCH: TouchEncoder(in_features=sizes.touch_size, out_features=sizes.touch_embedding),
-            keys.PROPRIOCEPTION: ProprioceptionEncoder(
-                in_features=sizes.proprioception_size, out_features=sizes.proprioception_embedding
-            ),
-            keys.COMMAND: voice(keys.COMMAND),
-            keys.FEEDBACK: voice(keys.FEEDBACK),
-        }
-    )

@@ -46,10 +46,11 @@ class VRNNCell(TensorDictModuleBase):
     def __init__(self, vrnn: VRNN) -> None:
         super().__init__()
         self.vrnn = vrnn
-        self.in_keys = [keys.embedding(m) for m in keys.MODALITIES] + [keys.BELIEF, keys.PREV_ACTION, keys.IS_INIT]
+        names = vrnn.modalities
+        self.in_keys = [keys.embedding(m) for m in names] + [keys.BELIEF, keys.PREV_ACTION, keys.IS_INIT]
         self.out_keys = (
-            [keys.posterior(m, p) for m in keys.MODALITIES for p in ("loc", "scale")]
-            + [keys.latent(m) for m in keys.MODALITIES]
+            [keys.posterior(m, p) for m in names for p in ("loc", "scale")]
+            + [keys.latent(m) for m in names]
             + [keys.HIDDEN, ("next", keys.BELIEF)]
         )
 
@@ -74,7 +75,7 @@ class VRNNCell(TensorDictModuleBase):
                     "Collector(..., auto_register_policy_transforms=True) or "
                     "TransformedEnv(env, get_env_transforms_from_module(policy))"
                 )
-        embeddings = {m: tensordict.get(keys.embedding(m)) for m in keys.MODALITIES}
+        embeddings = {m: tensordict.get(keys.embedding(m)) for m in self.vrnn.modalities}
         out = self.vrnn.step(
             tensordict.get(keys.BELIEF),
             tensordict.get(keys.PREV_ACTION),
@@ -121,7 +122,7 @@ def make_acting_policy(world_model: CDDWorldModel, actor: TensorDictModuleBase) 
     """
     encoders = [
         DirectTensorDictModule(world_model.encoders[m], in_keys=[m], out_keys=[keys.embedding(m)])
-        for m in keys.MODALITIES
+        for m in world_model.modalities
     ]
     copy = DirectTensorDictModule(_Copy(), in_keys=[keys.ACTION], out_keys=[("next", keys.PREV_ACTION)])
     return CDDActingPolicy(*encoders, VRNNCell(world_model.vrnn), actor, copy).eval()

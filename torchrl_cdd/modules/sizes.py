@@ -2,19 +2,19 @@
 
 :class:`WorldModelSizes` is shared by :class:`~torchrl_cdd.modules.CDDWorldModel` (all of it),
 :class:`~torchrl_cdd.modules.vrnn.VRNN` (the embeddings, latents, hidden and action sizes) and the SAC-GRU
-baseline's recurrent encoders (the senses and their encoders; its own hidden size)::
+baseline's recurrent encoders (the senses and their encoders; its own hidden size). The modality table
+(:mod:`~torchrl_cdd.modules.modalities`) says which field is whose::
 
+    >>> from torchrl_cdd.modules.modalities import PAPER_MODALITIES
     >>> sizes = WorldModelSizes(hidden_size=128)
-    >>> sizes.embedding_sizes["vision"], sizes.latent_sizes["feedback"]
-    (128, 256)
+    >>> [m.latent_size(sizes) for m in PAPER_MODALITIES]
+    [128, 20, 4, 16, 256]
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-
-from torchrl_cdd import keys
 
 __all__ = ["WorldModelSizes"]
 
@@ -68,39 +68,3 @@ class WorldModelSizes:
     def replace(self, **sizes: int) -> WorldModelSizes:
         """A copy with some sizes changed (``sizes.replace(hidden_size=384)``)."""
         return dataclasses.replace(self, **sizes)
-
-    @property
-    def embedding_sizes(self) -> dict[str, int]:
-        """e_m per modality (the two voices share ``voice_embedding``)."""
-        return {
-            keys.VISION: self.vision_embedding,
-            keys.TOUCH: self.touch_embedding,
-            keys.PROPRIOCEPTION: self.proprioception_embedding,
-            keys.COMMAND: self.voice_embedding,
-            keys.FEEDBACK: self.voice_embedding,
-        }
-
-    @property
-    def latent_sizes(self) -> dict[str, int]:
-        """d_m per modality."""
-        return {
-            keys.VISION: self.vision_latent,
-            keys.TOUCH: self.touch_latent,
-            keys.PROPRIOCEPTION: self.proprioception_latent,
-            keys.COMMAND: self.command_latent,
-            keys.FEEDBACK: self.feedback_latent,
-        }
-
-    @property
-    def observation_sizes(self) -> dict[str, tuple[int, ...]]:
-        """The shape of each continuous sense (the voices are token sequences, :data:`~torchrl_cdd.keys`)."""
-        return {
-            keys.VISION: self.vision_shape,
-            keys.TOUCH: (self.touch_size,),
-            keys.PROPRIOCEPTION: (self.proprioception_size,),
-        }
-
-    @property
-    def encoding_size(self) -> int:
-        """Every modality's encoding and the action's, concatenated (the SAC-GRU's recurrent input)."""
-        return sum(self.embedding_sizes.values()) + self.action_embedding

@@ -3,12 +3,16 @@
 At frame t (``h_{t-1}`` the carried belief, ``a_{t-1}`` the previous action, ``e_{t,m}`` the encoding of o_{t,m}):
 
 * condition ``c_t = [h_{t-1}, enc(a_{t-1})]`` (264; 520 with the reference's agent voice, see ``agent_voice``);
-* prior ``p(z_{t,m} | c_t)`` and posterior ``q(z_{t,m} | c_t, e_{t,m})`` for vision, touch, proprioception and
-  feedback: ``μ = tanh(Linear)``, ``σ = softplus(Linear)`` clamped to ``[e^-20, e^2]``;
-* the command's posterior ``q(z_{t,c} | e_{t,c})`` sees the command encoding only (a "PB-like" 16-d vector) and its
-  prior is N(0, I);
-* ``z_{t,m} = μ^q + σ^q · ε`` (reparameterised), ``h_t = GRU(h_{t-1}, [z_v, z_ta, z_p, z_fw, z_cw])`` (424 → 256).
-  The reference's hand-written GRU with τ = 1 equals :class:`torch.nn.GRUCell`.
+* prior ``p(z_{t,m} | c_t)`` and posterior ``q(z_{t,m} | c_t, e_{t,m})`` for each modality with a learned prior
+  (the paper's vision, touch, proprioception and feedback): ``μ = tanh(Linear)``, ``σ = softplus(Linear)`` clamped to
+  ``[e^-20, e^2]``;
+* a modality with a ``standard_normal`` prior (the paper's command) has the posterior ``q(z_{t,c} | e_{t,c})``, which
+  sees its encoding only (a "PB-like" 16-d vector), and the prior N(0, I);
+* ``z_{t,m} = μ^q + σ^q · ε`` (reparameterised), ``h_t = GRU(h_{t-1}, [z_v, z_ta, z_p, z_fw, z_cw])`` (424 → 256):
+  the learned-prior latents in the table's order, then the fixed-prior ones (:attr:`VRNN.core_order`). The
+  reference's hand-written GRU with τ = 1 equals :class:`torch.nn.GRUCell`.
+
+The modalities are those of a modality table (:mod:`~torchrl_cdd.modules.modalities`; the paper's by default).
 
 KL(q ‖ p) is analytic, per dimension, then **averaged over the latent dimensions** (reference_code.rst §3.2, §4.2).
 
@@ -25,7 +29,7 @@ Outputs use the key schema of :mod:`torchrl_cdd.keys`: ``("posterior", m, "loc" 
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Collection, Mapping, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -37,6 +41,7 @@ from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import SILENCE, VOICE_LENGTH
 from torchrl_cdd.modules._utils import check_features, gru_cell, xavier_normal_blocks_
 from torchrl_cdd.modules.encoders import DROPOUT, ActionEncoder, VoiceEncoder
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, check_modalities, modality_names
 from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.tensor_ops import gaussian_kl, shortcut_reads_allowed, standard_normal_kl
 
@@ -46,10 +51,13 @@ __all__ = ["VRNN", "SCALE_MIN", "SCALE_MAX", "STATE_MODALITIES", "CORE_ORDER"]
 SCALE_MIN = math.exp(-20.0)
 SCALE_MAX = math.exp(2.0)
 
-#: Modalities whose prior and posterior are conditioned on (h_{t-1}, enc(a_{t-1})).
-STATE_MODALITIES: tuple[str, ...] = (keys.VISION, keys.TOUCH, keys.PROPRIOCEPTION, keys.FEEDBACK)
-#: Order in which the samples are concatenated into the GRU core's input (reference_code.rst §3.2: 128 + 20 + 4 + 256 + 16).
-CORE_ORDER: tuple[str, ...] = STATE_MODALITIES + (keys.COMMAND,)
+#: The paper's modalities whose prior and posterior are conditioned on (h_{t-1}, enc(a_{t-1})).
+STATE_MODALITIES: tuple[str, ...] = modality_names(m for m in PAPER_MODALITIES if m.prior == "learned")
+#: Order in which the paper's samples are concatenated into the GRU core's input (reference_code.rst §3.2:
+#: 128 + 20 + 4 + 256 + 16).
+CORE_ORDER: tuple[str, ...] = STATE_MODALITIES + modality_names(
+    m for m in PAPER_MODALITIES if m.prior == "standard_normal"
+)
 
 
 class VRNN(nn.Module):
@@ -58,12 +66,15 @@ class VRNN(nn.Module):
     The reference has two Linear layers (μ and σ) per head; here they are fused, one matrix for all the prior heads
     and one for the state part of all the posterior heads, with the observation part of each posterior kept as
     its own bias-free matrix (``posterior_embedding[m]``). The parameter count and the initial distribution
-    (Xavier-normal per original layer, zero biases) are the reference's.
+    (Xavier-normal per original layer, zero biases) are the reference's. A modality with a fixed N(0, I) prior has
+    its posterior head ``<name>_posterior`` (the paper's ``command_posterior``).
 
     Args:
         sizes: the world model's sizes (:class:`~torchrl_cdd.modules.sizes.WorldModelSizes`); the VRNN reads the
             encoder output sizes e_m, the latent sizes d_m (128, 20, 4, 256, 16), the GRU core's width
             (``pvrnn_mtrnn_size`` 256), the action's dimensions (4) and enc(a)'s size (8).
+        modalities: the modality table (:data:`~torchrl_cdd.modules.modalities.PAPER_MODALITIES` by default): the
+            latents, their sizes and their priors.
         agent_voice: if ``True``, reproduce the reference's layer shapes: the robot's own voice output (always
             silence in the paper's "parenting" mode) is encoded by a third :class:`VoiceEncoder` and appended to
             every prior/posterior condition (264 → 520). Off by default: the paper's model has no such input.
@@ -79,6 +90,7 @@ class VRNN(nn.Module):
         self,
         sizes: WorldModelSizes = WorldModelSizes(),
         *,
+        modalities: Sequence[Modality] = PAPER_MODALITIES,
         agent_voice: bool = False,
         scale_min: float = SCALE_MIN,
         scale_max: float = SCALE_MAX,
@@ -88,32 +100,36 @@ class VRNN(nn.Module):
         super().__init__()
         if not 0.0 < scale_min < scale_max:
             raise ValueError(f"need 0 < scale_min < scale_max, got {scale_min} and {scale_max}")
+        table = check_modalities(modalities)
         self.sizes = sizes
+        self.modalities = modality_names(table)
+        #: the learned-prior modalities (fused heads) and the fixed-prior ones, in the table's order
+        self.state_modalities = modality_names(m for m in table if m.prior == "learned")
+        self.fixed_modalities = modality_names(m for m in table if m.prior == "standard_normal")
+        #: the order of the latents in the GRU core's input
+        self.core_order = self.state_modalities + self.fixed_modalities
         self.hidden_size = hidden_size = sizes.hidden_size
         self.action_size = sizes.action_size
         self.scale_min = float(scale_min)
         self.scale_max = float(scale_max)
-        self.embedding_sizes: dict[str, int] = sizes.embedding_sizes
-        self.latent_sizes: dict[str, int] = sizes.latent_sizes
-        voice_embedding, action_embedding, command_latent = (
-            sizes.voice_embedding,
-            sizes.action_embedding,
-            sizes.command_latent,
-        )
-        self._state_sizes = [self.latent_sizes[m] for m in STATE_MODALITIES]
+        self.embedding_sizes: dict[str, int] = {m.name: m.embedding_size(sizes) for m in table}
+        self.latent_sizes: dict[str, int] = {m.name: m.latent_size(sizes) for m in table}
+        self._state_sizes = [self.latent_sizes[m] for m in self.state_modalities]
         self.state_latent = sum(self._state_sizes)  # D = 408 by default
         self.agent_voice = agent_voice
 
-        self.action_encoder = ActionEncoder(in_features=sizes.action_size, out_features=action_embedding)
+        self.action_encoder = ActionEncoder(in_features=sizes.action_size, out_features=sizes.action_embedding)
         self.agent_voice_encoder = (
-            VoiceEncoder(out_features=voice_embedding, dropout=dropout, name="agent voice") if agent_voice else None
+            VoiceEncoder(out_features=sizes.voice_embedding, dropout=dropout, name="agent voice")
+            if agent_voice
+            else None
         )
         #: size of the condition c_t = [h_{t-1}, enc(a_{t-1})(, enc(agent voice))]
-        self.condition_size = hidden_size + action_embedding + (voice_embedding if agent_voice else 0)
+        self.condition_size = hidden_size + sizes.action_embedding + (sizes.voice_embedding if agent_voice else 0)
         #: the fan-in the prior/posterior heads' init assumes: with ``fidelity="reference"`` and no agent voice,
         #: the reference's, whose condition still held the silent voice encoding (reference_code.rst §3.2)
         silent_voice = fidelity_flags(fidelity).silent_voice_init and not agent_voice
-        self._init_condition_size = self.condition_size + (voice_embedding if silent_voice else 0)
+        self._init_condition_size = self.condition_size + (sizes.voice_embedding if silent_voice else 0)
 
         d_total = self.state_latent
         # rows: [loc_v, loc_ta, loc_p, loc_fw, scale_v, scale_ta, scale_p, scale_fw]
@@ -121,32 +137,41 @@ class VRNN(nn.Module):
         self.posterior_condition = nn.Linear(self.condition_size, 2 * d_total)
         # rows: [loc_m, scale_m]
         self.posterior_embedding = nn.ModuleDict(
-            {m: nn.Linear(self.embedding_sizes[m], 2 * self.latent_sizes[m], bias=False) for m in STATE_MODALITIES}
+            {m: nn.Linear(self.embedding_sizes[m], 2 * self.latent_sizes[m], bias=False) for m in self.state_modalities}
         )
-        self.command_posterior = nn.Linear(self.embedding_sizes[keys.COMMAND], 2 * command_latent)
-        self.core = nn.GRUCell(d_total + command_latent, hidden_size)
+        for m in self.fixed_modalities:  # registered as <name>_posterior: the paper's command_posterior
+            self.add_module(f"{m}_posterior", nn.Linear(self.embedding_sizes[m], 2 * self.latent_sizes[m]))
+        fixed_latent = sum(self.latent_sizes[m] for m in self.fixed_modalities)
+        self.core = nn.GRUCell(d_total + fixed_latent, hidden_size)
         self.reset_parameters()
+
+    def fixed_posterior(self, modality: str) -> nn.Linear:
+        """q(z_m | e_m)'s head of a modality with a fixed N(0, I) prior."""
+        return getattr(self, f"{modality}_posterior")
 
     @torch.no_grad()
     def reset_parameters(self) -> None:
         """The reference's init: Xavier-normal per original (unfused) layer, zero biases (reference_code.rst §3)."""
         rows = self._state_sizes * 2
         xavier_normal_blocks_(self.prior.weight, rows, self._init_condition_size)
-        post_fan_in = [self._init_condition_size + self.embedding_sizes[m] for m in STATE_MODALITIES] * 2
+        post_fan_in = [self._init_condition_size + self.embedding_sizes[m] for m in self.state_modalities] * 2
         xavier_normal_blocks_(self.posterior_condition.weight, rows, post_fan_in)
-        for m in STATE_MODALITIES:
+        for m in self.state_modalities:
             d = self.latent_sizes[m]
             xavier_normal_blocks_(
                 self.posterior_embedding[m].weight, [d, d], self._init_condition_size + self.embedding_sizes[m]
             )
-        d_c = self.latent_sizes[keys.COMMAND]
-        xavier_normal_blocks_(self.command_posterior.weight, [d_c, d_c], self.embedding_sizes[keys.COMMAND])
+        for m in self.fixed_modalities:
+            d = self.latent_sizes[m]
+            xavier_normal_blocks_(self.fixed_posterior(m).weight, [d, d], self.embedding_sizes[m])
         h = self.hidden_size
         # the reference's GRU ("MTRNN") is made of Linear layers, so it gets Xavier too (reference_code.rst §3)
         xavier_normal_blocks_(self.core.weight_ih, [h, h, h], self.core.input_size)
         xavier_normal_blocks_(self.core.weight_hh, [h, h, h], h)
-        for bias in (self.prior.bias, self.posterior_condition.bias, self.command_posterior.bias):
+        for bias in (self.prior.bias, self.posterior_condition.bias):
             bias.zero_()
+        for m in self.fixed_modalities:
+            self.fixed_posterior(m).bias.zero_()
         self.core.bias_ih.zero_()
         self.core.bias_hh.zero_()
 
@@ -161,14 +186,15 @@ class VRNN(nn.Module):
 
     def embedding_term(self, embeddings: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """The observation part of the state-conditioned posteriors, in the fused [locs | scales] layout."""
-        parts = [self.posterior_embedding[m](embeddings[m]) for m in STATE_MODALITIES]
+        parts = [self.posterior_embedding[m](embeddings[m]) for m in self.state_modalities]
         locs = [p[..., : p.shape[-1] // 2] for p in parts]
         scales = [p[..., p.shape[-1] // 2 :] for p in parts]
         return torch.cat(locs + scales, dim=-1)
 
-    def command_posterior_params(self, command_embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """q(z_c | e_c): μ, σ from the command encoding alone (reference_code.rst §3.2, ``Separated_ZP_ZQ``)."""
-        return self._squash(self.command_posterior(command_embedding), self.latent_sizes[keys.COMMAND])
+    def fixed_posterior_params(self, modality: str, embedding: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """q(z_m | e_m) of a fixed-prior modality: μ, σ from its encoding alone (the command's; reference_code.rst
+        §3.2, ``Separated_ZP_ZQ``)."""
+        return self._squash(self.fixed_posterior(modality)(embedding), self.latent_sizes[modality])
 
     def condition_extra(self, prev_action: torch.Tensor) -> torch.Tensor:
         """The non-recurrent part of the condition: enc(a_{t-1}) (and the agent voice's encoding, if enabled)."""
@@ -179,34 +205,47 @@ class VRNN(nn.Module):
         return torch.cat([a, self.agent_voice_encoder(silence)], dim=-1)
 
     def prior_params(self, belief: torch.Tensor, extra: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """p(z_m | h_{t-1}, enc(a_{t-1})) for every modality; the command's is N(0, I)."""
+        """p(z_m | h_{t-1}, enc(a_{t-1})) for every modality; a fixed-prior modality's is N(0, I)."""
         loc, scale = self._squash(self.prior(torch.cat([belief, extra], dim=-1)), self.state_latent)
-        out = dict(zip(STATE_MODALITIES, zip(self._split(loc), self._split(scale), strict=True), strict=True))
-        d_c = self.latent_sizes[keys.COMMAND]
-        zeros = belief.new_zeros(*belief.shape[:-1], d_c)
-        out[keys.COMMAND] = (zeros, torch.ones_like(zeros))
+        out = dict(zip(self.state_modalities, zip(self._split(loc), self._split(scale), strict=True), strict=True))
+        for m in self.fixed_modalities:
+            zeros = belief.new_zeros(*belief.shape[:-1], self.latent_sizes[m])
+            out[m] = (zeros, torch.ones_like(zeros))
         return out
 
     def _split(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
         return torch.split(x, self._state_sizes, dim=-1)
 
-    def _noise(self, noise: Mapping[str, torch.Tensor] | None, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """ε for the state modalities (fused) and the command; drawn from the global generator when not given."""
+    def _noise(
+        self, noise: Mapping[str, torch.Tensor] | None, like: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """ε for the learned-prior modalities (fused) and for each fixed-prior one, drawn in :attr:`core_order` from
+        the global generator where not given."""
         batch = like.shape[:-1]
         noise = dict(noise or {})
-        parts = []
-        for m in CORE_ORDER:
-            d = self.latent_sizes[m]
+        parts = {}
+        for m in self.core_order:
             eps = noise.get(m)
             if eps is None:
-                eps = torch.randn(*batch, d, dtype=like.dtype, device=like.device)
+                eps = torch.randn(*batch, self.latent_sizes[m], dtype=like.dtype, device=like.device)
             else:
-                check_features(f"noise[{m!r}]", eps, (d,), batch_shape=batch)
-            parts.append(eps)
-        return torch.cat(parts[:-1], dim=-1), parts[-1]
+                check_features(f"noise[{m!r}]", eps, (self.latent_sizes[m],), batch_shape=batch)
+            parts[m] = eps
+        state = torch.cat([parts[m] for m in self.state_modalities], dim=-1)
+        return state, {m: parts[m] for m in self.fixed_modalities}
+
+    def _fixed_latents(
+        self, embeddings: Mapping[str, torch.Tensor], eps: Mapping[str, torch.Tensor]
+    ) -> dict[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+        """(μ, σ, z) of each fixed-prior modality: its posterior and its reparameterised sample."""
+        out = {}
+        for m in self.fixed_modalities:
+            loc, scale = self.fixed_posterior_params(m, embeddings[m])
+            out[m] = (loc, scale, loc + scale * eps[m])
+        return out
 
     def _check_embeddings(self, embeddings: Mapping[str, torch.Tensor], batch: tuple[int, ...]) -> None:
-        for m in keys.MODALITIES:
+        for m in self.modalities:
             if m not in embeddings:
                 raise KeyError(f"VRNN: the embedding of {m!r} is missing")
             check_features(f"embedding[{m!r}]", embeddings[m], (self.embedding_sizes[m],), batch_shape=batch)
@@ -218,29 +257,28 @@ class VRNN(nn.Module):
         post_loc: torch.Tensor,
         post_scale: torch.Tensor,
         latent: torch.Tensor,
-        cmd: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+        fixed: Mapping[str, tuple[torch.Tensor, torch.Tensor, torch.Tensor]],
         extra: torch.Tensor | None,
     ) -> dict[NestedKey, torch.Tensor]:
         out: dict[NestedKey, torch.Tensor] = {keys.BELIEF: belief, keys.HIDDEN: hidden}
-        for m, loc, scale, z in zip(
-            STATE_MODALITIES, self._split(post_loc), self._split(post_scale), self._split(latent), strict=True
-        ):
+        split = zip(self._split(post_loc), self._split(post_scale), self._split(latent), strict=True)
+        for m, (loc, scale, z) in [*zip(self.state_modalities, split, strict=True), *fixed.items()]:
             out[keys.posterior(m, "loc")] = loc
             out[keys.posterior(m, "scale")] = scale
             out[keys.latent(m)] = z
-        out[keys.posterior(keys.COMMAND, "loc")], out[keys.posterior(keys.COMMAND, "scale")] = cmd[0], cmd[1]
-        out[keys.latent(keys.COMMAND)] = cmd[2]
         if extra is not None:
             for m, (p_loc, p_scale) in self.prior_params(belief, extra).items():
                 q_loc, q_scale = out[keys.posterior(m, "loc")], out[keys.posterior(m, "scale")]
                 out[keys.prior(m, "loc")] = p_loc
                 out[keys.prior(m, "scale")] = p_scale
                 out[keys.kl(m)] = (
-                    standard_normal_kl(q_loc, q_scale)
-                    if m == keys.COMMAND
-                    else gaussian_kl(q_loc, q_scale, p_loc, p_scale)
+                    standard_normal_kl(q_loc, q_scale) if m in fixed else gaussian_kl(q_loc, q_scale, p_loc, p_scale)
                 )
         return out
+
+    def core_input(self, latent: torch.Tensor, fixed_z: Sequence[torch.Tensor]) -> torch.Tensor:
+        """The GRU core's input: the learned-prior latents (fused), then each fixed-prior latent."""
+        return torch.cat([latent, *fixed_z], dim=-1) if fixed_z else latent
 
     # ----------------------------------------------------------------------------------------------------------
     # the two forms
@@ -279,16 +317,13 @@ class VRNN(nn.Module):
         extra = self.condition_extra(prev_action)
         pre = self.posterior_condition(torch.cat([belief, extra], dim=-1)) + self.embedding_term(embeddings)
         post_loc, post_scale = self._squash(pre, self.state_latent)
-        cmd_loc, cmd_scale = self.command_posterior_params(embeddings[keys.COMMAND])
-        eps, eps_c = self._noise(noise, belief)
+        eps, eps_fixed = self._noise(noise, belief)
+        fixed = self._fixed_latents(embeddings, eps_fixed)
         latent = post_loc + post_scale * eps
-        cmd_z = cmd_loc + cmd_scale * eps_c
-        core_in = torch.cat([latent, cmd_z], dim=-1)
+        core_in = self.core_input(latent, [z for _, _, z in fixed.values()])
         hidden = gru_cell(self.core, core_in.reshape(-1, core_in.shape[-1]), belief.reshape(-1, self.hidden_size))
         hidden = hidden.reshape(*batch, self.hidden_size)
-        return self._outputs(
-            belief, hidden, post_loc, post_scale, latent, (cmd_loc, cmd_scale, cmd_z), extra if with_prior else None
-        )
+        return self._outputs(belief, hidden, post_loc, post_scale, latent, fixed, extra if with_prior else None)
 
     def rollout(
         self,
@@ -339,11 +374,11 @@ class VRNN(nn.Module):
         w = self.posterior_condition.weight
         w_belief_t = w[:, :h_size].t()
         drive = F.linear(extra, w[:, h_size:], self.posterior_condition.bias) + self.embedding_term(embeddings)
-        cmd_loc, cmd_scale = self.command_posterior_params(embeddings[keys.COMMAND])
-        eps, eps_c = self._noise(noise, prev_action.new_empty(n, t_len, 1))
-        cmd_z = cmd_loc + cmd_scale * eps_c
-        frames = self._unroll(belief, w_belief_t, drive, eps, cmd_z, keep, resets)
-        out = self._outputs(*frames, (cmd_loc, cmd_scale, cmd_z), extra)
+        eps, eps_fixed = self._noise(noise, prev_action.new_empty(n, t_len, 1))
+        fixed = self._fixed_latents(embeddings, eps_fixed)
+        fixed_z = [z for _, _, z in fixed.values()]
+        frames = self._unroll(belief, w_belief_t, drive, eps, fixed_z, keep, resets)
+        out = self._outputs(*frames, fixed, extra)
         out["action_embedding"] = extra[..., : self.action_encoder.out_features]
         return out
 
@@ -376,13 +411,14 @@ class VRNN(nn.Module):
         w_belief_t: torch.Tensor,
         drive: torch.Tensor,
         eps: torch.Tensor,
-        cmd_z: torch.Tensor,
+        fixed_z: Sequence[torch.Tensor],
         keep: torch.Tensor | None,
         resets: set[int],
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """The recurrence along time (paper Algorithm 1; reference_code.rst §3.2): per frame the state posteriors
         μ = tanh(drive_t + h_{t-1} W_h) and σ = clamp(softplus(·), σ_min, σ_max), z_t = μ + σ·ε_t and
-        h_t = GRU(h_{t-1}, [z_t, z_{t,c}]), h_{t-1} zeroed first where ``keep`` is 0.
+        h_t = GRU(h_{t-1}, [z_t, z_{t,c}]) (``fixed_z``: the fixed-prior latents, the command's), h_{t-1} zeroed
+        first where ``keep`` is 0.
 
         Returns:
             ``[B, T, ...]`` stacks of the beliefs h_{t-1} as used, the hidden states h_t, the posteriors' μ and σ,
@@ -391,7 +427,8 @@ class VRNN(nn.Module):
         d = self.state_latent
         # the frames are taken apart once: unbind's backward is one stack, where indexing [:, t] at every frame
         # would give back a zero-filled [B, T, ...] gradient per frame and per input (quadratic in T)
-        drives, noises, cmd_zs = drive.unbind(1), eps.unbind(1), cmd_z.unbind(1)
+        fixed_frames = self.core_input(fixed_z[0], fixed_z[1:]).unbind(1) if fixed_z else None
+        drives, noises = drive.unbind(1), eps.unbind(1)
         beliefs, hiddens, locs, scales, latents = [], [], [], [], []
         for t in range(len(drives)):
             if t in resets:
@@ -401,7 +438,7 @@ class VRNN(nn.Module):
             scale = F.softplus(pre[:, d:]).clamp(self.scale_min, self.scale_max)
             z = loc + scale * noises[t]
             beliefs.append(belief)
-            belief = gru_cell(self.core, torch.cat([z, cmd_zs[t]], dim=-1), belief)
+            belief = gru_cell(self.core, z if fixed_frames is None else torch.cat([z, fixed_frames[t]], -1), belief)
             hiddens.append(belief)
             locs.append(loc)
             scales.append(scale)

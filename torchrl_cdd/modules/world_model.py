@@ -27,7 +27,7 @@ N(0, I) there and the KL is zero). Sums over time therefore need no mask for the
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -38,8 +38,15 @@ from torch import nn
 from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.modules._utils import check_episode_batch
-from torchrl_cdd.modules.decoders import ProprioceptionDecoder, TouchDecoder, VisionDecoder, VoiceDecoder
-from torchrl_cdd.modules.encoders import DROPOUT, make_observation_encoders
+from torchrl_cdd.modules.encoders import DROPOUT
+from torchrl_cdd.modules.modalities import (
+    PAPER_MODALITIES,
+    Modality,
+    check_modalities,
+    make_observation_decoders,
+    make_observation_encoders,
+    modality_names,
+)
 from torchrl_cdd.modules.sizes import WorldModelSizes
 from torchrl_cdd.modules.vrnn import SCALE_MAX, SCALE_MIN, VRNN
 from torchrl_cdd.tensor_ops import (
@@ -52,27 +59,22 @@ from torchrl_cdd.tensor_ops import (
 
 __all__ = ["CDDWorldModel", "OBSERVATION_SHAPES", "observation_shapes"]
 
-#: Per-modality observation shape and dtype kind (docs/keys.rst).
-OBSERVATION_SHAPES: dict[str, tuple[tuple[int, ...], str]] = {
-    keys.VISION: ((4, 16, 16), "float"),
-    keys.TOUCH: ((16,), "float"),
-    keys.PROPRIOCEPTION: ((4,), "float"),
-    keys.COMMAND: ((3,), "int"),
-    keys.FEEDBACK: ((3,), "int"),
-}
+
+def observation_shapes(
+    sizes: WorldModelSizes = WorldModelSizes(), modalities: Sequence[Modality] = PAPER_MODALITIES
+) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Each modality's observation shape and dtype kind (``"float"`` or ``"int"``) with ``sizes``: what a model
+    checks its batches against (docs/keys.rst)."""
+    return {m.name: (m.observation_shape(sizes), m.dtype_kind) for m in modalities}
 
 
-def observation_shapes(sizes: WorldModelSizes) -> dict[str, tuple[tuple[int, ...], str]]:
-    """:data:`OBSERVATION_SHAPES` with the senses' shapes of ``sizes`` (what a model checks its batches against)."""
-    shapes = dict(OBSERVATION_SHAPES)
-    for m, shape in sizes.observation_sizes.items():
-        shapes[m] = (shape, "float")
-    return shapes
+#: The paper's observation shapes and dtype kinds (docs/keys.rst).
+OBSERVATION_SHAPES: dict[str, tuple[tuple[int, ...], str]] = observation_shapes()
 
 
-def _per_frame_keys(prefix: tuple[str, ...] = ()) -> list[NestedKey]:
+def _per_frame_keys(modalities: Sequence[str], prefix: tuple[str, ...] = ()) -> list[NestedKey]:
     out: list[NestedKey] = []
-    for m in keys.MODALITIES:
+    for m in modalities:
         out += [
             prefix + keys.posterior(m, "loc"),
             prefix + keys.posterior(m, "scale"),
@@ -90,6 +92,8 @@ class CDDWorldModel(TensorDictModuleBase):
     Args:
         sizes: every size of the model (:class:`~torchrl_cdd.modules.sizes.WorldModelSizes`; the paper's by
             default: images (4, 16, 16), encodings (128, 20, 4, 256, 8), latents (128, 20, 4, 256, 16), h 256).
+        modalities: the modality table (:data:`~torchrl_cdd.modules.modalities.PAPER_MODALITIES` by default): one
+            encoder, latent and decoder per entry, built in its order.
         dropout: dropout probability (0.001).
         agent_voice: reproduce the reference's layer shapes with the robot's own (always-silent) voice as an extra
             input to every prior/posterior head (see :class:`~torchrl_cdd.modules.vrnn.VRNN`). Default ``False``.
@@ -109,6 +113,7 @@ class CDDWorldModel(TensorDictModuleBase):
         self,
         sizes: WorldModelSizes = WorldModelSizes(),
         *,
+        modalities: Sequence[Modality] = PAPER_MODALITIES,
         dropout: float = DROPOUT,
         agent_voice: bool = False,
         scale_min: float = SCALE_MIN,
@@ -118,44 +123,35 @@ class CDDWorldModel(TensorDictModuleBase):
         super().__init__()
         self.fidelity = fidelity_flags(fidelity)
         self.sizes = sizes
-        self.observation_shapes = observation_shapes(sizes)
+        #: the modality table the model was built from
+        self.modality_table = table = check_modalities(modalities)
+        self.modalities = modality_names(table)
+        self.observation_shapes = observation_shapes(sizes, table)
         self.action_size = sizes.action_size
         self.hidden_size = sizes.hidden_size
 
-        self.encoders = make_observation_encoders(sizes, dropout=dropout)
+        self.encoders = make_observation_encoders(sizes, dropout=dropout, modalities=table)
         self.vrnn = VRNN(
             sizes,
+            modalities=table,
             agent_voice=agent_voice,
             scale_min=scale_min,
             scale_max=scale_max,
             dropout=dropout,
             fidelity=self.fidelity,
         )
-        dec_in, voice_hidden = sizes.hidden_size + sizes.action_embedding, sizes.voice_hidden
-        self.decoders = nn.ModuleDict(
-            {
-                keys.VISION: VisionDecoder(
-                    in_features=dec_in,
-                    image_shape=sizes.vision_shape,
-                    channels=sizes.vision_decoder_channels,
-                    dropout=dropout,
-                ),
-                keys.TOUCH: TouchDecoder(in_features=dec_in, out_features=sizes.touch_size),
-                keys.PROPRIOCEPTION: ProprioceptionDecoder(in_features=dec_in, out_features=sizes.proprioception_size),
-                keys.COMMAND: VoiceDecoder(in_features=dec_in, hidden_size=voice_hidden, dropout=dropout),
-                keys.FEEDBACK: VoiceDecoder(in_features=dec_in, hidden_size=voice_hidden, dropout=dropout),
-            }
+        self.decoders = make_observation_decoders(
+            sizes, in_features=sizes.hidden_size + sizes.action_embedding, dropout=dropout, modalities=table
         )
+        names = self.modalities
         self.in_keys = (
-            list(keys.MODALITIES)
-            + [("next", m) for m in keys.MODALITIES]
-            + [keys.PREV_ACTION, keys.ACTION, keys.IS_INIT, keys.MASK]
+            list(names) + [("next", m) for m in names] + [keys.PREV_ACTION, keys.ACTION, keys.IS_INIT, keys.MASK]
         )
         self.out_keys = (
             [keys.HIDDEN, ("next", keys.HIDDEN)]
-            + _per_frame_keys()
-            + _per_frame_keys(("next",))
-            + [keys.prediction(m) for m in keys.MODALITIES]
+            + _per_frame_keys(names)
+            + _per_frame_keys(names, ("next",))
+            + [keys.prediction(m) for m in names]
         )
 
     @property
@@ -236,7 +232,7 @@ class CDDWorldModel(TensorDictModuleBase):
         every_frame = all_valid or self.fidelity.batchnorm_over_padding
         frame_index = None if every_frame else frame_valid.reshape(-1).nonzero().squeeze(1)
         embeddings = {}
-        for m in keys.MODALITIES:
+        for m in self.modalities:
             frames = torch.cat([td.get(m)[:, :1], td.get(("next", m))], dim=1)
             encoded = self.encoders[m](gather_valid(frames, frame_index))
             embeddings[m] = scatter_valid(encoded, frame_index, (b, t + 1))
@@ -251,10 +247,10 @@ class CDDWorldModel(TensorDictModuleBase):
         step_index = None if every_step else mask.reshape(-1).nonzero().squeeze(1)
         dec_in = torch.cat([out[keys.HIDDEN][:, :t], out["action_embedding"][:, 1:]], dim=-1)
         dec_in = gather_valid(dec_in, step_index)
-        return {m: scatter_valid(self.decoders[m](dec_in), step_index, (b, t)) for m in keys.MODALITIES}
+        return {m: scatter_valid(self.decoders[m](dec_in), step_index, (b, t)) for m in self.modalities}
 
-    @staticmethod
     def _write(
+        self,
         td: TensorDictBase,
         out: Mapping[NestedKey, torch.Tensor],
         predictions: Mapping[str, torch.Tensor],
@@ -265,7 +261,7 @@ class CDDWorldModel(TensorDictModuleBase):
         """Write frames 0..T-1 at the root and frames 1..T under ``"next"``, and the predictions; neutral values
         (zeros, ones for the scales) at padded frames."""
         valid = frame_valid.unsqueeze(-1)
-        for key in [keys.HIDDEN, *_per_frame_keys()]:
+        for key in [keys.HIDDEN, *_per_frame_keys(self.modalities)]:
             value = out[key]
             if not all_valid:
                 neutral = 1.0 if key[-1] == "scale" else 0.0
@@ -274,5 +270,5 @@ class CDDWorldModel(TensorDictModuleBase):
                 )
             td.set(key, value[:, :t])
             td.set(("next", key) if isinstance(key, str) else ("next", *key), value[:, 1:])
-        for m in keys.MODALITIES:
+        for m in self.modalities:
             td.set(keys.prediction(m), predictions[m])

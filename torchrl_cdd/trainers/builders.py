@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 
 import torch
@@ -26,6 +26,7 @@ from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, Split, Vocabulary
 from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel, WorldModelSizes, make_acting_policy, make_actor, make_critic
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, eta_presets
 from torchrl_cdd.optimization import make_adam
 
 __all__ = [
@@ -51,8 +52,10 @@ def make_env(
     reference_control_feedback: bool | None = None,
     fidelity: Fidelity | FidelityFlags = "reference",
     device: torch.device | str = "cpu",
+    modalities: Sequence[Modality] = PAPER_MODALITIES,
 ) -> CDDEnv:
-    """One :class:`~torchrl_cdd.envs.CDDEnv` (reference_code.rst §1-§2 defaults).
+    """One :class:`~torchrl_cdd.envs.CDDEnv` (reference_code.rst §1-§2 defaults) emitting the observations of the
+    modality table ``modalities`` (the paper's five by default; docs/architecture.rst, "Adding a modality").
 
     ``fidelity`` (a mode or :class:`~torchrl_cdd.fidelity.FidelityFlags`) picks the arena's robot and camera
     (:class:`~torchrl_cdd.envs.arena.Arena`), and, when ``reference_control_feedback`` is ``None``, the control
@@ -72,6 +75,7 @@ def make_env(
         reference_control_feedback=reference_control_feedback,
         arena_kwargs={"fidelity": fidelity},
         device=device,
+        modalities=modalities,
     )
 
 
@@ -88,8 +92,10 @@ def make_agent(
     num_critics: int = 2,
     fidelity: Fidelity | FidelityFlags = "reference",
     device: torch.device | str = "cpu",
+    modalities: Sequence[Modality] = PAPER_MODALITIES,
 ) -> CDDAgent:
-    """The paper's agent (Tables S2-S7; reference_code.rst §3) with every size at its default.
+    """The paper's agent (Tables S2-S7; reference_code.rst §3) with every size at its default, over the modality
+    table ``modalities`` (the paper's five by default).
 
     Each of the ``num_critics`` critics is built on its own, so each starts from its own Xavier-normal draw, as in
     the reference (reference_code.rst §3.5). (Handing TorchRL's ``SACLoss`` one critic with ``num_qvalue_nets=2`` would
@@ -97,7 +103,9 @@ def make_agent(
     the world model, the actor and the critics.
     """
     fidelity = fidelity_flags(fidelity)
-    world_model = CDDWorldModel(WorldModelSizes(hidden_size=hidden_size), agent_voice=agent_voice, fidelity=fidelity)
+    world_model = CDDWorldModel(
+        WorldModelSizes(hidden_size=hidden_size), modalities=modalities, agent_voice=agent_voice, fidelity=fidelity
+    )
     actor = make_actor(hidden_size=hidden_size, fidelity=fidelity)
     critics = tuple(
         make_critic(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity) for _ in range(num_critics)
@@ -122,6 +130,9 @@ def make_losses(
 ) -> CDDLosses:
     """Free energy (paper Eq. 1), KL curiosity (Eq. 3, Table S9) and SAC with the Q target of Eq. 4.
 
+    β, υ, the likelihoods and η (``curiosity`` names the condition, Table S9) are those of the world model's
+    modality table (:attr:`~torchrl_cdd.modules.CDDWorldModel.modality_table`).
+
     ``target_entropy_per_dim`` is the reference's per-dimension target (its log-prob is a mean over the four action
     dimensions, quirk #2); the summed log-prob used here targets ``4 * target_entropy_per_dim``.
 
@@ -145,9 +156,15 @@ def make_losses(
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
     if td_lambda is not None and not 0.0 < td_lambda <= 1.0:
         raise ValueError(f"td_lambda must be None (TD(0)) or in (0, 1], got {td_lambda}")
-    free_energy = FreeEnergyLoss(agent.world_model, reference_padding_dilution=fidelity.padding_dilution)
+    table = agent.world_model.modality_table
+    free_energy = FreeEnergyLoss.from_modalities(
+        agent.world_model, table, reference_padding_dilution=fidelity.padding_dilution
+    )
+    conditions = eta_presets(table)
+    if curiosity not in conditions:
+        raise ValueError(f"Unknown curiosity condition {curiosity!r}; expected one of {sorted(conditions)}.")
     # the curiosity writes r^int only: CuriositySACLoss.q_target sums it with the reward, once (Eq. 4)
-    kl_curiosity = KLCuriosity(curiosity, dkl_max=dkl_max, total_reward_key=None)
+    kl_curiosity = KLCuriosity(conditions[curiosity], dkl_max=dkl_max, total_reward_key=None)
     action_size = agent.world_model.action_size
     sac = CuriositySACLoss(
         agent.actor,

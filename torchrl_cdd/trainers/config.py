@@ -36,6 +36,7 @@ from torchrl_cdd.language import (
     verb_index,
 )
 from torchrl_cdd.language import vocabulary as make_vocabulary
+from torchrl_cdd.modules.modalities import MODALITY_TABLES, ModalityTable, modality_table
 
 __all__ = [
     "ConfigError",
@@ -67,6 +68,7 @@ RESUME_FIXED: tuple[str, ...] = (
     *("loss.gamma", "loss.tau", "loss.actor_delay", "loss.target_entropy_per_dim", "loss.alpha_init"),
     *("loss.action_prior_coef", "collector.updates_per_epoch", "optim.lr", "optim.weight_decay"),
     *("eval.rolling_window", "replay.hindsight", "optim.alpha_lr", "loss.sac_updates", "loss.td_lambda"),
+    "agent.modalities",
 )
 
 
@@ -155,6 +157,12 @@ class AgentConfig:
     architecture: str = _value("cdd", _one_of(*ARCHITECTURES))
     hidden_size: int | None = _value(None, _optional(POSITIVE_INT, "the architecture's"))
     agent_voice: bool = _value(False, BOOLEAN)
+    #: the modality table (:mod:`~torchrl_cdd.modules.modalities`): "paper", or a name registered with
+    #: ``register_modalities`` by the script that builds the run
+    modalities: str = _value(
+        "paper",
+        (lambda v: isinstance(v, str) and v in MODALITY_TABLES, "paper or a name given to register_modalities"),
+    )
 
 
 @dataclass
@@ -396,7 +404,12 @@ class TrainConfig:
             max_steps=env.max_steps,
             clip_actions=env.clip_actions,
             fidelity=self.flags(),
+            modalities=self.modality_table(),
         )
+
+    def modality_table(self) -> ModalityTable:
+        """The run's modality table (``agent.modalities``)."""
+        return modality_table(self.agent.modalities)
 
     def flag_overrides(self) -> dict[str, bool]:
         """The ``fidelity_flags`` keys set to true or false (the flags that differ from the mode's choice)."""
@@ -451,6 +464,11 @@ class TrainConfig:
                 f"config value replay.batch_size={self.replay.batch_size} is invalid: batch_size="
                 f"{self.replay.batch_size} exceeds replay_capacity={self.replay.capacity} (a batch samples distinct "
                 "episodes)"
+            )
+        if self.agent.architecture != "cdd" and self.agent.modalities != "paper":
+            raise ConfigError(
+                f"config value agent.modalities={self.agent.modalities!r} is invalid: the {self.agent.architecture} "
+                "baseline is built on the paper's modalities (agent.modalities=paper)"
             )
         every, keep = self.checkpoint.every, self.checkpoint.keep_every
         if keep and every and keep % every:

@@ -105,6 +105,7 @@ class CDDRecipe(Recipe):
             agent_voice=config.agent.agent_voice,
             fidelity=flags,
             device=device,
+            modalities=config.modality_table(),
         )
         losses = make_losses(
             agent,

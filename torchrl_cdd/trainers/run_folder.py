@@ -337,6 +337,7 @@ LEGACY = {
     "sac_updates": 1,
     "td_lambda": None,
     "fidelity_flags": {},
+    "modalities": "paper",
 }
 
 

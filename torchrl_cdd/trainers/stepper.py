@@ -19,7 +19,7 @@ own gradient.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -30,6 +30,7 @@ from torchrl_cdd import keys
 from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import NUM_TOKENS
 from torchrl_cdd.losses import CDDLosses
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality
 from torchrl_cdd.optimization import DelayedActorStepper
 from torchrl_cdd.tensor_ops import masked_mean, without_value_checks
 
@@ -61,12 +62,14 @@ def _sum_losses(td: TensorDictBase) -> torch.Tensor:
     return sum(v for k, v in td.items() if k.startswith("loss_"))
 
 
-def check_update_inputs(batch: TensorDictBase) -> None:
+def check_update_inputs(batch: TensorDictBase, modalities: Sequence[Modality] = PAPER_MODALITIES) -> None:
     """Raise a :class:`ValueError` naming the entry if an observation of ``batch`` holds NaN or infinity, or a voice
-    a token id outside the vocabulary: every modality at t and t + 1, and the actions, in one read back to the host
-    (only a failed check reads each entry, to name it)."""
-    float_keys = [k for m in keys.SENSORY_MODALITIES for k in (m, ("next", m))] + [keys.ACTION, keys.PREV_ACTION]
-    token_keys = [k for m in keys.VOICE_MODALITIES for k in (m, ("next", m))]
+    a token id outside the vocabulary: every modality of the table at t and t + 1, and the actions, in one read back
+    to the host (only a failed check reads each entry, to name it)."""
+    senses = [m.name for m in modalities if m.kind == "sense"]
+    voices = [m.name for m in modalities if m.kind == "voice"]
+    float_keys = [k for m in senses for k in (m, ("next", m))] + [keys.ACTION, keys.PREV_ACTION]
+    token_keys = [k for m in voices for k in (m, ("next", m))]
     floats = {k: v for k in float_keys if (v := batch.get(k, None)) is not None}
     tokens = {k: v for k in token_keys if (v := batch.get(k, None)) is not None}
     good = {k: torch.isfinite(v).all() for k, v in floats.items()}
@@ -122,6 +125,9 @@ class CDDOptimizationStepper(DelayedActorStepper):
         self.losses = losses
         self.fidelity = fidelity
         free_energy = losses.free_energy
+        #: the modalities whose observations the update checks: the world model's table (a world model without
+        #: one, e.g. a user's, is checked on the paper's)
+        self.modalities = getattr(free_energy.world_model, "modality_table", PAPER_MODALITIES)
         # averaged over valid frames only, the weighted terms β_m·KL_m and υ_m·NLL_m are the logged train/kl_<m>
         # and train/nll_<m> times a constant (docs/training.rst, "Dashboards"): a chart of each would be a scaled
         # copy, so they are not logged; the reference's padding dilution divides them by the batch's padded frames
@@ -139,7 +145,7 @@ class CDDOptimizationStepper(DelayedActorStepper):
         (:func:`~torchrl_cdd.tensor_ops.without_value_checks`); :meth:`step` then checks every loss term and
         parameter once."""
         with timeit("update"):
-            check_update_inputs(batch)
+            check_update_inputs(batch, self.modalities)
             with without_value_checks():
                 return self._update(batch)
 

@@ -35,6 +35,7 @@ from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Task, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel
+from torchrl_cdd.modules.modalities import ModalityTable, modality_table
 from torchrl_cdd.trainers.builders import make_agent, make_env
 from torchrl_cdd.trainers.checkpoint import FORMAT, CheckpointError, load_checkpoint
 from torchrl_cdd.trainers.evaluation import Evaluator, split_env_seed
@@ -128,6 +129,7 @@ class LoadedAgent:
             clip_actions=bool(self.fingerprint.get("clip_actions", False)),
             fidelity=self.fidelity,
             device=self.device,
+            modalities=self.world_model.modality_table,
         )
 
     @property
@@ -180,7 +182,13 @@ def load_agent(
     hidden_size, agent_voice = _agent_settings(fingerprint, state, ckpt)
     task = _task(fingerprint, ckpt, vocabulary_override)
     fidelity = _fidelity(fingerprint, ckpt)
-    agent = make_agent(hidden_size=hidden_size, agent_voice=agent_voice, fidelity=fidelity, device="cpu")
+    agent = make_agent(
+        hidden_size=hidden_size,
+        agent_voice=agent_voice,
+        fidelity=fidelity,
+        device="cpu",
+        modalities=_modalities(fingerprint, ckpt),
+    )
     _load_weights(agent.world_model, state["world_model"], "world model", ckpt)
     _load_weights(agent.actor, actor_state_dict(state["sac"]), "actor", ckpt)
     agent.to(device)
@@ -218,6 +226,15 @@ def _agent_settings(fingerprint: Mapping[str, Any], state: Mapping[str, Any], ck
     if isinstance(hidden_size, bool) or not isinstance(hidden_size, int) or hidden_size < 1:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: bad hidden_size {hidden_size!r} in the fingerprint")
     return hidden_size, bool(fingerprint["agent_voice"])
+
+
+def _modalities(fingerprint: Mapping[str, Any], ckpt: Path) -> ModalityTable:
+    """The run's modality table, by the name its fingerprint records (``"paper"`` where it records none)."""
+    name = fingerprint.get("modalities", "paper")
+    try:
+        return modality_table(name)
+    except KeyError as err:
+        raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err.args[0]}") from None
 
 
 def _task(fingerprint: Mapping[str, Any], ckpt: Path, vocabulary_override: Vocabulary | None) -> Task:
