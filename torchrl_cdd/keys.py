@@ -65,7 +65,8 @@ PROPRIOCEPTION = "proprioception"
 COMMAND = "command"
 FEEDBACK = "feedback"
 
-#: Every observed modality, in the order the VRNN concatenates their latents.
+#: The paper's modalities, in the order of its modality table (:data:`torchrl_cdd.modules.modalities.PAPER_MODALITIES`,
+#: which declares each one; a model built on another table has its own, ``CDDWorldModel.modalities``).
 MODALITIES: tuple[str, ...] = (VISION, TOUCH, PROPRIOCEPTION, COMMAND, FEEDBACK)
 SENSORY_MODALITIES: tuple[str, ...] = (VISION, TOUCH, PROPRIOCEPTION)
 VOICE_MODALITIES: tuple[str, ...] = (COMMAND, FEEDBACK)
