@@ -72,6 +72,7 @@ __all__ = [
     "check_modalities",
     "modality_names",
     "eta_presets",
+    "condition_eta",
     "make_observation_encoders",
     "make_observation_decoders",
     "MODALITY_TABLES",
@@ -247,6 +248,13 @@ def eta_presets(modalities: Sequence[Modality]) -> dict[str, dict[str, float]]:
     """η per modality for each curiosity condition (Table S9), as :class:`~torchrl_cdd.losses.KLCuriosity` takes
     it: ``{"none": {...}, "sensory_motor": {...}, "all": {...}}``."""
     return {c: {m.name: m.eta[c] for m in modalities} for c in CURIOSITY_CONDITIONS}
+
+
+def condition_eta(modalities: Sequence[Modality], condition: str) -> dict[str, float]:
+    """η per modality in one curiosity condition (Table S9), or a :class:`ValueError` naming the known ones."""
+    if condition not in CURIOSITY_CONDITIONS:
+        raise ValueError(f"Unknown curiosity condition {condition!r}; expected one of {sorted(CURIOSITY_CONDITIONS)}.")
+    return eta_presets(modalities)[condition]
 
 
 # ================================================================================================== factories

@@ -26,7 +26,7 @@ from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, Split, Vocabulary
 from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel, WorldModelSizes, make_acting_policy, make_actor, make_critic
-from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, eta_presets
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, condition_eta
 from torchrl_cdd.optimization import make_adam
 
 __all__ = [
@@ -150,21 +150,13 @@ def make_losses(
     TD(λ) return of the same soft values along each episode (``ValueEstimators.TDLambda``).
     """
     fidelity = fidelity_flags(fidelity)
-    if not 0.0 < tau <= 1.0:
-        raise ValueError(f"tau must be in (0, 1], got {tau}")
-    if not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    if td_lambda is not None and not 0.0 < td_lambda <= 1.0:
-        raise ValueError(f"td_lambda must be None (TD(0)) or in (0, 1], got {td_lambda}")
+    _check_sac_settings(tau=tau, gamma=gamma, td_lambda=td_lambda)
     table = agent.world_model.modality_table
     free_energy = FreeEnergyLoss.from_modalities(
         agent.world_model, table, reference_padding_dilution=fidelity.padding_dilution
     )
-    conditions = eta_presets(table)
-    if curiosity not in conditions:
-        raise ValueError(f"Unknown curiosity condition {curiosity!r}; expected one of {sorted(conditions)}.")
     # the curiosity writes r^int only: CuriositySACLoss.q_target sums it with the reward, once (Eq. 4)
-    kl_curiosity = KLCuriosity(conditions[curiosity], dkl_max=dkl_max, total_reward_key=None)
+    kl_curiosity = KLCuriosity(condition_eta(table, curiosity), dkl_max=dkl_max, total_reward_key=None)
     action_size = agent.world_model.action_size
     sac = CuriositySACLoss(
         agent.actor,
@@ -182,6 +174,16 @@ def make_losses(
     else:
         sac.make_value_estimator(ValueEstimators.TDLambda, gamma=gamma, lmbda=td_lambda)
     return CDDLosses(free_energy, kl_curiosity, sac, SoftUpdate(sac, tau=tau))
+
+
+def _check_sac_settings(*, tau: float, gamma: float, td_lambda: float | None) -> None:
+    """A :class:`ValueError` naming ``tau``, ``gamma`` or ``td_lambda`` outside its range."""
+    if not 0.0 < tau <= 1.0:
+        raise ValueError(f"tau must be in (0, 1], got {tau}")
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    if td_lambda is not None and not 0.0 < td_lambda <= 1.0:
+        raise ValueError(f"td_lambda must be None (TD(0)) or in (0, 1], got {td_lambda}")
 
 
 # ============================================================================================== optimisers
