@@ -1,8 +1,17 @@
-"""Argument types shared by the benchmark scripts: a bad value stops the script with a message naming it."""
+"""Argument types shared by the benchmark scripts (a bad value stops the script with a message naming it), and
+the worktree of another commit that the ``--against`` benchmarks run beside this checkout."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+#: this checkout's root (the benchmarks' parent folder)
+CHECKOUT = Path(__file__).resolve().parent.parent
 
 
 def positive_int(value: str) -> int:
@@ -39,3 +48,20 @@ def apply_threads_and_seed(args: argparse.Namespace) -> None:
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
+
+
+@contextlib.contextmanager
+def worktree_of(ref: str) -> Iterator[Path]:
+    """A temporary ``git worktree`` of ``ref`` (this checkout's repository), removed on exit: put it first on a
+    worker process's ``PYTHONPATH`` to run that commit's package."""
+    with tempfile.TemporaryDirectory(prefix="against_") as tmp:
+        tree = Path(tmp) / "worktree"
+        subprocess.run(
+            ["git", "-C", str(CHECKOUT), "worktree", "add", "--detach", str(tree), ref], check=True, capture_output=True
+        )
+        try:
+            yield tree
+        finally:
+            subprocess.run(
+                ["git", "-C", str(CHECKOUT), "worktree", "remove", "--force", str(tree)], capture_output=True
+            )

@@ -29,14 +29,12 @@ import resource
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import torch
-from _cli import apply_threads_and_seed, benchmark_parser, positive_int
+from _cli import CHECKOUT, apply_threads_and_seed, benchmark_parser, positive_int, worktree_of
 from tensordict.nn import TensorDictModuleBase
 
 from torchrl_cdd.trainers import (
@@ -155,42 +153,31 @@ def worker(args: argparse.Namespace) -> dict[str, float]:
 
 def against(args: argparse.Namespace) -> None:
     """This checkout (B) against ``args.against`` (A), alternating fresh worker processes (module docstring)."""
-    here = Path(__file__).resolve().parent.parent
-    sides = {"A": None, "B": here}
-    with tempfile.TemporaryDirectory(prefix="epoch_speed_") as tmp:
-        tree = Path(tmp) / "worktree"
-        subprocess.run(
-            ["git", "-C", str(here), "worktree", "add", "--detach", str(tree), args.against],
-            check=True,
-            capture_output=True,
-        )
-        sides["A"] = tree
-        try:
-            results: dict[str, list[dict[str, float]]] = {"A": [], "B": []}
-            for r in range(args.rounds):
-                for side in ("A", "B"):
-                    command = [
-                        sys.executable,
-                        __file__,
-                        "--worker",
-                        "--epochs",
-                        str(args.epochs),
-                        "--warmup",
-                        str(args.warmup),
-                        "--threads",
-                        str(args.threads),
-                        "--seed",
-                        str(args.seed),
-                        "--fidelity",
-                        args.fidelity,
-                    ]
-                    env = {**os.environ, "PYTHONPATH": str(sides[side]), "OMP_NUM_THREADS": str(args.threads)}
-                    done = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
-                    result = json.loads(done.stdout.strip().splitlines()[-1])
-                    results[side].append(result)
-                    print(f"round {r + 1} {side}: epoch {result['epoch_s']:.3f} s", flush=True)
-        finally:
-            subprocess.run(["git", "-C", str(here), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    with worktree_of(args.against) as tree:
+        sides = {"A": tree, "B": CHECKOUT}
+        results: dict[str, list[dict[str, float]]] = {"A": [], "B": []}
+        for r in range(args.rounds):
+            for side in ("A", "B"):
+                command = [
+                    sys.executable,
+                    __file__,
+                    "--worker",
+                    "--epochs",
+                    str(args.epochs),
+                    "--warmup",
+                    str(args.warmup),
+                    "--threads",
+                    str(args.threads),
+                    "--seed",
+                    str(args.seed),
+                    "--fidelity",
+                    args.fidelity,
+                ]
+                env = {**os.environ, "PYTHONPATH": str(sides[side]), "OMP_NUM_THREADS": str(args.threads)}
+                done = subprocess.run(command, env=env, check=True, capture_output=True, text=True)
+                result = json.loads(done.stdout.strip().splitlines()[-1])
+                results[side].append(result)
+                print(f"round {r + 1} {side}: epoch {result['epoch_s']:.3f} s", flush=True)
     from torchrl_cdd.bench import matmul_gflops
 
     torch.set_num_threads(args.threads)

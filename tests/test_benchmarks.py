@@ -257,3 +257,15 @@ def test_host_reads_counts_one_update_by_site() -> None:
     assert by_file["torchrl_cdd/trainers/stepper.py"] == 1
     # and inside the update the modules leave their input checks to it: no read in the encoders or the curiosity
     assert "torchrl_cdd/modules/encoders.py" not in by_file and "torchrl_cdd/losses/curiosity.py" not in by_file
+
+
+def test_torch_calls_counts_the_same_on_every_run_and_sees_the_acting_arithmetic() -> None:
+    import torch_calls
+
+    first, python_calls = torch_calls.count_acting(0)
+    again, _ = torch_calls.count_acting(0)
+    assert first == again  # a count, not a timing: no noise from the machine
+    # per step: one noise draw per latent (five modalities) and seven GRU cells (the core, three tokens per voice)
+    assert first["_VariableFunctionsClass.randn"] == 30 * 5
+    assert first["_VariableFunctionsClass.gru_cell"] == 30 * 7
+    assert python_calls > 0
