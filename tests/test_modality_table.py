@@ -21,7 +21,13 @@ from torchrl.modules.utils import get_env_transforms_from_module
 from torchrl_cdd import keys
 from torchrl_cdd.envs.gym import CDDGymEnv
 from torchrl_cdd.modules import PAPER_MODALITIES, LeanActingStep, Modality
-from torchrl_cdd.modules.modalities import check_modalities, register_modalities, vector_decoder, vector_encoder
+from torchrl_cdd.modules.modalities import (
+    MODALITY_TABLES,
+    check_modalities,
+    register_modalities,
+    vector_decoder,
+    vector_encoder,
+)
 from torchrl_cdd.trainers import (
     CDDOptimizationStepper,
     CDDTrainingRun,
@@ -35,6 +41,7 @@ from torchrl_cdd.trainers import (
 from torchrl_cdd.trainers.builders import make_trainer
 from torchrl_cdd.trainers.config import ConfigError, TrainConfig
 from torchrl_cdd.trainers.replay import EpisodeReplayTrainer, make_replay_buffer
+from torchrl_cdd.trainers.stepper import check_update_inputs
 from torchrl_cdd.trainers.trained_agent import load_agent
 
 COMPASS = "compass"
@@ -46,7 +53,7 @@ def read_compass(source) -> list[float]:
     return [(math.cos(yaw) + 1.0) / 2.0, (math.sin(yaw) + 1.0) / 2.0]
 
 
-def compass(**changes: object) -> Modality:
+def compass(name: str = COMPASS, **changes: object) -> Modality:
     fields = {
         "kind": "sense",
         "shape": (2,),
@@ -61,7 +68,7 @@ def compass(**changes: object) -> Modality:
         "eta": {"none": 0.0, "sensory_motor": 1.0, "all": 1.0},
     }
     fields.update(changes)
-    return Modality(COMPASS, **fields)
+    return Modality(name, **fields)
 
 
 TABLE = PAPER_MODALITIES + (compass(),)
@@ -176,11 +183,16 @@ def test_an_agent_with_the_toy_sense_trains_for_an_epoch() -> None:
         ({"beta": -1.0}, "beta"),
         ({"bounds": (1.0, 0.0)}, "bounds"),
         ({"prior": "flat"}, "prior"),
+        ({"kind": "voice", "likelihood": "categorical", "shape": (5,)}, "token ids"),
+        ({"name": "hidden"}, "reserved"),
+        ({"name": "next"}, "reserved"),
     ],
 )
 def test_a_bad_declaration_is_refused_and_named(changes: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         compass(**changes)
+    with pytest.raises(TypeError):  # η cannot change after the declaration (the digest would not see it)
+        compass().eta["all"] = 2.0
 
 
 def test_a_table_names_each_modality_once_and_has_a_learned_prior() -> None:
@@ -254,3 +266,91 @@ def test_the_baseline_takes_only_the_paper_table() -> None:
         TrainConfig().replace(architecture="sac_gru", modalities="paper_and_compass")
     with pytest.raises(ValueError, match="another modality table"):
         register_modalities("paper_and_compass", PAPER_MODALITIES)
+
+
+def bearing_encoder(modality: Modality, sizes: object, dropout: float) -> torch.nn.Module:
+    """A network the paper has no form for: the acting step calls it as it is."""
+    return torch.nn.Sequential(torch.nn.Linear(2, 3), torch.nn.Tanh())
+
+
+def test_a_second_fixed_prior_latent_and_a_network_of_its_own() -> None:
+    """A fixed-prior sense after the command: its posterior head, its place after the command in the core's input,
+    the lean step (which calls its encoder as it is) equal to the full policy, and finite free-energy terms."""
+    bearing = compass("bearing", make_encoder=bearing_encoder, prior="standard_normal", latent=3)
+    table = TABLE + (bearing,)
+    torch.manual_seed(0)
+    agent = make_agent(modalities=table)
+    vrnn = agent.world_model.vrnn
+    assert vrnn.fixed_modalities == (keys.COMMAND, "bearing")
+    assert vrnn.core_order[-2:] == (keys.COMMAND, "bearing") and vrnn.core.input_size == 424 + 2 + 3
+    assert vrnn.fixed_posterior("bearing").out_features == 6
+    env = make_env(modalities=table, seed=1)
+    try:
+        lean = LeanActingStep(agent.world_model, agent.actor)
+        td = TransformedEnv(env, get_env_transforms_from_module(agent.policy)).reset()
+        with set_exploration_type(ExplorationType.RANDOM):
+            torch.manual_seed(3)
+            full = agent.policy(td.clone())
+            torch.manual_seed(3)
+            fast = lean(td.clone())
+        torch.testing.assert_close(fast[keys.ACTION], full[keys.ACTION])
+        torch.testing.assert_close(full["latent", "bearing"].shape, torch.Size([3]))
+    finally:
+        env.close()
+    collector = make_collector(lambda: make_env(modalities=table, seed=1), agent.policy, max_steps=30)
+    try:
+        episode = next(iter(collector))
+    finally:
+        collector.shutdown()
+    losses = make_losses(agent)
+    agent.world_model.train()
+    out = losses.free_energy(episode.clone())
+    assert torch.isfinite(out["kl_bearing"]) and torch.isfinite(out["nll_bearing"])
+    assert "bearing" in losses.curiosity.eta
+
+
+def test_the_update_names_a_bad_value_of_the_toy_sense() -> None:
+    env = make_env(modalities=TABLE, seed=0)
+    torch.manual_seed(0)
+    agent = make_agent(modalities=TABLE)
+    collector = make_collector(lambda: env, agent.policy, max_steps=30)
+    try:
+        episode = next(iter(collector))
+    finally:
+        collector.shutdown()
+    check_update_inputs(episode, TABLE)
+    episode["next", COMPASS][0, 0, 0] = float("nan")
+    with pytest.raises(ValueError, match="'next', 'compass'"):
+        check_update_inputs(episode, TABLE)
+
+
+def test_a_table_without_the_feedback_voice_runs_the_env_but_not_a_training_run() -> None:
+    table = tuple(m for m in PAPER_MODALITIES if m.name != keys.FEEDBACK)
+    gym_env = CDDGymEnv(modalities=table)
+    try:
+        obs, info = gym_env.reset(seed=0)
+        assert keys.FEEDBACK not in obs and info["feedback_text"] == "<silence>"  # the tutor still speaks, in info
+    finally:
+        gym_env.close()
+    register_modalities("paper_without_feedback", table)
+    with pytest.raises(ConfigError, match="command and the feedback voice"):
+        TrainConfig().replace(modalities="paper_without_feedback")
+
+
+def test_a_table_changed_under_its_name_is_refused_on_resume_and_on_load(tmp_path) -> None:
+    register_modalities("paper_and_compass", TABLE)
+    settings = dict(QUIET_RUN, seed=0, checkpoint_every=2, modalities="paper_and_compass")
+    run = CDDTrainingRun(tmp_path, epochs=2, **settings)
+    try:
+        run.train()
+    finally:
+        run.close()
+    # another process registers another table under the same name (here: the compass weighed differently)
+    MODALITY_TABLES["paper_and_compass"] = PAPER_MODALITIES + (compass(beta=0.5),)
+    try:
+        with pytest.raises(CheckpointError, match="registered table's contents"):
+            CDDTrainingRun(tmp_path, epochs=4, **settings)
+        with pytest.raises(CheckpointError, match="not the one the run trained on"):
+            load_agent(tmp_path)
+    finally:
+        MODALITY_TABLES["paper_and_compass"] = TABLE

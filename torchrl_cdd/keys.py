@@ -57,6 +57,7 @@ __all__ = [
     "kl",
     "embedding",
     "prediction",
+    "RESERVED_NAMES",
 ]
 
 VISION = "vision"
@@ -127,6 +128,44 @@ def embedding(modality: str) -> NestedKey:
 def prediction(modality: str) -> NestedKey:
     """``("prediction", modality)``: the decoder's prediction of o_{t+1} from (h_t, enc(a_t))."""
     return ("prediction", modality)
+
+
+#: Names a modality cannot take: the keys beside the observations in the env's, the policy's and the losses'
+#: tensordicts (a modality named so would overwrite one, or be dropped with it from the replay).
+RESERVED_NAMES: frozenset[str] = frozenset(
+    {
+        ACTION,
+        REWARD,
+        DONE,
+        TERMINATED,
+        TRUNCATED,
+        SUCCESS,
+        GOAL,
+        GOAL_IS_TRAIN,
+        BELIEF,
+        PREV_ACTION,
+        IS_INIT,
+        HIDDEN,
+        INTRINSIC_REWARD,
+        CRITIC_HIDDEN,
+        RECURRENT_INPUT,
+        "next",
+        "collector",
+        "posterior",
+        "prior",
+        "latent",
+        "kl",
+        "embedding",
+        "prediction",
+        "loc",
+        "scale",
+        "action_log_prob",
+        "curiosity",
+        "total_reward",
+        "step_count",
+        "index",
+    }
+)
 
 
 # ---------------------------------------------------------------------------------------------- key helpers

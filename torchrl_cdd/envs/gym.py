@@ -134,7 +134,7 @@ class CDDGymEnv(gymnasium.Env):
             keys.GOAL_IS_TRAIN: bool(full[keys.GOAL_IS_TRAIN][0]),
             "is_exception": task.is_exception,
             "command_text": task.commanded.text,
-            "feedback_text": _voice_text(full[keys.FEEDBACK]),
+            "feedback_text": _voice_text(np.asarray(self._core.feedback)),
         }
         return obs, info
 

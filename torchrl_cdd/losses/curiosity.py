@@ -23,7 +23,7 @@ Two components, after TorchRL's ``RNDTransform`` / ``RNDLoss`` split:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -34,7 +34,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.rnd import RunningMeanStd
 
 from torchrl_cdd import keys
-from torchrl_cdd.modules.modalities import PAPER_MODALITIES, eta_presets
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, condition_eta, eta_presets
 from torchrl_cdd.tensor_ops import broadcast_mask, gaussian_kl, value_checks_on
 
 __all__ = [
@@ -221,6 +221,13 @@ class KLCuriosity(TensorDictModuleBase):
         self.total_reward_key = None if total_reward_key is None else unravel_key(total_reward_key)
         self.mask_key = None if mask_key is None else unravel_key(mask_key)
         self._refresh_keys()
+
+    @classmethod
+    def from_modalities(cls, modalities: Sequence[Modality], condition: str = "all", **kwargs: object) -> KLCuriosity:
+        """The curiosity of a modality table (:mod:`~torchrl_cdd.modules.modalities`): each modality's η in the
+        curiosity ``condition`` (Table S9) and its KL key (``curiosity_key``); ``kwargs`` are the other keywords."""
+        eta = condition_eta(modalities, condition)
+        return cls(eta, kl_keys={m.name: m.curiosity_key for m in modalities}, **kwargs)
 
     def _set_modality_keys(
         self,

@@ -84,9 +84,10 @@ class FreeEnergyLoss(LossModule):
         world_model: a ``TensorDictModuleBase`` writing the keys above.
 
     Keyword Args:
-        beta: β_m per modality (default :data:`BETA`, reference_code.rst §4.2). Its keys are the modalities of the loss.
-        upsilon: υ_m per modality (default :data:`UPSILON`); same keys as ``beta``.
-        likelihoods: the NLL of each modality (default :data:`LIKELIHOODS`).
+        beta: β_m per modality (default: the world model's modality table, ``world_model.modality_table``, where it
+            has one, else :data:`BETA`, the paper's; reference_code.rst §4.2). Its keys are the modalities of the loss.
+        upsilon: υ_m per modality (default: the same table's, or :data:`UPSILON`); same keys as ``beta``.
+        likelihoods: the NLL of each modality (default: the same table's, or :data:`LIKELIHOODS`).
         reduction: ``"mean"`` (default), ``"sum"`` or ``"none"``.
         reference_padding_dilution: divide by every entry, padding included (quirk #8). Default ``False``.
 
@@ -150,15 +151,18 @@ class FreeEnergyLoss(LossModule):
         super().__init__()
         if reduction not in ("mean", "sum", "none"):
             raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}.")
-        beta = dict(BETA if beta is None else beta)
-        upsilon = dict({m: UPSILON[m] for m in beta if m in UPSILON} if upsilon is None else upsilon)
+        # defaults: the world model's own modality table (a CDDWorldModel's), else the paper's
+        table = getattr(world_model, "modality_table", PAPER_MODALITIES)
+        beta = dict({m.name: m.beta for m in table} if beta is None else beta)
+        table_upsilon = {m.name: m.upsilon for m in table}
+        upsilon = dict({m: table_upsilon[m] for m in beta if m in table_upsilon} if upsilon is None else upsilon)
         if set(beta) != set(upsilon):
             raise ValueError(
                 f"beta and upsilon must name the same modalities, got {sorted(beta)} and {sorted(upsilon)}."
             )
         if not beta:
             raise ValueError("FreeEnergyLoss needs at least one modality.")
-        likelihoods = dict(LIKELIHOODS, **(likelihoods or {}))
+        likelihoods = {**{m.name: m.likelihood for m in table}, **(likelihoods or {})}
         for m in beta:
             if m not in likelihoods:
                 raise ValueError(f"No likelihood for modality {m!r}; pass likelihoods={{{m!r}: ...}}.")

@@ -14,8 +14,10 @@ A :class:`Modality` holds everything the package needs to know about one modalit
 :data:`PAPER_MODALITIES` is the paper's five: vision, touch, proprioception, the command voice and the feedback
 voice, in the order the reference builds and concatenates them (reference_code.rst §3). The environment's specs
 (:class:`~torchrl_cdd.envs.CDDEnv`), the gymnasium spaces, the world model (encoders, VRNN, decoders), both acting
-policies, the free energy, the curiosity's η and the update's input check all iterate a table; none of them names a
-modality. Sizes may name a field of :class:`~torchrl_cdd.modules.sizes.WorldModelSizes` (``"touch_embedding"``), so
+policies, the free energy, the curiosity (η and the KL keys) and the update's input check all iterate a table. What
+still names a modality is about that modality: a training run reads each episode's goal from the command voice and
+relabels the feedback voice (hindsight), so its table holds both (``TrainConfig`` checks); the SAC-GRU baseline and
+the analyses are built on the paper's table. Sizes may name a field of :class:`~torchrl_cdd.modules.sizes.WorldModelSizes` (``"touch_embedding"``), so
 that the sizes stay one dataclass, or be given as numbers.
 
 Adding a modality (``docs/architecture.rst``, "Adding a modality"): declare one and pass the extended table as
@@ -34,8 +36,10 @@ Adding a modality (``docs/architecture.rst``, "Adding a modality"): declare one 
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -70,6 +74,8 @@ __all__ = [
     "CURIOSITY_CONDITIONS",
     "PAPER_MODALITIES",
     "check_modalities",
+    "table_digest",
+    "Weights",
     "modality_names",
     "eta_presets",
     "condition_eta",
@@ -90,7 +96,8 @@ CURIOSITY_CONDITIONS: tuple[str, ...] = ("none", "sensory_motor", "all")
 
 
 class Sensors(Protocol):
-    """The arena's sensors a paper modality reads (:class:`~torchrl_cdd.envs.arena.Arena`)."""
+    """The arena's sensors the paper's modalities read (:class:`~torchrl_cdd.envs.arena.Arena`; a modality of
+    one's own may read any of the arena's methods, e.g. ``robot_pose``)."""
 
     def vision(self) -> np.ndarray: ...
 
@@ -167,8 +174,14 @@ class Modality:
         owner = f"Modality {self.name!r}"
         if not isinstance(self.name, str) or not self.name.isidentifier():
             raise ValueError(f"Modality: name must be an identifier (a key and an attribute), got {self.name!r}")
+        if self.name in keys.RESERVED_NAMES:
+            raise ValueError(f"Modality: {self.name!r} is a reserved key (keys.RESERVED_NAMES); choose another name")
         if self.kind not in ("sense", "voice"):
             raise ValueError(f"{owner}: kind must be 'sense' or 'voice', got {self.kind!r}")
+        if self.kind == "voice" and self.shape != (VOICE_LENGTH,):
+            raise ValueError(
+                f"{owner}: a voice is {VOICE_LENGTH} token ids, shape ({VOICE_LENGTH},); got {self.shape!r}"
+            )
         if self.prior not in ("learned", "standard_normal"):
             raise ValueError(f"{owner}: prior must be 'learned' or 'standard_normal', got {self.prior!r}")
         if self.likelihood not in ("bernoulli", "mse", "categorical"):
@@ -186,7 +199,7 @@ class Modality:
                 raise ValueError(f"{owner}: eta[{condition!r}] must be a finite number >= 0, got {weight!r}")
         if self.bounds is not None and not (len(self.bounds) == 2 and self.bounds[0] < self.bounds[1]):
             raise ValueError(f"{owner}: bounds must be (low, high) with low < high, or None; got {self.bounds!r}")
-        object.__setattr__(self, "eta", {c: float(w) for c, w in self.eta.items()})  # a copy: the caller's may change
+        object.__setattr__(self, "eta", Weights(self.eta))  # read-only: a change would bypass the digest
 
     # ------------------------------------------------------------------------------------------------ sizes
     def observation_shape(self, sizes: WorldModelSizes = WorldModelSizes()) -> tuple[int, ...]:
@@ -219,6 +232,36 @@ class Modality:
         return np.asarray(self.read(source), dtype=np.float32 if self.kind == "sense" else np.int64)
 
 
+class Weights(Mapping[str, float]):
+    """A read-only mapping of names to weights (a modality's η per condition): hashable and picklable."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[str, float]) -> None:
+        self._items = {str(k): float(v) for k, v in items.items()}
+
+    def __getitem__(self, key: str) -> float:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(tuple(self._items.items()))
+
+    def __repr__(self) -> str:
+        return repr(self._items)
+
+    def __getstate__(self) -> dict[str, float]:
+        return self._items
+
+    def __setstate__(self, state: dict[str, float]) -> None:
+        self._items = dict(state)
+
+
 #: A modality table: the modalities in the order the world model builds and concatenates them.
 ModalityTable = tuple[Modality, ...]
 
@@ -237,6 +280,21 @@ def check_modalities(modalities: Sequence[Modality]) -> ModalityTable:
     if not any(m.prior == "learned" for m in table):
         raise ValueError("a modality table needs at least one modality with a learned prior")
     return table
+
+
+def table_digest(modalities: Sequence[Modality]) -> str:
+    """A short digest of what a table declares, in order: each modality's name, kind, shape, sizes (as declared),
+    prior, likelihood, weights and bounds; not its functions, whose names a refactoring may change. A checkpoint
+    records it, so that a resume or a load on a table that differs under the same name is refused."""
+    parts = []
+    for m in modalities:
+        fields = []
+        for f in dataclasses.fields(m):
+            value = getattr(m, f.name)
+            if not callable(value):
+                fields.append(f"{f.name}={dict(value) if isinstance(value, Weights) else value!r}")
+        parts.append(";".join(fields))
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
 
 
 def modality_names(modalities: Iterable[Modality]) -> tuple[str, ...]:
@@ -459,7 +517,7 @@ def register_modalities(name: str, modalities: Sequence[Modality]) -> ModalityTa
         raise ValueError(f"a modality table's name must be an identifier, got {name!r}")
     table = check_modalities(modalities)
     known = MODALITY_TABLES.get(name)
-    if known is not None and known != table:
+    if known is not None and table_digest(known) != table_digest(table):
         raise ValueError(f"another modality table is registered as {name!r}; choose another name")
     MODALITY_TABLES[name] = table
     return table

@@ -26,7 +26,7 @@ from torchrl_cdd.fidelity import Fidelity, FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, Split, Vocabulary
 from torchrl_cdd.losses import CDDLosses, CuriositySACLoss, FreeEnergyLoss, KLCuriosity
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel, WorldModelSizes, make_acting_policy, make_actor, make_critic
-from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality, condition_eta
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, Modality
 from torchrl_cdd.optimization import make_adam
 
 __all__ = [
@@ -156,7 +156,7 @@ def make_losses(
         agent.world_model, table, reference_padding_dilution=fidelity.padding_dilution
     )
     # the curiosity writes r^int only: CuriositySACLoss.q_target sums it with the reward, once (Eq. 4)
-    kl_curiosity = KLCuriosity(condition_eta(table, curiosity), dkl_max=dkl_max, total_reward_key=None)
+    kl_curiosity = KLCuriosity.from_modalities(table, curiosity, dkl_max=dkl_max, total_reward_key=None)
     action_size = agent.world_model.action_size
     sac = CuriositySACLoss(
         agent.actor,

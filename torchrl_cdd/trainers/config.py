@@ -25,6 +25,7 @@ from typing import Any, TypeVar
 
 from torchrl_cdd.devices import device_name_is_valid
 from torchrl_cdd.fidelity import FIDELITY_FLAG_NAMES, FIDELITY_MODES, FidelityFlags, fidelity_flags
+from torchrl_cdd.keys import COMMAND, FEEDBACK
 from torchrl_cdd.language import (
     VERBS,
     ExceptionMap,
@@ -36,7 +37,7 @@ from torchrl_cdd.language import (
     verb_index,
 )
 from torchrl_cdd.language import vocabulary as make_vocabulary
-from torchrl_cdd.modules.modalities import MODALITY_TABLES, ModalityTable, modality_table
+from torchrl_cdd.modules.modalities import MODALITY_TABLES, ModalityTable, modality_table, table_digest
 
 __all__ = [
     "ConfigError",
@@ -432,6 +433,7 @@ class TrainConfig:
             verbs="env.verbs",
             replay_capacity="replay.capacity",
             fidelity_flags="fidelity_flags",
+            modality_digest="agent.modalities (the registered table's contents)",
         )
         return names
 
@@ -447,6 +449,7 @@ class TrainConfig:
             verbs=None if self.env.verbs is None else sorted(str(v) for v in self.env.verbs),
             replay_capacity=self.replay.capacity,
             fidelity_flags=self.flag_overrides(),
+            modality_digest=table_digest(self.modality_table()),
         )
         return out
 
@@ -464,6 +467,13 @@ class TrainConfig:
                 f"config value replay.batch_size={self.replay.batch_size} is invalid: batch_size="
                 f"{self.replay.batch_size} exceeds replay_capacity={self.replay.capacity} (a batch samples distinct "
                 "episodes)"
+            )
+        voices = {m.name for m in self.modality_table() if m.kind == "voice"}
+        if not {COMMAND, FEEDBACK} <= voices:
+            raise ConfigError(
+                f"config value agent.modalities={self.agent.modalities!r} is invalid: a training run's table holds the "
+                "command and the feedback voice (the episodes' goals are read from the command, the hindsight and the "
+                "rules' feedback from the feedback)"
             )
         if self.agent.architecture != "cdd" and self.agent.modalities != "paper":
             raise ConfigError(

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import torch
 
+from torchrl_cdd.modules.modalities import PAPER_MODALITIES, table_digest
 from torchrl_cdd.provenance import CodeVersion
 from torchrl_cdd.trainers.checkpoint import (
     TEMPORARY_SUFFIX,
@@ -338,6 +339,7 @@ LEGACY = {
     "td_lambda": None,
     "fidelity_flags": {},
     "modalities": "paper",
+    "modality_digest": table_digest(PAPER_MODALITIES),
 }
 
 

@@ -35,7 +35,7 @@ from torchrl_cdd.envs.cdd_env import CDDEnv
 from torchrl_cdd.fidelity import FidelityFlags, fidelity_flags
 from torchrl_cdd.language import ExceptionMap, LanguageError, Split, Task, Vocabulary, exception_map, vocabulary
 from torchrl_cdd.modules import CDDAgent, CDDWorldModel
-from torchrl_cdd.modules.modalities import ModalityTable, modality_table
+from torchrl_cdd.modules.modalities import ModalityTable, modality_table, table_digest
 from torchrl_cdd.trainers.builders import make_agent, make_env
 from torchrl_cdd.trainers.checkpoint import FORMAT, CheckpointError, load_checkpoint
 from torchrl_cdd.trainers.evaluation import Evaluator, split_env_seed
@@ -232,9 +232,16 @@ def _modalities(fingerprint: Mapping[str, Any], ckpt: Path) -> ModalityTable:
     """The run's modality table, by the name its fingerprint records (``"paper"`` where it records none)."""
     name = fingerprint.get("modalities", "paper")
     try:
-        return modality_table(name)
+        table = modality_table(name)
     except KeyError as err:
         raise CheckpointError(f"checkpoint {str(ckpt)!r}: {err.args[0]}") from None
+    recorded = fingerprint.get("modality_digest")
+    if recorded is not None and recorded != table_digest(table):
+        raise CheckpointError(
+            f"checkpoint {str(ckpt)!r}: the modality table registered as {name!r} is not the one the run trained on "
+            f"(its digest {table_digest(table)}, the run's {recorded}); register the run's table under that name"
+        )
+    return table
 
 
 def _task(fingerprint: Mapping[str, Any], ckpt: Path, vocabulary_override: Vocabulary | None) -> Task:
