@@ -122,23 +122,26 @@ def test_the_agent_and_the_losses_take_the_toy_sense_from_the_table() -> None:
         make_losses(agent, curiosity="everything")
 
 
-def test_the_lean_acting_step_equals_the_full_policy_with_the_toy_sense() -> None:
-    torch.manual_seed(0)
-    agent = make_agent(modalities=TABLE)
-    env = make_env(modalities=TABLE, seed=3)
+def lean_and_full(agent, table: tuple[Modality, ...], *, seed: int) -> tuple[TensorDict, TensorDict]:
+    """The first step of an episode acted by the lean step and by the full policy, on the same noise."""
+    env = make_env(modalities=table, seed=seed)
     try:
         lean = LeanActingStep(agent.world_model, agent.actor)
-        full_env = TransformedEnv(env, get_env_transforms_from_module(agent.policy))
-        td = full_env.reset()
+        td = TransformedEnv(env, get_env_transforms_from_module(agent.policy)).reset()
         with set_exploration_type(ExplorationType.RANDOM):
-            torch.manual_seed(7)
+            torch.manual_seed(seed + 4)
             full = agent.policy(td.clone())
-            torch.manual_seed(7)
-            fast = lean(td.clone())
-        torch.testing.assert_close(fast[keys.ACTION], full[keys.ACTION])
-        torch.testing.assert_close(fast[keys.HIDDEN], full[keys.HIDDEN])
+            torch.manual_seed(seed + 4)
+            return lean(td.clone()), full
     finally:
         env.close()
+
+
+def test_the_lean_acting_step_equals_the_full_policy_with_the_toy_sense() -> None:
+    torch.manual_seed(0)
+    fast, full = lean_and_full(make_agent(modalities=TABLE), TABLE, seed=3)
+    torch.testing.assert_close(fast[keys.ACTION], full[keys.ACTION])
+    torch.testing.assert_close(fast[keys.HIDDEN], full[keys.HIDDEN])
 
 
 def test_an_agent_with_the_toy_sense_trains_for_an_epoch() -> None:
@@ -284,19 +287,9 @@ def test_a_second_fixed_prior_latent_and_a_network_of_its_own() -> None:
     assert vrnn.fixed_modalities == (keys.COMMAND, "bearing")
     assert vrnn.core_order[-2:] == (keys.COMMAND, "bearing") and vrnn.core.input_size == 424 + 2 + 3
     assert vrnn.fixed_posterior("bearing").out_features == 6
-    env = make_env(modalities=table, seed=1)
-    try:
-        lean = LeanActingStep(agent.world_model, agent.actor)
-        td = TransformedEnv(env, get_env_transforms_from_module(agent.policy)).reset()
-        with set_exploration_type(ExplorationType.RANDOM):
-            torch.manual_seed(3)
-            full = agent.policy(td.clone())
-            torch.manual_seed(3)
-            fast = lean(td.clone())
-        torch.testing.assert_close(fast[keys.ACTION], full[keys.ACTION])
-        torch.testing.assert_close(full["latent", "bearing"].shape, torch.Size([3]))
-    finally:
-        env.close()
+    fast, full = lean_and_full(agent, table, seed=1)
+    torch.testing.assert_close(fast[keys.ACTION], full[keys.ACTION])
+    assert full["latent", "bearing"].shape == (3,)
     collector = make_collector(lambda: make_env(modalities=table, seed=1), agent.policy, max_steps=30)
     try:
         episode = next(iter(collector))
