@@ -38,7 +38,7 @@ from torchrl_cdd.trainers import (
     make_losses,
     make_optimizers,
 )
-from torchrl_cdd.trainers.builders import make_trainer
+from torchrl_cdd.trainers.builders import make_env_factory, make_trainer
 from torchrl_cdd.trainers.config import ConfigError, TrainConfig
 from torchrl_cdd.trainers.replay import EpisodeReplayTrainer, make_replay_buffer
 from torchrl_cdd.trainers.stepper import check_update_inputs
@@ -347,3 +347,16 @@ def test_a_table_changed_under_its_name_is_refused_on_resume_and_on_load(tmp_pat
             load_agent(tmp_path)
     finally:
         MODALITY_TABLES["paper_and_compass"] = TABLE
+
+
+def test_a_table_travels_to_parallel_workers() -> None:
+    """ParallelEnv's workers (spawned processes) rebuild the env from the pickled factory, the table with it."""
+    torch.manual_seed(0)
+    agent = make_agent(modalities=TABLE)
+    collector = make_collector(make_env_factory(modalities=TABLE, seed=0), agent.policy, num_envs=2, max_steps=30)
+    try:
+        batch = next(iter(collector))
+    finally:
+        collector.shutdown()
+    assert tuple(batch["next", COMPASS].shape) == (2, 30, 2)
+    assert bool(((batch["next", COMPASS] >= 0) & (batch["next", COMPASS] <= 1)).all())
