@@ -116,6 +116,8 @@ class CDDEnv(EnvBase):
         self._core = CDDCore(**options)
         self._rng = np.random.default_rng(seed)
         self._last_outcome: StepOutcome | None = None
+        #: what a step's tensordict takes from the engine's observation: each modality, and the success flag
+        self._observation_keys = (*(m.name for m in self._core.modalities), keys.SUCCESS)
         self._make_specs()
 
     # ------------------------------------------------------------------------------------------------- specs
@@ -191,8 +193,7 @@ class CDDEnv(EnvBase):
 
     # -------------------------------------------------------------------------------------------- EnvBase API
     def _to_tensordict(self, obs: dict[str, np.ndarray], extra: dict[str, torch.Tensor] | None = None) -> TensorDict:
-        names = [m.name for m in self._core.modalities]
-        data = {k: torch.from_numpy(np.array(obs[k], copy=True)) for k in (*names, keys.SUCCESS)}
+        data = {k: torch.from_numpy(np.array(obs[k], copy=True)) for k in self._observation_keys}
         if extra:
             data.update(extra)
         return TensorDict(data, batch_size=torch.Size([]), device=self.device)

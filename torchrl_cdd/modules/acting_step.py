@@ -112,6 +112,8 @@ class LeanActingStep(TensorDictModuleBase):
         self.default_interaction_type = dists[0].default_interaction_type
         self._cell = VRNNCell(world_model.vrnn)  # its primers
         self.in_keys = list(world_model.modalities) + [keys.BELIEF, keys.PREV_ACTION, keys.IS_INIT]
+        #: the float observations, whose values each step checks (the voices' token ids are checked by their shape)
+        self._sense_names = [m for m, (_, kind) in world_model.observation_shapes.items() if kind == "float"]
         self.out_keys = [
             keys.HIDDEN,
             ACTOR_LOC,
@@ -196,10 +198,9 @@ class LeanActingStep(TensorDictModuleBase):
                     f"LeanActingStep: {m!r} must be a {kind} tensor of shape {tuple(shape)}, got shape "
                     f"{tuple(value.shape)} and dtype {value.dtype}"
                 )
-        sense_names = [m for m, (_, kind) in self.world_model.observation_shapes.items() if kind == "float"]
-        senses = torch.cat([obs[m].reshape(-1) for m in sense_names])
+        senses = torch.cat([obs[m].reshape(-1) for m in self._sense_names])
         if not bool(torch.isfinite(senses).all()):
-            bad = [m for m in sense_names if not bool(torch.isfinite(obs[m]).all())]
+            bad = [m for m in self._sense_names if not bool(torch.isfinite(obs[m]).all())]
             raise ValueError(f"LeanActingStep: {', '.join(bad)} holds NaN or infinite values")
         belief = tensordict.get(keys.BELIEF)
         prev_action = tensordict.get(keys.PREV_ACTION)
