@@ -380,6 +380,28 @@ def test_pca_recovers_factors():
     np.testing.assert_array_equal(command_latent_pca(latents).projection, result.projection)
 
 
+def test_verb_order_agreement_tells_a_shared_order_from_a_broken_one():
+    latents = _factorised_latents()
+    pc1, pc2 = command_latent_pca(latents).order_agreement("verb", "colour")
+    assert (pc1.component, pc2.component) == (1, 2) and len(pc1.correlations) == 15  # 6 colours, 15 pairs
+    assert pc1.mean == pytest.approx(1.0) and pc1.lowest == pytest.approx(1.0)  # verbs lie along PC1 in every colour
+    assert "verb order within each colour, PC1: mean Spearman 1.000" in pc1.summary()
+    # the same points with the verbs' places shuffled differently in each colour: no order is shared
+    rng = np.random.default_rng(1)
+    shuffled = latents.verb.copy()
+    for colour in range(6):
+        mask = latents.colour == colour
+        shuffled[mask] = rng.permutation(6)[latents.verb[mask]]
+    broken = CommandLatents(latents.points, shuffled, latents.colour, latents.shape)
+    pc1_broken, _ = command_latent_pca(broken).order_agreement("verb", "colour")
+    assert abs(pc1_broken.mean) < 0.5 and pc1_broken.lowest < 0
+    with pytest.raises(ValueError, match="two distinct names"):
+        command_latent_pca(latents).order_agreement("verb", "verb")
+    one_verb = CommandLatents(latents.points, np.minimum(latents.verb, 1), latents.colour, latents.shape)
+    with pytest.raises(ValueError, match="share three verb labels"):
+        command_latent_pca(one_verb).order_agreement("verb", "colour")
+
+
 def test_command_latents_validation_and_npz(tmp_path):
     latents = _factorised_latents(repeats=1)
     latents.save(tmp_path / "lat.npz")

@@ -376,6 +376,8 @@ def test_cli_collect_latents_then_pca(checkpoint, tmp_path, capsys):
     assert len(latents) == 96 and latents.epoch == 2  # 48 episodes of one step: frames 0 and 1
     rc = main(["pca", "--latents", str(out), "--out", str(tmp_path / "fig"), "--formats", "png"])
     assert rc == 0 and (tmp_path / "fig" / "command_pca.png").is_file()
+    printed = capsys.readouterr().out
+    assert "verb order within each colour, PC1: mean Spearman" in printed and "PC2: mean Spearman" in printed
 
 
 def test_cli_plan_writes_arrays_and_figure(checkpoint, tmp_path, capsys):

@@ -293,6 +293,8 @@ def _cmd_pca(args: argparse.Namespace) -> int:
     )
     evr = result.explained_variance_ratio
     print(f"{len(latents)} points, {latents.points.shape[1]}-D; explained variance PC1 {evr[0]:.3f}, PC2 {evr[1]:.3f}")
+    for agreement in result.order_agreement("verb", "colour"):
+        print(agreement.summary())
     if args.tensorboard:
         write_embedding(args.tensorboard, latents)
         print(f"embedding written to TensorBoard log dir {args.tensorboard}")

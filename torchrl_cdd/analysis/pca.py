@@ -24,10 +24,12 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import combinations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.stats import spearmanr
 from sklearn.decomposition import PCA
 from sklearn.preprocessing import StandardScaler
 
@@ -41,6 +43,7 @@ __all__ = [
     "ATTRIBUTE_PAIRS",
     "CommandLatents",
     "CommandLatentPCA",
+    "OrderAgreement",
     "command_latent_pca",
     "write_embedding",
 ]
@@ -156,6 +159,71 @@ class CommandLatentPCA:
             axis=1,
         )
         return keys.astype(np.int64), centres
+
+    def order_agreement(self, of: str = "verb", within: str = "colour") -> tuple[OrderAgreement, OrderAgreement]:
+        """How alike the order of one attribute's centroids is from group to group, on each component.
+
+        Paper Fig. 5 reads a factorised command representation off the verb-and-colour panel: after 60,000 epochs
+        the verbs keep one arrangement inside every colour, after 30,000 it is partly broken. This puts a number on
+        that reading. For each group of ``within`` (each colour), the centroids of ``of`` (each verb's points of that
+        colour) are ranked along a component; the measure is Spearman's rank correlation of those ranks between
+        every pair of groups. 1 means the same order in every group; values near 0 mean no shared order.
+
+        Args:
+            of: the attribute whose order is compared (``"verb"``).
+            within: the attribute that makes the groups (``"colour"``).
+
+        Returns:
+            One :class:`OrderAgreement` per component (PC1, PC2). Only the labels of ``of`` that occur in both
+            groups of a pair are compared; a pair that shares fewer than three is left out.
+        """
+        if of not in ATTRIBUTES or within not in ATTRIBUTES or of == within:
+            raise ValueError(f"of and within must be two distinct names from {ATTRIBUTES}, got {of!r}, {within!r}")
+        keys, centres = self.centroids((within, of))
+        groups = {int(g): (keys[keys[:, 0] == g, 1], centres[keys[:, 0] == g]) for g in np.unique(keys[:, 0])}
+        per_component = []
+        for component in range(2):
+            correlations = []
+            for a, b in combinations(sorted(groups), 2):
+                shared, in_a, in_b = np.intersect1d(groups[a][0], groups[b][0], return_indices=True)
+                if shared.size >= 3:
+                    rho = spearmanr(groups[a][1][in_a, component], groups[b][1][in_b, component]).statistic
+                    correlations.append(float(rho))
+            if not correlations:
+                raise ValueError(f"no two {within} groups share three {of} labels: nothing to compare")
+            per_component.append(OrderAgreement(of, within, component + 1, tuple(correlations)))
+        return per_component[0], per_component[1]
+
+
+@dataclass(frozen=True)
+class OrderAgreement:
+    """Spearman correlations of one attribute's centroid order between groups, on one component.
+
+    Attributes:
+        of: the attribute whose order is compared.
+        within: the attribute that makes the groups.
+        component: 1 or 2.
+        correlations: one per pair of groups compared.
+    """
+
+    of: str
+    within: str
+    component: int
+    correlations: tuple[float, ...]
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.correlations))
+
+    @property
+    def lowest(self) -> float:
+        return float(np.min(self.correlations))
+
+    def summary(self) -> str:
+        return (
+            f"{self.of} order within each {self.within}, PC{self.component}: mean Spearman {self.mean:.3f} "
+            f"(lowest {self.lowest:.3f}) over {len(self.correlations)} pairs of {self.within}s"
+        )
 
 
 def command_latent_pca(latents: CommandLatents, *, random_state: int = 42, unit_norm: bool = True) -> CommandLatentPCA:
