@@ -34,7 +34,7 @@ smoke: $(PYTHON)
 
 # Watch the robot shipped in the package (torchrl_cdd/pretrained) carry out a command, with no training: the video
 # goes to the repository folder. ARGS replaces the default play arguments, e.g. ARGS='--split all --deterministic'.
-ROBOT_ARGS = --command "push left red cone" --deterministic --seed 3
+ROBOT_ARGS = --command "push right red cone" --deterministic --seed 1
 robot: $(PYTHON)
 	$(INSTALL_TORCH)
 	$(PIP_INSTALL) torch==2.13.0 -e ".[train]"
